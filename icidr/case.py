@@ -1,0 +1,407 @@
+"""The case file: one TOML description of a shear-cell experiment, read by all three parts.
+
+A case is a TOML file with the sections below. Keys left out take the paper's values
+(Table 1, H = 30, phi0 = 0.78, ...), so a case file gives only what differs. Every key is
+declared once in :data:`SCHEMA` with its default, allowed values and the paper's equation or
+section; the README's key table is generated from it (``icidr keys``).
+
+``continuum/``, ``dem/`` and ``compare/`` all read cases through :func:`load_case`; none of
+them parses TOML on its own.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+
+class CaseError(ValueError):
+    """A bad case: the message names the key, the value and what is allowed."""
+
+
+@dataclass(frozen=True)
+class Key:
+    """One case key: default, type, an optional check, and where the paper defines it."""
+
+    default: Any
+    kind: type | tuple[type, ...]
+    doc: str
+    ref: str = ""
+    choices: tuple | None = None
+    check: Callable[[Any], bool] | None = None
+    allowed: str = ""  # words for what ``check`` allows, for the error message
+    list_of: type | None = None  # for kind=list: type of the elements
+
+
+def _pos(x) -> bool:
+    return x > 0
+
+
+def _nonneg(x) -> bool:
+    return x >= 0
+
+
+def _frac(x) -> bool:
+    return 0 < x < 1
+
+
+FLOAT = (int, float)
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "material": {
+        "mu_s": Key(0.248, FLOAT, "static friction coefficient", "(2.10), Table 1",
+                    check=_nonneg, allowed=">= 0"),
+        "mu_d": Key(0.588, FLOAT, "dynamic friction coefficient (mu at I -> inf)",
+                    "(2.10), Table 1", check=_nonneg, allowed=">= 0"),
+        "I0": Key(0.145, FLOAT, "inertial number scale of mu(I)", "(2.10), Table 1",
+                  check=_pos, allowed="> 0"),
+        "phi_c": Key(0.817, FLOAT, "critical (jamming) solids fraction", "(2.11), Table 1",
+                     check=_frac, allowed="0 < phi_c < 1"),
+        "a": Key(0.314, FLOAT, "slope of Phi(I) = phi_c - a I", "(2.11), Table 1",
+                 check=_pos, allowed="> 0"),
+        "phi_form": Key("linear", str, "functional form of Phi(I): 'linear' (2.11) or "
+                        "'saturating' phi_c - (phi_c - phi_min)/(I_star/I + 1)",
+                        "(2.11) and the text below it", choices=("linear", "saturating")),
+        "phi_min": Key(0.5, FLOAT, "phi at I -> inf for phi_form = 'saturating'",
+                       "text below (2.11)", check=_frac, allowed="0 < phi_min < 1"),
+        "I_star": Key(1.0, FLOAT, "inertial number scale for phi_form = 'saturating'",
+                      "text below (2.11)", check=_pos, allowed="> 0"),
+    },
+    "cell": {
+        "H": Key(30.0, FLOAT, "cell height in grain diameters", "sec. 3.2, (3.12)",
+                 check=_pos, allowed="> 0"),
+        "phi0": Key(0.78, FLOAT, "mean solids fraction", "(3.10), (3.11), app. C",
+                    check=_frac, allowed="0 < phi0 < phi_c"),
+    },
+    "initial": {
+        "kind": Key("sine", str, "initial field: 'steady' (3.10), 'gaussian_w' (3.16), "
+                    "'sine' (5.7)", "(3.10), (3.16), (5.7)",
+                    choices=("steady", "gaussian_w", "sine")),
+        "eps": Key(0.05, FLOAT, "amplitude epsilon of the w bump of (3.16)", "(3.16)"),
+        "u_amplitude": Key(0.16, FLOAT, "a-hat: amplitude of the sine in u", "(5.7b)"),
+        "w_amplitude": Key(0.1, FLOAT, "b-hat: amplitude of the sine in w", "(5.7c)"),
+    },
+    "continuum": {
+        "rheology": Key("icidr", str, "'muI' (mu(I),Phi(I), 3.13-3.15) or 'icidr' (5.3-5.6)",
+                        "sec. 3, sec. 5", choices=("muI", "icidr")),
+        "scheme": Key("fd", str, "'fd' (finite differences, flux form) or 'chebyshev' "
+                      "(Gauss-Lobatto collocation)", "sec. 3.2", choices=("fd", "chebyshev")),
+        "transport": Key("upwind", str, "discretisation of w phi_z and w u_z, w w_z in FD: "
+                         "'upwind' (first order, the paper's) or 'centred' (second order)",
+                         "sec. 3.2", choices=("upwind", "centred")),
+        "nz": Key(201, int, "number of grid points including both walls", "sec. 3.2, fig. 4b",
+                  check=lambda n: n >= 5, allowed=">= 5"),
+        "t_end": Key(20.0, FLOAT, "final time (units d/V0)", "(3.12)",
+                     check=_pos, allowed="> 0"),
+        "output_times": Key([], list, "times at which profiles are written; empty: "
+                            "n_outputs evenly spaced in [0, t_end]", "", list_of=FLOAT),
+        "n_outputs": Key(201, int, "number of output times when output_times is empty", "",
+                         check=lambda n: n >= 2, allowed=">= 2"),
+        "rtol": Key(1e-6, FLOAT, "relative tolerance of the BDF integrator", "sec. 3.2 (ode15s)",
+                    check=_pos, allowed="> 0"),
+        "atol": Key(1e-9, FLOAT, "absolute tolerance of the BDF integrator", "sec. 3.2 (ode15s)",
+                    check=_pos, allowed="> 0"),
+    },
+    "dem": {
+        "n_particles": Key(900, int, "number of disks (a multiple of 5: five sizes in equal "
+                           "numbers)", "app. C",
+                           check=lambda n: n >= 5 and n % 5 == 0,
+                           allowed="a positive multiple of 5"),
+        "diameters": Key([0.8, 0.9, 1.0, 1.1, 1.2], list, "disk diameters, equal numbers of "
+                         "each", "app. C", list_of=FLOAT),
+        "density": Key(1.0, FLOAT, "rho_*: mass per unit area of a disk", "app. C, (3.12)",
+                       check=_pos, allowed="> 0"),
+        "kn": Key(1e4, FLOAT, "normal spring constant k(n)", "app. C", check=_pos,
+                  allowed="> 0"),
+        "kt_over_kn": Key(0.5, FLOAT, "tangential spring k(t)/k(n)", "app. C",
+                          check=_nonneg, allowed=">= 0"),
+        "eta_n": Key(4.2, FLOAT, "normal dashpot (force per velocity), e = 0.9 for d = 1",
+                     "app. C", check=_nonneg, allowed=">= 0"),
+        "eta_t": Key(0.0, FLOAT, "tangential dashpot (force per velocity)", "app. C",
+                     check=_nonneg, allowed=">= 0"),
+        "mu_p": Key(0.4, FLOAT, "interparticle Coulomb friction", "app. C",
+                    check=_nonneg, allowed=">= 0"),
+        "dt": Key(3e-4, FLOAT, "time step (about t_contact/50 for the smallest pair)", "",
+                  check=_pos, allowed="> 0"),
+        "seed": Key(12345, int, "random seed of repeat 0; repeat k uses seed + k", "",
+                    check=lambda s: s > 0, allowed="> 0"),
+        "repeats": Key(10, int, "number of repeats of the ensemble", "app. C, fig. 8",
+                       check=lambda n: n >= 1, allowed=">= 1"),
+        "ranks": Key(1, int, "MPI ranks per repeat", "", check=lambda n: n >= 1,
+                     allowed=">= 1"),
+        "steady_time": Key(200.0, FLOAT, "simulated time of steady shear from u = z/H before "
+                           "the transient", "sec. 6", check=_pos, allowed="> 0"),
+        "keep_fluctuations": Key(True, bool, "keep each particle's velocity fluctuation about "
+                                 "the mean when the [initial] field is imposed", "sec. 6"),
+    },
+    "compare": {
+        "bin_height": Key(2.0, FLOAT, "height of coarse-graining bins (grain diameters)",
+                          "app. C", check=_pos, allowed="> 0"),
+        "phi_method": Key("area", str, "'area' (exact circular-segment area in each bin) or "
+                          "'centre' (whole disk where its centre is)", "app. C",
+                          choices=("area", "centre")),
+        "tolerance": Key(0.025, FLOAT, "relative error below which DEM and iCIDR agree",
+                         "sec. 6, fig. 8", check=_pos, allowed="> 0"),
+    },
+}
+
+
+class Section:
+    """Read-only attribute access to one section of a case."""
+
+    def __init__(self, name: str, values: Mapping[str, Any]):
+        object.__setattr__(self, "_name", name)
+        object.__setattr__(self, "_values", dict(values))
+
+    def __getattr__(self, key):
+        try:
+            return self._values[key]
+        except KeyError:
+            raise AttributeError(f"case section [{self._name}] has no key {key!r}") from None
+
+    def __setattr__(self, key, value):
+        raise AttributeError("a case is read-only; use Case.replace")
+
+    def to_dict(self) -> dict:
+        return dict(self._values)
+
+    def __repr__(self):
+        return f"Section({self._name!r}, {self._values!r})"
+
+
+class Case:
+    """A validated case: ``case.cell.H``, ``case.continuum.nz``, ..."""
+
+    def __init__(self, values: Mapping[str, Mapping[str, Any]], source: str = "<defaults>"):
+        self._values = {s: dict(v) for s, v in values.items()}
+        self.source = source
+        for s, v in self._values.items():
+            setattr(self, s, Section(s, v))
+
+    def to_dict(self) -> dict:
+        return {s: dict(v) for s, v in self._values.items()}
+
+    def replace(self, overrides: Mapping[str, Any]) -> "Case":
+        """A new case with dotted-key overrides applied, validated again."""
+        raw = self.to_dict()
+        for k, v in overrides.items():
+            section, key = _split_key(k)
+            raw.setdefault(section, {})[key] = v
+        return Case(validate(raw), self.source)
+
+    def to_toml(self) -> str:
+        return to_toml(self.to_dict())
+
+    @property
+    def output_times(self) -> list[float]:
+        """The continuum/DEM output times: ``continuum.output_times`` or an even spread."""
+        c = self.continuum
+        if c.output_times:
+            return [float(t) for t in c.output_times]
+        n = c.n_outputs
+        return [c.t_end * i / (n - 1) for i in range(n)]
+
+
+def _split_key(dotted: str) -> tuple[str, str]:
+    parts = dotted.split(".")
+    if len(parts) != 2 or not all(parts):
+        raise CaseError(f"override key {dotted!r}: expected 'section.key', e.g. continuum.nz")
+    section, key = parts
+    if section not in SCHEMA:
+        raise CaseError(f"unknown section [{section}] in {dotted!r}; allowed sections: "
+                        f"{', '.join(SCHEMA)}")
+    if key not in SCHEMA[section]:
+        raise CaseError(f"unknown key {dotted!r}; allowed keys of [{section}]: "
+                        f"{', '.join(SCHEMA[section])}")
+    return section, key
+
+
+def _typename(kind) -> str:
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    names = {int: "integer", float: "number", str: "string", bool: "true/false", list: "list"}
+    return " or ".join(dict.fromkeys(names.get(k, k.__name__) for k in kinds))
+
+
+def _coerce(name: str, key: Key, value):
+    kinds = key.kind if isinstance(key.kind, tuple) else (key.kind,)
+    if isinstance(value, bool) and bool not in kinds:
+        raise CaseError(f"{name} = {value!r}: expected a {_typename(key.kind)}")
+    if not isinstance(value, kinds):
+        raise CaseError(f"{name} = {value!r}: expected a {_typename(key.kind)}")
+    if float in kinds:
+        value = float(value)
+        if not math.isfinite(value):
+            raise CaseError(f"{name} = {value!r}: expected a finite number")
+    if key.list_of is not None:
+        elems = key.list_of if isinstance(key.list_of, tuple) else (key.list_of,)
+        out = []
+        for x in value:
+            if isinstance(x, bool) or not isinstance(x, elems):
+                raise CaseError(f"{name} = {value!r}: every element must be a "
+                                f"{_typename(key.list_of)}")
+            out.append(float(x) if float in elems else x)
+        value = out
+    if key.choices is not None and value not in key.choices:
+        raise CaseError(f"{name} = {value!r}: allowed values are "
+                        f"{', '.join(repr(c) for c in key.choices)}")
+    if key.check is not None and not key.check(value):
+        raise CaseError(f"{name} = {value!r}: allowed is {key.allowed}")
+    return value
+
+
+def validate(raw: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Check a raw (parsed TOML) case against :data:`SCHEMA`; fill defaults; cross-check."""
+    out: dict[str, dict[str, Any]] = {}
+    for section, body in raw.items():
+        if section not in SCHEMA:
+            raise CaseError(f"unknown section [{section}]; allowed sections: "
+                            f"{', '.join(SCHEMA)}")
+        if not isinstance(body, Mapping):
+            raise CaseError(f"[{section}] must be a table of keys, got {body!r}")
+    for section, keys in SCHEMA.items():
+        body = raw.get(section, {})
+        vals = {}
+        for k in body:
+            if k not in keys:
+                raise CaseError(f"unknown key {section}.{k}; allowed keys of [{section}]: "
+                                f"{', '.join(keys)}")
+        for k, key in keys.items():
+            v = body.get(k, key.default)
+            vals[k] = _coerce(f"{section}.{k}", key, list(v) if isinstance(v, list) else v)
+        out[section] = vals
+    _cross_check(out)
+    return out
+
+
+def _cross_check(v: dict[str, dict[str, Any]]) -> None:
+    m, cell, c, d = v["material"], v["cell"], v["continuum"], v["dem"]
+    if cell["phi0"] >= m["phi_c"]:
+        raise CaseError(f"cell.phi0 = {cell['phi0']!r}: allowed is 0 < phi0 < material.phi_c "
+                        f"= {m['phi_c']!r} (the inertial regime)")
+    if m["mu_d"] < m["mu_s"]:
+        raise CaseError(f"material.mu_d = {m['mu_d']!r}: allowed is mu_d >= material.mu_s = "
+                        f"{m['mu_s']!r}")
+    if m["phi_form"] == "saturating" and m["phi_min"] >= m["phi_c"]:
+        raise CaseError(f"material.phi_min = {m['phi_min']!r}: allowed is phi_min < phi_c = "
+                        f"{m['phi_c']!r}")
+    for t in c["output_times"]:
+        if not 0 <= t <= c["t_end"]:
+            raise CaseError(f"continuum.output_times contains {t!r}: allowed are times in "
+                            f"[0, continuum.t_end] = [0, {c['t_end']!r}]")
+    if c["output_times"] != sorted(c["output_times"]):
+        raise CaseError(f"continuum.output_times = {c['output_times']!r}: must be increasing")
+    if not d["diameters"] or any(x <= 0 for x in d["diameters"]):
+        raise CaseError(f"dem.diameters = {d['diameters']!r}: allowed is a non-empty list of "
+                        "positive diameters")
+    if d["n_particles"] % len(d["diameters"]):
+        raise CaseError(f"dem.n_particles = {d['n_particles']!r}: must be a multiple of the "
+                        f"number of diameters ({len(d['diameters'])})")
+    if v["compare"]["bin_height"] > cell["H"]:
+        raise CaseError(f"compare.bin_height = {v['compare']['bin_height']!r}: allowed is "
+                        f"<= cell.H = {cell['H']!r}")
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``'continuum.nz=201'`` -> ``('continuum.nz', 201)``; values are TOML literals."""
+    if "=" not in text:
+        raise CaseError(f"--set {text!r}: expected section.key=value, e.g. continuum.nz=201")
+    k, v = text.split("=", 1)
+    k, v = k.strip(), v.strip()
+    _split_key(k)
+    try:
+        value = tomllib.loads(f"v = {v}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = v  # a bare word is a string: --set continuum.scheme=chebyshev
+    return k, value
+
+
+def _read_toml(path: Path, seen: tuple[Path, ...] = ()) -> dict:
+    path = path.resolve()
+    if path in seen:
+        raise CaseError(f"include cycle: {' -> '.join(str(p) for p in seen + (path,))}")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise CaseError(f"case file {str(path)!r} does not exist") from None
+    except tomllib.TOMLDecodeError as e:
+        raise CaseError(f"case file {str(path)!r} is not valid TOML: {e}") from None
+    includes = raw.pop("include", [])
+    if isinstance(includes, str):
+        includes = [includes]
+    if not isinstance(includes, list) or not all(isinstance(i, str) for i in includes):
+        raise CaseError(f"include = {includes!r} in {str(path)!r}: expected a file name or a "
+                        "list of file names")
+    merged: dict = {}
+    for inc in includes:
+        _merge(merged, _read_toml(path.parent / inc, seen + (path,)))
+    _merge(merged, raw)
+    return merged
+
+
+def _merge(into: dict, new: Mapping) -> None:
+    for section, body in new.items():
+        if isinstance(body, Mapping) and isinstance(into.get(section), dict):
+            into[section].update(body)
+        else:
+            into[section] = dict(body) if isinstance(body, Mapping) else body
+
+
+def load_case(path: str | Path | None = None, overrides: Sequence[str] | Mapping = ()) -> Case:
+    """Read, merge ``include``s, apply ``--set`` overrides, validate. ``None``: defaults only.
+
+    ``include = ["material.toml"]`` at the top of a case merges those files first (paths
+    relative to the including file), so a fitted ``[material]`` block can be shared.
+    """
+    raw = _read_toml(Path(path)) if path is not None else {}
+    items = overrides.items() if isinstance(overrides, Mapping) else map(parse_override,
+                                                                          overrides)
+    for k, v in items:
+        section, key = _split_key(k)
+        raw.setdefault(section, {})[key] = v
+    return Case(validate(raw), str(path) if path is not None else "<defaults>")
+
+
+def packaged_case(name: str) -> Path:
+    """Path of a case shipped in ``inputs/`` (e.g. ``'fig8_validate'``)."""
+    from importlib.resources import files
+
+    p = Path(str(files("icidr.inputs").joinpath(f"{name}.toml")))
+    if not p.exists():
+        avail = sorted(q.stem for q in p.parent.glob("*.toml"))
+        raise CaseError(f"no packaged case {name!r}; available: {', '.join(avail)}")
+    return p
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return str(v)
+
+
+def to_toml(values: Mapping[str, Mapping[str, Any]]) -> str:
+    """Serialise a case (or a part of one) as TOML that :func:`load_case` reads back."""
+    lines = []
+    for section, body in values.items():
+        lines.append(f"[{section}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in body.items()]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def keys_markdown() -> str:
+    """The README's table of every case key, its default and the paper's reference."""
+    rows = ["| key | default | meaning | paper |", "|---|---|---|---|"]
+    for section, keys in SCHEMA.items():
+        for k, key in keys.items():
+            rows.append(f"| `{section}.{k}` | `{_toml_value(key.default)}` | {key.doc} | "
+                        f"{key.ref} |")
+    return "\n".join(rows)
