@@ -104,6 +104,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                     check=_pos, allowed="> 0"),
         "atol": Key(1e-9, FLOAT, "absolute tolerance of the BDF integrator", "sec. 3.2 (ode15s)",
                     check=_pos, allowed="> 0"),
+        "nz_list": Key([31, 47, 61, 81, 101, 121, 151, 201, 251, 301], list,
+                       "grid sizes of `icidr sweep` (t* vs Nz) and `icidr converge`",
+                       "fig. 4b", list_of=int,
+                       check=lambda v: len(v) >= 1 and all(n >= 5 for n in v),
+                       allowed="a non-empty list of integers >= 5"),
     },
     "dem": {
         "n_particles": Key(900, int, "number of disks (a multiple of 5: five sizes in equal "
@@ -132,10 +137,29 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        check=lambda n: n >= 1, allowed=">= 1"),
         "ranks": Key(1, int, "MPI ranks per repeat", "", check=lambda n: n >= 1,
                      allowed=">= 1"),
-        "steady_time": Key(200.0, FLOAT, "simulated time of steady shear from u = z/H before "
-                           "the transient", "sec. 6", check=_pos, allowed="> 0"),
+        "steady_time": Key(50.0, FLOAT, "simulated time of steady shear from u = z/H before "
+                           "the transient (stress and kinetic energy plateau after ~5 at "
+                           "phi0 = 0.78; see dem/steady.py)", "sec. 6", check=_pos,
+                           allowed="> 0"),
         "keep_fluctuations": Key(True, bool, "keep each particle's velocity fluctuation about "
                                  "the mean when the [initial] field is imposed", "sec. 6"),
+        "prepare_time": Key(5.0, FLOAT, "duration of the frictionless elastic relaxation from "
+                            "random placement: 60 % at temperature prepare_temperature, then "
+                            "cooled 1000-fold", "app. C", check=_pos, allowed="> 0"),
+        "prepare_temperature": Key(0.01, FLOAT, "granular temperature (kinetic energy per "
+                                   "degree of freedom) held by rescaling while the random "
+                                   "overlaps relax", "app. C", check=_pos, allowed="> 0"),
+        "steady_window": Key(20.0, FLOAT, "final part of the steady stage in which "
+                             "steady.dump frames are written and steadiness is judged", "app. C",
+                             check=_pos, allowed="> 0 and <= steady_time"),
+        "steady_dump_interval": Key(1.0, FLOAT, "time between steady.dump frames", "app. C",
+                                    check=_pos, allowed="> 0"),
+        "series_interval": Key(0.1, FLOAT, "averaging interval of the series.csv rows "
+                               "(pressure, shear stress, kinetic energy)", "", check=_pos,
+                               allowed="> 0"),
+        "replace_bin_height": Key(2.0, FLOAT, "height of the bins of the mean velocity about "
+                                  "which fluctuations are kept at the velocity replacement",
+                                  "sec. 6, app. C", check=_pos, allowed="> 0"),
     },
     "compare": {
         "bin_height": Key(2.0, FLOAT, "height of coarse-graining bins (grain diameters)",

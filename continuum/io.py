@@ -1,0 +1,82 @@
+"""``profiles.nc``: a run's profiles, diagnostics and provenance (NetCDF 3, scipy.io).
+
+Variables ``t(t)``, ``z(z)``, ``phi(t, z)``, ``u(t, z)``, ``w(t, z)``, one ``(t)`` variable
+per diagnostic, and the last good state ``phi_last(z)``, ``u_last(z)``, ``w_last(z)`` at
+``t_end``. Global attributes: ``status`` ("finished" | "blew_up"), ``t_end`` (time reached,
+t* on blow-up), ``message``, ``case`` (the case as run, TOML), ``versions`` (JSON).
+Readable by ``xarray.open_dataset``.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+from scipy.io import netcdf_file
+
+from continuum.solver import Solution
+from icidr.case import Case, validate
+from icidr.provenance import atomic_path, versions
+
+
+def write_profiles(solution: Solution, path) -> None:
+    """Write ``solution`` to NetCDF at ``path`` atomically."""
+    s = solution
+    with atomic_path(path) as tmp:
+        f = netcdf_file(str(tmp), "w", version=2)
+        try:
+            f.createDimension("t", len(s.t))
+            f.createDimension("z", len(s.z))
+            f.status = s.status
+            f.t_end = float(s.t_end)
+            f.message = s.message or ""
+            f.case = s.case.to_toml() if s.case is not None else ""
+            f.versions = json.dumps(versions())
+            f.stats = json.dumps({k: float(v) for k, v in s.stats.items()})
+            f.title = "icidr continuum shear-cell profiles (Schaeffer et al. 2019)"
+
+            def var(name, dims, data, units="1", long_name=""):
+                v = f.createVariable(name, "d", dims)
+                v[:] = np.asarray(data, dtype=float)
+                v.units = units
+                if long_name:
+                    v.long_name = long_name
+
+            var("t", ("t",), s.t, "d/V0", "time")
+            var("z", ("z",), s.z, "d", "height above the bottom wall")
+            var("phi", ("t", "z"), s.phi, "1", "solids volume fraction")
+            var("u", ("t", "z"), s.u, "V0", "velocity along the flow")
+            var("w", ("t", "z"), s.w, "V0", "velocity across the cell")
+            for k, v in s.diagnostics.items():
+                var(k, ("t",), v, "", f"diagnostic {k}")
+            for k in ("phi", "u", "w"):
+                if k in s.last_state:
+                    var(f"{k}_last", ("z",), s.last_state[k], "", f"{k} at t_end (last good state)")
+        finally:
+            f.close()
+
+
+def read_profiles(path) -> Solution:
+    """Read a ``profiles.nc`` back into a :class:`~continuum.solver.Solution`."""
+    f = netcdf_file(str(path), "r", mmap=False)
+    try:
+        def attr(name, default=""):
+            v = getattr(f, name, default)
+            return v.decode() if isinstance(v, bytes) else v
+
+        fields = {"t", "z", "phi", "u", "w"}
+        last = {k: f.variables[f"{k}_last"][:].copy() for k in ("phi", "u", "w")
+                if f"{k}_last" in f.variables}
+        diags = {k: v[:].copy() for k, v in f.variables.items()
+                 if k not in fields and not k.endswith("_last")}
+        text = attr("case")
+        case = Case(validate(tomllib.loads(text)), str(path)) if text else None
+        stats = json.loads(attr("stats") or "{}")
+        return Solution(t=f.variables["t"][:].copy(), z=f.variables["z"][:].copy(),
+                        phi=f.variables["phi"][:].copy(), u=f.variables["u"][:].copy(),
+                        w=f.variables["w"][:].copy(), status=attr("status"),
+                        t_end=float(attr("t_end")), diagnostics=diags, case=case,
+                        message=attr("message"), last_state=last, stats=stats)
+    finally:
+        f.close()

@@ -1,0 +1,192 @@
+"""Constitutive laws of the shear cell, dimensionless (3.12): d = rho_* = V0 = 1.
+
+Everything the solver needs from a rheology is its two *local flux functions* of the
+state at one point, ``(phi, u_z, w_z)``:
+
+* ``T = tau_xz``                 the shear stress, and
+* ``S = sigma_zz = -p + tau_zz`` the normal stress,
+
+so that the momentum equations read ``phi (u_t + w u_z) = T_z`` and
+``phi (w_t + w w_z) = S_z`` (3.14)-(3.15), (5.4)-(5.5). :meth:`Rheology.flux_derivatives`
+differentiates them exactly (complex step), for the solver's Jacobian and for the linear
+stability analysis of appendix A.
+
+Forms (pluggable through :class:`Material`): mu(I) (2.10); Phi(I) linear (2.11) or the
+saturating form below (2.11); Psi = Phi^-1 (2.13).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+_CSTEP = 1e-30  # complex-step size: derivatives exact to round-off, no cancellation
+
+
+@dataclass(frozen=True)
+class Material:
+    """Material parameters of Table 1 and the choice of Phi(I) form."""
+
+    mu_s: float = 0.248
+    mu_d: float = 0.588
+    I0: float = 0.145
+    phi_c: float = 0.817
+    a: float = 0.314
+    phi_form: str = "linear"
+    phi_min: float = 0.5
+    I_star: float = 1.0
+
+    @classmethod
+    def from_case(cls, case) -> "Material":
+        m = case.material
+        return cls(m.mu_s, m.mu_d, m.I0, m.phi_c, m.a, m.phi_form, m.phi_min, m.I_star)
+
+    def mu(self, I):
+        """Friction coefficient mu(I) = mu_s + (mu_d - mu_s)/(I0/I + 1) (2.10)."""
+        return self.mu_s + (self.mu_d - self.mu_s) * I / (self.I0 + I)
+
+    def Phi(self, I):
+        """Steady solids fraction Phi(I): phi_c - a I (2.11) or the saturating form."""
+        if self.phi_form == "linear":
+            return self.phi_c - self.a * I
+        return self.phi_c - (self.phi_c - self.phi_min) * I / (self.I_star + I)
+
+    def Psi(self, phi):
+        """Inverse of Phi: (phi_c - phi)/a (2.13), or s I*/(1 - s), s = (phi_c-phi)/(phi_c-phi_min)."""
+        if self.phi_form == "linear":
+            return (self.phi_c - phi) / self.a
+        s = (self.phi_c - phi) / (self.phi_c - self.phi_min)
+        return s * self.I_star / (1 - s)
+
+    def M(self, phi):
+        """M(phi) = mu(Psi(phi)) (A 11a)."""
+        return self.mu(self.Psi(phi))
+
+
+def bagnold_pressure(mat: Material, phi, u_z, w_z):
+    """mu(I),Phi(I) pressure (2.14) in the shear cell: p = (u_z^2 + w_z^2)/Psi^2 (3.6)."""
+    return (u_z * u_z + w_z * w_z) / mat.Psi(phi) ** 2
+
+
+def icidr_sqrt_pressure(mat: Material, phi, u_z, w_z):
+    """sqrt(p) of iCIDR (4.12)/(5.1), with the erratum (bracket NOT squared, ERRATA 2):
+
+    sqrt(p) = 2/(M Psi) * ( sqrt(w_z^2 + M^2 (u_z^2 + w_z^2)/4) - w_z ) >= 0.
+    """
+    M, Psi = mat.M(phi), mat.Psi(phi)
+    R = np.sqrt(w_z * w_z + M * M * (u_z * u_z + w_z * w_z) / 4)
+    return 2 / (M * Psi) * (R - w_z)
+
+
+def icidr_pressure(mat: Material, phi, u_z, w_z):
+    """iCIDR pressure p (4.12)/(5.1) (corrected 5.6)."""
+    return icidr_sqrt_pressure(mat, phi, u_z, w_z) ** 2
+
+
+def strain_norm(u_z, w_z):
+    """||S|| = sqrt(tr(S^2)/2) = sqrt(u_z^2 + w_z^2)/2 in the shear cell (3.5), ERRATA 1."""
+    return 0.5 * np.sqrt(u_z * u_z + w_z * w_z)
+
+
+def inertial_number(mat: Material, phi, div_u, norm_S):
+    """iCIDR inertial number, the positive root (4.10) of (4.9)."""
+    M, Psi = mat.M(phi), mat.Psi(phi)
+    r = Psi * div_u / (M * norm_S)
+    return r + np.sqrt(r * r + Psi * Psi)
+
+
+def yield_function(mat: Material, p, I, phi):
+    """iCIDR yield function Y = M I p / Psi (4.7)."""
+    return mat.M(phi) * I / mat.Psi(phi) * p
+
+
+def dilatancy(mat: Material, I, phi):
+    """iCIDR dilatancy f = M/4 (I/Psi - Psi/I) (4.8)."""
+    Psi = mat.Psi(phi)
+    return 0.25 * mat.M(phi) * (I / Psi - Psi / I)
+
+
+def icidr_dissipation(mat: Material, phi, u_z, w_z):
+    """iCIDR dissipation rate (B 6): 3 M ||S||^2 sqrt(p)/Psi + M Psi p^{3/2}/4 >= 0."""
+    M, Psi = mat.M(phi), mat.Psi(phi)
+    sp = icidr_sqrt_pressure(mat, phi, u_z, w_z)
+    S2 = 0.25 * (u_z * u_z + w_z * w_z)
+    return 3 * M / Psi * S2 * sp + M * Psi / 4 * sp ** 3
+
+
+def stress_power(T, S, u_z, w_z):
+    """Dissipation rate tr(sigma D) = tau_xz u_z + sigma_zz w_z (B 3) in the shear cell."""
+    return T * u_z + S * w_z
+
+
+def chi(mat: Material, phi, u_z, w_z):
+    """Well-posedness indicator (A 18): w_z/|u_z| - M/sqrt(1 - M^2); ill-posed where > 0."""
+    M = mat.M(phi)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return w_z / np.abs(u_z) - M / np.sqrt(1 - M * M)
+
+
+class Rheology:
+    """A rheology is its local flux functions T = tau_xz and S = sigma_zz of (phi, u_z, w_z)."""
+
+    name = ""
+
+    def __init__(self, mat: Material):
+        self.mat = mat
+
+    def pressure(self, phi, u_z, w_z):
+        raise NotImplementedError
+
+    def stresses(self, phi, u_z, w_z):
+        """(tau_xz, sigma_zz); must accept complex input (complex-step derivatives)."""
+        raise NotImplementedError
+
+    def flux_derivatives(self, phi, u_z, w_z):
+        """(T, S, dT, dS): dT[k], dS[k] = derivative w.r.t. (phi, u_z, w_z)[k], exact."""
+        args = [np.asarray(x, dtype=float) for x in (phi, u_z, w_z)]
+        T, S = self.stresses(*args)
+        dT, dS = [], []
+        for k in range(3):
+            pert = [x.astype(complex) for x in args]
+            pert[k] = pert[k] + 1j * _CSTEP
+            Tc, Sc = self.stresses(*pert)
+            dT.append(Tc.imag / _CSTEP)
+            dS.append(Sc.imag / _CSTEP)
+        return T, S, np.array(dT), np.array(dS)
+
+
+class MuIPhiI(Rheology):
+    """mu(I),Phi(I): p (3.6), [tau_xz, tau_zz] = M p (u_z, w_z)/|grad u| (3.8)."""
+
+    name = "muI"
+
+    def pressure(self, phi, u_z, w_z):
+        return bagnold_pressure(self.mat, phi, u_z, w_z)
+
+    def stresses(self, phi, u_z, w_z):
+        Psi2 = self.mat.Psi(phi) ** 2
+        g = np.sqrt(u_z * u_z + w_z * w_z)
+        k = self.mat.M(phi) / Psi2 * g          # = M p / |grad u|, (3.14)-(3.15)
+        return k * u_z, -g * g / Psi2 + k * w_z
+
+
+class ICIDR(Rheology):
+    """iCIDR: p (5.1, corrected 5.6), [tau_xz, tau_zz] = M sqrt(p)/Psi (u_z, w_z) (5.2)."""
+
+    name = "icidr"
+
+    def pressure(self, phi, u_z, w_z):
+        return icidr_pressure(self.mat, phi, u_z, w_z)
+
+    def stresses(self, phi, u_z, w_z):
+        sp = icidr_sqrt_pressure(self.mat, phi, u_z, w_z)
+        k = self.mat.M(phi) / self.mat.Psi(phi) * sp
+        return k * u_z, -sp * sp + k * w_z
+
+
+RHEOLOGIES = {"muI": MuIPhiI, "icidr": ICIDR}
+
+
+def rheology_from_case(case) -> Rheology:
+    return RHEOLOGIES[case.continuum.rheology](Material.from_case(case))
