@@ -29,7 +29,7 @@ def write_profiles(solution: Solution, path) -> None:
             f.createDimension("t", len(s.t))
             f.createDimension("z", len(s.z))
             f.status = s.status
-            f.t_end = float(s.t_end)
+            f.t_end = np.array([float(s.t_end)])  # a 1-element array keeps double precision
             f.message = s.message or ""
             f.case = s.case.to_toml() if s.case is not None else ""
             f.versions = json.dumps(versions())

@@ -1,0 +1,68 @@
+"""profiles.nc round trip, xarray readability, the command line."""
+
+import numpy as np
+import pytest
+
+from continuum import solve
+from continuum.io import read_profiles, write_profiles
+from icidr.case import load_case
+from icidr.cli import main
+
+xr = pytest.importorskip("xarray")
+
+
+def small(*extra):
+    return load_case(None, ["continuum.nz=21", "continuum.t_end=1.0", "continuum.n_outputs=5",
+                            *extra])
+
+
+def test_roundtrip_and_xarray(tmp_path):
+    s = solve(small())
+    p = tmp_path / "profiles.nc"
+    write_profiles(s, p)
+    r = read_profiles(p)
+    assert r.status == "finished" and r.t_end == 1.0
+    for f in ("t", "z", "phi", "u", "w"):
+        assert np.array_equal(getattr(r, f), getattr(s, f))
+    assert set(s.diagnostics) <= set(r.diagnostics)
+    assert r.case.to_dict() == s.case.to_dict()
+    ds = xr.open_dataset(p)
+    assert ds["phi"].dims == ("t", "z") and ds.attrs["status"] == "finished"
+    assert float(ds.attrs["t_end"]) == 1.0 and "numpy" in ds.attrs["versions"]
+    assert "w_max" in ds and "[continuum]" in ds.attrs["case"]
+    ds.close()
+
+
+def test_blow_up_is_written_with_t_star(tmp_path):
+    s = solve(load_case(None, ["continuum.rheology=muI", "initial.kind=gaussian_w",
+                               "continuum.scheme=chebyshev", "continuum.nz=101",
+                               "continuum.t_end=0.5"]))
+    write_profiles(s, tmp_path / "p.nc")
+    r = read_profiles(tmp_path / "p.nc")
+    assert r.status == "blew_up" and r.t_end == s.t_end and r.t[-1] <= r.t_end
+    assert np.all(np.isfinite(r.last_state["w"]))
+
+
+def test_cli_continuum_writes_and_resumes(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["continuum", "fig7_icidr", "--set", "continuum.nz=21", "--set",
+            "continuum.t_end=0.5", "--out", str(out)]
+    assert main(args) == 0
+    assert (out / "profiles.nc").exists()
+    assert main(args) == 0
+    assert "already computed" in capsys.readouterr().out
+
+
+def test_cli_bad_override_is_one_clear_line(capsys):
+    assert main(["continuum", "fig7_icidr", "--set", "continuum.scheme=spectral"]) == 2
+    err = capsys.readouterr().err
+    assert "continuum.scheme" in err and "spectral" in err and "'chebyshev'" in err
+
+
+def test_cli_sweep_and_stability(tmp_path, capsys):
+    assert main(["sweep", "--nz", "47,81", "--out", str(tmp_path / "sw")]) == 0
+    text = (tmp_path / "sw" / "sweep.csv").read_text().splitlines()
+    assert text[0] == "nz,status,t_end" and text[1].startswith("47,finished")
+    assert text[2].startswith("81,blew_up")
+    assert main(["stability", "fig3_muI", "--out", str(tmp_path / "st")]) == 0
+    assert (tmp_path / "st" / "stability.csv").exists()

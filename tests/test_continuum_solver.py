@@ -1,0 +1,120 @@
+"""Physics of the runs (sections 3.2, 5; figures 3, 4, 6, 7) with the paper's numbers."""
+
+import numpy as np
+import pytest
+
+from continuum import solve
+from continuum.convergence import sample
+from icidr.case import load_case
+
+MU_I = ["continuum.rheology=muI", "initial.kind=gaussian_w", "continuum.t_end=0.5"]
+T_STAR_PAPER = 0.01052  # fig. 4a
+
+
+def run(*overrides):
+    return solve(load_case(None, list(overrides)))
+
+
+def test_mu_i_chebyshev_201_blows_up_at_the_papers_t_star():
+    s = run(*MU_I, "continuum.scheme=chebyshev", "continuum.nz=201")
+    assert s.status == "blew_up"
+    assert abs(s.t_end - T_STAR_PAPER) < 0.1 * T_STAR_PAPER
+    # blow-up is a result: the last good state is finite and at t*
+    assert all(np.all(np.isfinite(v)) for v in s.last_state.values())
+    assert s.t[-1] <= s.t_end and np.ptp(s.diagnostics["mass"]) < 1e-12
+
+
+def test_mu_i_chebyshev_t_star_falls_as_nz_grows():
+    t = [run(*MU_I, "continuum.scheme=chebyshev", f"continuum.nz={n}") for n in (81, 121, 201)]
+    assert all(s.status == "blew_up" for s in t)
+    assert t[0].t_end > t[1].t_end > t[2].t_end
+
+
+def test_mu_i_fd_47_decays_to_steady_state():
+    s = run("continuum.rheology=muI", "initial.kind=gaussian_w", "continuum.scheme=fd",
+            "continuum.nz=47", "continuum.t_end=10.0")
+    assert s.status == "finished"
+    wmax = s.diagnostics["w_max"]
+    assert np.all(wmax[1:] < wmax[0])                # no growth (fig. 4a) ...
+    assert wmax[-1] < 0.05 * wmax[0]                 # ... and decay towards (3.10)
+    assert np.ptp(s.diagnostics["mass"]) < 1e-12
+
+
+def test_mu_i_fd_201_blows_up():
+    s = run(*MU_I, "continuum.scheme=fd", "continuum.nz=201")
+    assert s.status == "blew_up" and s.t_end < 0.1
+
+
+@pytest.fixture(scope="module")
+def fig7_fd():
+    opts = ["initial.kind=sine", "continuum.scheme=fd", "continuum.t_end=20.0",
+            "continuum.n_outputs=201"]
+    return {n: run(*opts, f"continuum.nz={n}") for n in (47, 201)}
+
+
+def _agree(coarse, fine, times):
+    for t in times:
+        i, j = np.argmin(abs(coarse.t - t)), np.argmin(abs(fine.t - t))
+        assert coarse.t[i] == pytest.approx(t) and fine.t[j] == pytest.approx(t)
+        for f, tol in (("u", 2e-3), ("w", 2e-3), ("phi", 5e-3)):
+            err = np.max(np.abs(getattr(coarse, f)[i] - sample(fine, coarse.z, f)[j]))
+            assert err < tol, (f, t, err)
+
+
+def test_icidr_fd_47_and_201_agree(fig7_fd):
+    """Fig. 7a-c: Nz = 47 and Nz = 201 lie on top of each other at t = 1, 3, 10."""
+    assert all(s.status == "finished" for s in fig7_fd.values())
+    _agree(fig7_fd[47], fig7_fd[201], (1.0, 3.0, 10.0))
+
+
+def test_icidr_fd_w_max_has_a_local_maximum_near_t_3_and_decays(fig7_fd):
+    """Fig. 7e: rapid readjustment, local max of |w|max near t = 3, then steady by t = 20."""
+    for s in fig7_fd.values():
+        t, wmax = s.t, s.diagnostics["w_max"]
+        peaks = np.flatnonzero((wmax[1:-1] > wmax[:-2]) & (wmax[1:-1] > wmax[2:])) + 1
+        assert len(peaks) == 1 and 2.0 < t[peaks[0]] < 4.0   # one local maximum, near t = 3
+        assert np.all(wmax[t >= 15] < 0.02 * wmax[0])      # w has relaxed to 0 by t ~ 20
+        # what remains at t = 20 is the slow phi mode (sec. 5: phi "decays much more
+        # slowly"; u is slaved to it so that tau_xz stays uniform), of order 1e-2
+        dphi = np.max(np.abs(s.phi - 0.78), axis=1)
+        assert 0.005 < dphi[-1] < 0.05
+        assert np.ptp(s.diagnostics["mass"]) < 1e-12
+        assert np.all(s.diagnostics["dissipation"] > 0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("transport", ["upwind", "centred"])
+def test_icidr_fd_agreement_both_transports(transport):
+    opts = ["initial.kind=sine", "continuum.scheme=fd", f"continuum.transport={transport}",
+            "continuum.t_end=10.0", "continuum.output_times=[1.0, 3.0, 10.0]"]
+    _agree(run(*opts, "continuum.nz=47"), run(*opts, "continuum.nz=201"), (1.0, 3.0, 10.0))
+
+
+@pytest.mark.slow
+def test_icidr_chebyshev_47_and_201_agree():
+    opts = ["initial.kind=sine", "continuum.scheme=chebyshev", "continuum.t_end=10.0",
+            "continuum.output_times=[1.0, 3.0, 10.0]"]
+    _agree(run(*opts, "continuum.nz=47"), run(*opts, "continuum.nz=201"), (1.0, 3.0, 10.0))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["sine", "gaussian_w"])
+def test_icidr_chebyshev_201_reaches_t_20(kind):
+    """Chebyshev runs are as robust as FD: both ICs reach t = 20 (figs 6, 7)."""
+    s = run(f"initial.kind={kind}", "continuum.scheme=chebyshev", "continuum.nz=201",
+            "continuum.t_end=20.0")
+    assert s.status == "finished" and s.t_end == 20.0
+    assert s.diagnostics["w_max"][-1] < 5e-3 * s.diagnostics["w_max"][0]
+    assert np.ptp(s.diagnostics["mass"]) < 1e-11
+
+
+@pytest.mark.slow
+def test_icidr_fig6_converges_to_steady_state():
+    """Fig. 6: from IC 3.16 iCIDR decays to the linear steady state; Nz 47 and 201 agree."""
+    opts = ["initial.kind=gaussian_w", "continuum.scheme=fd", "continuum.t_end=20.0"]
+    a, b = run(*opts, "continuum.nz=47"), run(*opts, "continuum.nz=201")
+    for s in (a, b):
+        assert s.status == "finished"
+        w = s.diagnostics["w_max"]
+        assert w[np.searchsorted(s.t, 10.0)] < 0.05 * w[0]
+    assert np.max(np.abs(a.w - sample(b, a.z, "w"))) < 2e-3 * 1 + 0 * a.w.max()
