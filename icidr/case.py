@@ -169,6 +169,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
                           choices=("area", "centre")),
         "tolerance": Key(0.025, FLOAT, "relative error below which DEM and iCIDR agree",
                          "sec. 6, fig. 8", check=_pos, allowed="> 0"),
+        "fit_phi0": Key([0.76, 0.77, 0.78, 0.79, 0.8], list, "phi0 of the steady DEM runs "
+                        "that `icidr fit` fits (2.10), (2.11) to", "app. C, fig. 1, Table 1",
+                        list_of=FLOAT, check=lambda v: len(v) >= 2 and all(0 < x < 1 for x in v),
+                        allowed="at least 2 values in (0, 1)"),
+        "fit_blocks": Key(5, int, "time blocks per repeat for the error bars of the steady "
+                          "measurement", "app. C", check=lambda n: n >= 1, allowed=">= 1"),
+        "validate_nz": Key([47, 201], list, "grid sizes of the iCIDR runs of `icidr "
+                           "validate` (the last one is compared)", "fig. 7, fig. 8",
+                           list_of=int, check=lambda v: len(v) >= 1 and all(n >= 5 for n in v),
+                           allowed="a non-empty list of integers >= 5"),
     },
 }
 
