@@ -1,0 +1,57 @@
+"""``icidr dem CASE --out DIR [--stages ...]`` and ``icidr smoke``."""
+
+from __future__ import annotations
+
+import sys
+
+from icidr.cli import add_case_args, case_from_args
+from icidr.case import CaseError
+
+
+def _dem(args) -> int:
+    from dem.ensemble import run_ensemble
+
+    case = case_from_args(args)
+    if not args.out:
+        raise CaseError("--out DIR is required: the directory of the repeats")
+    res = run_ensemble(case, args.out, stages=args.stages, workers=args.workers,
+                       ranks=args.ranks, lmp=args.lmp, mpiexec=args.mpiexec,
+                       repeats=args.repeats, progress=not args.quiet)
+    for r in res.failed:
+        print(f"icidr dem: {r.dir.name} (seed {r.seed}) failed: {r.error}", file=sys.stderr)
+    ok = len(res.repeats) - len(res.failed)
+    print(f"icidr dem: {ok}/{len(res.repeats)} repeats finished in {args.out}")
+    return 0 if res.ok else 1
+
+
+def _smoke(args) -> int:
+    from dem.smoke import run_smoke
+
+    return run_smoke(args.out)
+
+
+def _launcher_args(p):
+    p.add_argument("--lmp", default=None, help="LAMMPS executable or command (default: "
+                   "$ICIDR_LMP, else lmp of this Python environment, else PATH)")
+    p.add_argument("--mpiexec", default=None, help="MPI launcher (default: $ICIDR_MPIEXEC, "
+                   "else mpiexec of this environment, else PATH)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("dem", help="run the DEM ensemble of a case with LAMMPS (app. C)")
+    add_case_args(p)
+    p.add_argument("--stages", default="prepare,steady,transient",
+                   help="comma-separated consecutive stages (default: all): prepare, "
+                   "steady, transient")
+    p.add_argument("--repeats", type=int, default=None, help="override dem.repeats")
+    p.add_argument("--ranks", type=int, default=None, help="MPI ranks per repeat "
+                   "(default: dem.ranks)")
+    p.add_argument("--workers", type=int, default=None, help="repeats run at once "
+                   "(default: cores // ranks)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    _launcher_args(p)
+    p.set_defaults(func=_dem)
+    s = sub.add_parser("smoke", help="small-N DEM run on 2 MPI ranks; non-zero exit if "
+                       "anything is off")
+    s.add_argument("--out", default=None, help="keep the run in this directory")
+    s.set_defaults(func=_smoke)

@@ -1,0 +1,334 @@
+"""Ensembles of DEM repeats: seeds seed + k, run concurrently, resumable (app. C: 10 repeats).
+
+``run_ensemble(case, out_dir)`` runs ``dem.repeats`` repeats in ``out_dir/repeat_000`` ...,
+each as ``mpiexec -n dem.ranks lmp -in in.deck`` (:mod:`dem.lammps_env`), at most
+``workers`` at a time (default: the usable cores // ranks). A repeat that fails is
+reported (``RepeatResult.ok = False`` with the LAMMPS error) and the others go on. A stage
+is finished when its restart file exists (LAMMPS writes ``<stage>.restart.part`` and renames
+it as the stage's last act), so a rerun skips finished repeats and resumes an unfinished
+one from the restart of its last finished stage (``-var start <stage>``); an interrupted
+stage is rerun from its start, which reproduces what an uninterrupted run does.
+
+Per repeat: ``in.deck``, ``log.lammps``, ``*.restart``, ``steady.dump``, ``transient.dump``,
+``series.csv`` (see :mod:`dem.outputs`), ``run.json`` (case TOML, seed, ranks, versions,
+dt, ``transient_t0_step``, the (step, time) of every dump frame, the steadiness verdict of
+:mod:`dem.steady`, status).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from icidr.case import CaseError
+from icidr.provenance import versions, write_text_atomic
+from dem import outputs, steady
+from dem.deck import STAGES, deck_text, schedule
+from dem.lammps_env import Launcher, launcher as default_launcher
+from dem.lees_edwards import shear_rate
+
+
+@dataclass
+class RepeatResult:
+    index: int
+    seed: int
+    dir: Path
+    ok: bool
+    error: str | None = None
+
+
+@dataclass
+class EnsembleResult:
+    out_dir: Path
+    repeats: list[RepeatResult] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return all(r.ok for r in self.repeats)
+
+    @property
+    def failed(self) -> list[RepeatResult]:
+        return [r for r in self.repeats if not r.ok]
+
+
+def repeat_dir(out_dir: Path, index: int) -> Path:
+    return Path(out_dir) / f"repeat_{index:03d}"
+
+
+def _normalise_stages(stages) -> tuple[str, ...]:
+    if isinstance(stages, str):
+        stages = [s.strip() for s in stages.split(",") if s.strip()]
+    bad = [s for s in stages if s not in STAGES]
+    if bad or not stages:
+        raise CaseError(f"stages {tuple(stages)!r}: allowed are {', '.join(STAGES)}")
+    return tuple(s for s in STAGES if s in stages)
+
+
+def first_missing_stage(rdir: Path, stages: tuple[str, ...]) -> str | None:
+    """The first requested stage without its restart file (None: the repeat is finished)."""
+    for s in stages:
+        if not (rdir / f"{s}.restart").exists():
+            i = STAGES.index(s)
+            if i > 0 and not (rdir / f"{STAGES[i - 1]}.restart").exists():
+                raise CaseError(f"stage {s!r} of {rdir} needs {STAGES[i - 1]}.restart; run "
+                                f"the {STAGES[i - 1]!r} stage first (--stages)")
+            return s
+    return None
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {}
+
+
+def _header(case, index: int, seed: int, ranks: int, lau: Launcher) -> str:
+    v = ", ".join(f"{k} {x}" for k, x in versions().items())
+    return "\n".join([
+        "icidr DEM deck: 2-D polydisperse disks, Lees-Edwards shear cell",
+        "(Schaeffer et al., J. Fluid Mech. 2019, appendix C and section 6)",
+        f"repeat {index}, seed {seed}, MPI ranks {ranks}",
+        f"versions: {v}",
+        f"run: mpiexec -n {ranks} lmp -in in.deck   (any LAMMPS with the GRANULAR package)",
+        "case:", *("  " + line for line in case.to_toml().splitlines()), ""])
+
+
+def _last_error(rdir: Path) -> str:
+    for name in ("log.lammps", "lammps.out"):
+        p = rdir / name
+        if p.exists():
+            lines = p.read_text(errors="replace").splitlines()
+            err = [ln for ln in lines if "ERROR" in ln]
+            if err:
+                return err[-1].strip()
+    p = rdir / "lammps.out"
+    tail = p.read_text(errors="replace").strip().splitlines()[-3:] if p.exists() else []
+    return " | ".join(tail) or "LAMMPS exited with an error (no message)"
+
+
+def last_step(rdir: Path) -> int | None:
+    """Timestep of the last thermo line of ``log.lammps`` (progress of a running repeat)."""
+    p = rdir / "log.lammps"
+    try:
+        with open(p, "rb") as f:
+            f.seek(0, 2)
+            f.seek(max(0, f.tell() - 4096))
+            text = f.read().decode(errors="replace")
+    except FileNotFoundError:
+        return None
+    for line in reversed(text.splitlines()):
+        tok = line.split()
+        if len(tok) == 6:
+            try:
+                [float(x) for x in tok]
+                return int(tok[0])
+            except ValueError:
+                continue
+    return None
+
+
+def _collect(case, rdir: Path, meta: dict, stages: tuple[str, ...]) -> dict:
+    """After LAMMPS: series.csv, dump frame lists, steadiness, sanity checks -> run.json."""
+    sch = schedule(case)
+    dt = sch.dt
+    n = case.dem.n_particles
+    rows = []
+    for stage, t0 in (("steady", sch.prepare_end), ("transient", sch.transient_t0)):
+        dat = rdir / f"series_{stage}.dat"
+        if (rdir / f"{stage}.restart").exists() and dat.exists():
+            rows += outputs.series_rows(outputs.read_series_dat(dat), stage=stage,
+                                        t0_step=t0, dt=dt, n_atoms=n,
+                                        shear_rate=shear_rate(case),
+                                        density=case.dem.density)
+    if rows:
+        outputs.write_series_csv(rdir / "series.csv", rows)
+    dumps = {}
+    for stage, t0 in (("steady", sch.prepare_end), ("transient", sch.transient_t0)):
+        p = rdir / f"{stage}.dump"
+        if (rdir / f"{stage}.restart").exists() and p.exists():
+            dumps[stage] = [[s, (s - t0) * dt] for s in outputs.dump_steps(p)]
+    meta["dumps"] = dumps
+    problems = []
+    st = [r for r in rows if r["stage"] == "steady"]
+    if st:
+        v = steady.judge([r["t"] for r in st], {q: [r[q] for r in st] for q in steady.QUANTITIES},
+                         case.dem.steady_window)
+        meta["steady"] = v.to_dict()
+    if any(not np.isfinite([r["pressure"], r["shear_stress"]]).all() for r in rows):
+        problems.append("non-finite pressure or shear stress in the series")
+    for stage in ("steady", "transient"):
+        if stage in dumps and dumps[stage]:
+            last = outputs.read_dump(rdir / f"{stage}.dump")[-1]
+            if last.n_atoms != n:
+                problems.append(f"{stage}.dump: {last.n_atoms} atoms, expected {n}")
+            s = np.column_stack([last["c_stress[1]"], last["c_stress[2]"],
+                                 last["c_stress[4]"]])
+            if not np.isfinite(s).all():
+                problems.append(f"{stage}.dump: non-finite per-atom stress")
+    return {"problems": problems}
+
+
+def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | None = None,
+               lau: Launcher | None = None, procs: dict | None = None) -> RepeatResult:
+    """Run (or resume, or skip) one repeat; never raises for a LAMMPS failure."""
+    stages = _normalise_stages(stages)
+    seed = case.dem.seed + index
+    ranks = ranks or case.dem.ranks
+    rdir = repeat_dir(out_dir, index)
+    rdir.mkdir(parents=True, exist_ok=True)
+    meta_path = rdir / "run.json"
+    meta = _read_json(meta_path)
+    toml = case.to_toml()
+    if meta and (meta.get("case") != toml or meta.get("seed") != seed):
+        raise CaseError(f"{rdir} holds a run of a different case or seed; use another --out "
+                        "or remove it")
+    try:
+        start = first_missing_stage(rdir, stages)
+        if start is None and meta.get("status") == "finished":
+            return RepeatResult(index, seed, rdir, True, None)
+        lau = lau or default_launcher()
+        sch = schedule(case)
+        meta.update({"case": toml, "seed": seed, "index": index, "ranks": ranks,
+                     "versions": versions(), "dt": sch.dt,
+                     "transient_t0_step": sch.transient_t0,
+                     "stage_end_steps": sch.stage_end, "n_particles": case.dem.n_particles,
+                     "stages": list(stages), "launcher": lau.describe(),
+                     "status": "running", "error": None})
+        meta.setdefault("stage_ranks", {})
+        if start is not None:
+            todo = stages[stages.index(start):]
+            for s in todo:
+                meta["stage_ranks"][s] = ranks
+            write_text_atomic(rdir / "in.deck",
+                              deck_text(case, seed=seed, ranks=ranks, stages=stages,
+                                        header=_header(case, index, seed, ranks, lau)))
+            write_text_atomic(meta_path, json.dumps(meta, indent=1))
+            cmd = lau.command(ranks) + ["-in", "in.deck", "-var", "start", start,
+                                        "-log", "none", "-screen", "none", "-nocite"]
+            t0 = time.time()
+            with open(rdir / "lammps.out", "w") as out:
+                p = subprocess.Popen(cmd, cwd=rdir, stdout=out, stderr=subprocess.STDOUT,
+                                     env={**os.environ, "OMP_NUM_THREADS": "1"})
+                if procs is not None:
+                    procs[index] = (p, rdir, sch.stage_start(start), sch.stage_end[todo[-1]])
+                rc = p.wait()
+            meta.setdefault("wall_seconds", {})[",".join(todo)] = round(time.time() - t0, 3)
+            if rc != 0 or first_missing_stage(rdir, stages) is not None:
+                raise RuntimeError(_last_error(rdir) + f" (exit code {rc})")
+        checks = _collect(case, rdir, meta, stages)
+        if checks["problems"]:
+            raise RuntimeError("; ".join(checks["problems"]))
+        meta["status"] = "finished"
+        write_text_atomic(meta_path, json.dumps(meta, indent=1))
+        return RepeatResult(index, seed, rdir, True, None)
+    except CaseError:
+        raise
+    except Exception as e:  # a failed repeat is reported, the others go on
+        meta.update({"status": "failed", "error": str(e)})
+        write_text_atomic(meta_path, json.dumps(meta, indent=1, default=str))
+        return RepeatResult(index, seed, rdir, False, str(e))
+    finally:
+        if procs is not None:
+            procs.pop(index, None)
+
+
+def default_workers(ranks: int) -> int:
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:
+        cores = os.cpu_count() or 1
+    return max(1, cores // max(1, ranks))
+
+
+def _fmt_s(s: float) -> str:
+    s = int(round(s))
+    return f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s"
+
+
+class _Progress(threading.Thread):
+    """Prints simulated time, steps/s and ETA of the running repeats every few seconds."""
+
+    def __init__(self, case, procs: dict, total_steps: int, n: int, done: list, every=5.0):
+        super().__init__(daemon=True)
+        self.case, self.procs, self.total, self.n, self.done = case, procs, total_steps, n, done
+        self.every, self.stop = every, threading.Event()
+        self.t_start = time.time()
+        self.finished_steps = 0
+
+    def run(self):
+        dt = self.case.dem.dt
+        while not self.stop.wait(self.every):
+            running = list(self.procs.values())
+            cur = []
+            for _, rdir, s0, s1 in running:
+                s = last_step(rdir)
+                cur.append(max(0, min(s1, s or s0) - s0))
+            done_steps = self.finished_steps + sum(cur)
+            el = time.time() - self.t_start
+            rate = done_steps / el if el > 0 else 0.0
+            eta = (self.total - done_steps) / rate if rate > 0 else float("nan")
+            sims = " ".join(f"{r[1].name}:t={(r[2] + c) * dt:.1f}" for r, c in zip(running, cur))
+            print(f"dem: {len(self.done)}/{self.n} repeats done | {sims} | "
+                  f"{rate:,.0f} steps/s | ETA {_fmt_s(eta) if eta == eta else '?'}",
+                  file=sys.stderr, flush=True)
+
+
+def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
+                 ranks: int | None = None, lmp: str | None = None,
+                 mpiexec: str | None = None, repeats: int | None = None) -> EnsembleResult:
+    """Run the ensemble of ``dem.repeats`` repeats (contracts.md: dem -> compare)."""
+    stages = _normalise_stages(stages)
+    ranks = ranks or case.dem.ranks
+    n = repeats or case.dem.repeats
+    out_dir = Path(out_dir)
+    lau = default_launcher(lmp, mpiexec)
+    workers = workers or min(n, default_workers(ranks))
+    sch = schedule(case)
+    procs: dict = {}
+    done: list = []
+    steps_of = {}
+    for k in range(n):
+        start = first_missing_stage(repeat_dir(out_dir, k), stages)
+        steps_of[k] = 0 if start is None else sch.stage_end[stages[-1]] - sch.stage_start(start)
+    todo_steps = sum(steps_of.values())
+    mon = _Progress(case, procs, todo_steps, n, done) if progress else None
+    if mon:
+        print(f"dem: {n} repeats x {ranks} rank(s), {workers} at a time, {todo_steps:,} steps "
+              f"to run -> {out_dir}", file=sys.stderr, flush=True)
+        mon.start()
+
+    def one(k):
+        r = run_repeat(case, k, out_dir, stages=stages, ranks=ranks, lau=lau, procs=procs)
+        done.append(r)
+        if mon:
+            mon.finished_steps += steps_of[k]
+            msg = "ok" if r.ok else f"FAILED: {r.error}"
+            print(f"dem: {r.dir.name} (seed {r.seed}) {msg}", file=sys.stderr, flush=True)
+        return r
+
+    try:
+        with ThreadPoolExecutor(max_workers=workers) as ex:
+            results = list(ex.map(one, range(n)))
+    except BaseException:
+        for p, *_ in list(procs.values()):
+            p.terminate()
+        raise
+    finally:
+        if mon:
+            mon.stop.set()
+    for r in results:
+        v = _read_json(r.dir / "run.json").get("steady")
+        if progress and r.ok and v and not v.get("steady", True):
+            print(f"dem: warning: {r.dir.name} not steady by the plateau test "
+                  f"({v.get('reason')}); consider a longer dem.steady_time", file=sys.stderr)
+    return EnsembleResult(out_dir, results)
