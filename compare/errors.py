@@ -11,8 +11,9 @@ The metric (stated in every report):
 * the paper's claim (< 2.5 %, sec. 6) is checked against the largest ``max_err`` over
   fields and times.
 
-Times are matched exactly (DEM frames are written at the case's output times); a DEM time
-the continuum did not reach (blow-up) is reported as missing, never extrapolated.
+Times are matched within the DEM time step (DEM frames are written at the timestep
+nearest to each of the case's output times); a DEM time the continuum did not reach
+(blow-up) is reported as missing, never extrapolated.
 """
 
 from __future__ import annotations
@@ -94,12 +95,13 @@ class ErrorTable:
                                              for r in rows]) + "\n"
 
 
-def match_times(t_dem, t_cont, tol: float = 1e-6):
-    """Index pairs (i_dem, i_cont) of equal times, and the DEM times with no partner."""
+def match_times(t_dem, t_cont, tol: float = 1e-9):
+    """Index pairs (i_dem, i_cont) of times equal within ``tol`` (absolute), and the DEM
+    times with no partner."""
     pairs, missing = [], []
     for i, t in enumerate(t_dem):
         j = int(np.argmin(np.abs(np.asarray(t_cont) - t))) if len(t_cont) else -1
-        if j >= 0 and abs(t_cont[j] - t) <= tol * max(1.0, abs(t)):
+        if j >= 0 and abs(t_cont[j] - t) <= tol:
             pairs.append((i, j))
         else:
             missing.append(float(t))
@@ -108,8 +110,12 @@ def match_times(t_dem, t_cont, tol: float = 1e-6):
 
 def relative_errors(dem_z, dem_t, dem_fields: dict, cont_z, cont_t, cont_fields: dict, *,
                     bin_height: float, phi0: float, V0: float = 1.0,
-                    fields=("phi", "u", "w"), time_tol: float = 1e-6) -> ErrorTable:
-    """Errors of the DEM bin fields ``(nt_dem, nb)`` against continuum profiles ``(nt, nz)``."""
+                    fields=("phi", "u", "w"), time_tol: float = 1e-9) -> ErrorTable:
+    """Errors of the DEM bin fields ``(nt_dem, nb)`` against continuum profiles ``(nt, nz)``.
+
+    ``time_tol``: absolute tolerance of the time matching; a DEM frame is written at the
+    timestep nearest to an output time, so pass the DEM time step ``dt``.
+    """
     edges = np.concatenate([np.asarray(dem_z) - bin_height / 2,
                             [dem_z[-1] + bin_height / 2]])
     pairs, missing = match_times(dem_t, cont_t, time_tol)

@@ -1,0 +1,81 @@
+"""Commands of the comparison part: ``icidr validate``, ``icidr fit``, ``icidr paper``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from icidr.case import CaseError
+from icidr.cli import add_case_args, case_from_args
+
+
+def _float_list(text: str, name: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise CaseError(f"{name} {text!r}: expected comma-separated numbers, e.g. "
+                        "0.76,0.78,0.80") from None
+
+
+def _validate(args) -> int:
+    from compare.validate import validate
+
+    case = case_from_args(args)
+    out = Path(args.out or "icidr_validate")
+    s = validate(case, out, progress=not args.quiet, workers=args.workers,
+                 repeats=args.repeats)
+    print(f"icidr validate: {s['verdict']}\nicidr validate: report in {out / 'report.md'}")
+    return 0 if s["agrees"] else 1
+
+
+def _fit(args) -> int:
+    from compare.table1 import run_fit
+
+    case = case_from_args(args)
+    if args.phi0:
+        case = case.replace({"compare.fit_phi0": _float_list(args.phi0, "--phi0")})
+    out = Path(args.out or "icidr_fit")
+    s = run_fit(case, out, progress=not args.quiet, workers=args.workers,
+                repeats=args.repeats)
+    p, e = s["params"], s["errors"]
+    print("icidr fit: " + ", ".join(f"{k} = {p[k]:.4f} +- {e[k]:.4f} (paper {s['paper'][k]})"
+                                    for k in p))
+    print(f"icidr fit: Table 1 in {out / 'table1.md'}, [material] in {out / 'material.toml'}")
+    return 0
+
+
+def _paper(args) -> int:
+    from compare.paper import make_paper
+
+    out = Path(args.out or "icidr_paper")
+    make_paper(out, quick=args.quick, progress=not args.quiet, workers=args.workers)
+    print(f"icidr paper: report in {out / 'report.md'}")
+    return 0
+
+
+def _common(p):
+    p.add_argument("--workers", type=int, default=None, help="DEM repeats run at once "
+                   "(default: cores // dem.ranks)")
+    p.add_argument("--repeats", type=int, default=None, help="override dem.repeats")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def register(sub) -> None:
+    v = sub.add_parser("validate", help="transient DEM ensemble vs iCIDR (Figure 8): report, "
+                       "errors, verdict vs the paper's 2.5 %%")
+    add_case_args(v, optional=True, default="fig8_validate")
+    _common(v)
+    v.set_defaults(func=_validate)
+    f = sub.add_parser("fit", help="steady DEM at several phi0 -> fit of mu(I), Phi(I) "
+                       "(Table 1, Figure 1, [material] TOML)")
+    add_case_args(f)
+    f.add_argument("--phi0", default=None, help="comma-separated phi0 list (default: "
+                   "compare.fit_phi0 = 0.76..0.80)")
+    _common(f)
+    f.set_defaults(func=_fit)
+    p = sub.add_parser("paper", help="regenerate Figures 1-4, 6-8 and Table 1 in one report")
+    p.add_argument("--out", default=None, help="output directory (default icidr_paper)")
+    p.add_argument("--quick", action="store_true", help="reduced runs (fewer repeats, "
+                   "shorter continuum figures) for a fast look")
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_paper)

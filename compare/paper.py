@@ -1,0 +1,105 @@
+"""``icidr paper --out DIR``: every figure and table the suite covers, in one Markdown report.
+
+Figures 2, 3, 4a, 4b, 6, 7 come from ``continuum.figures.make_figures`` (with the numbers
+it measured); Table 1 and Figure 1 from :mod:`compare.table1` (steady DEM fit); Figure 8
+and its errors from :mod:`compare.validate`. Each item is shown beside the paper's
+published value where the text gives one. ``quick``: the continuum's quick figures and
+DEM ensembles of 2 repeats (numbers then only indicative).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+import traceback
+from pathlib import Path
+
+from icidr.case import load_case, packaged_case
+from icidr.provenance import versions, write_text_atomic
+
+PAPER_CLAIMS = {
+    "Figure 1 / Table 1": "mu_s = 0.248, mu_d = 0.588, I0 = 0.145, phi_c = 0.817, a = 0.314 "
+                          "(steady DEM, phi0 in 0.76-0.80)",
+    "Figure 4a": "Chebyshev Nz = 201 mu(I),Phi(I) run blows up at t* = 0.01052",
+    "Figure 4b": "t* decreases as Nz grows (ill-posed)",
+    "Figures 6, 7": "iCIDR Nz = 47 and 201 on top of each other; steady by t ~ 10; "
+                    "fig. 7 |w|max has a local maximum near t = 3",
+    "Figure 8": "iCIDR and DEM (10 repeats) differ by < 2.5 % relative error",
+}
+
+
+def _rel(path: Path, base: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(base.resolve()))
+    except ValueError:
+        return str(path)
+
+
+def make_paper(out_dir, *, quick=False, progress=True, workers=None) -> dict:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = ["# icidr paper: the figures and tables of Schaeffer et al. (2019) the suite covers",
+             "", "Each item beside the paper's published value (the text's numbers).", ""]
+    summary = {}
+    t0 = time.perf_counter()
+    # continuum figures 2, 3, 4a, 4b, 6, 7
+    lines += ["## Figures 2, 3, 4a, 4b, 6, 7 (continuum)", ""]
+    try:
+        from continuum.figures import make_figures
+
+        res = make_figures(out / "continuum", quick=quick)
+        summary["continuum"] = {k: str(v) for k, v in res.items()}
+        lines += ["| item | this suite |", "|---|---|"]
+        for k, v in res.items():
+            if isinstance(v, (str, Path)) and str(v).endswith(".png"):
+                lines.append(f"| {k} | ![{k}]({_rel(Path(v), out)}) |")
+            else:
+                lines.append(f"| {k} | {v} |")
+        lines += ["", "Paper: " + "; ".join(f"{k}: {PAPER_CLAIMS[k]}" for k in
+                                            ("Figure 4a", "Figure 4b", "Figures 6, 7")), ""]
+    except Exception as e:  # report and go on with the other figures
+        summary["continuum_error"] = repr(e)
+        lines += [f"Not produced: {e!r}", ""]
+        if progress:
+            traceback.print_exc()
+    # Table 1 and Figure 1
+    lines += ["## Table 1 and Figure 1 (steady DEM fit of (2.10), (2.11))", ""]
+    try:
+        from compare.table1 import run_fit
+
+        fit_case = load_case(None, {"dem.repeats": 2} if quick else {})
+        s = run_fit(fit_case, out / "fit", progress=progress, workers=workers)
+        summary["fit"] = {"params": s["params"], "errors": s["errors"]}
+        lines += [(out / "fit" / "table1.md").read_text(), "", "![Figure 1](fit/fig1.png)", "",
+                  f"Paper: {PAPER_CLAIMS['Figure 1 / Table 1']}", ""]
+    except Exception as e:
+        summary["fit_error"] = repr(e)
+        lines += [f"Not produced: {e!r}", ""]
+        if progress:
+            traceback.print_exc()
+    # Figure 8
+    lines += ["## Figure 8 (transient DEM vs iCIDR)", ""]
+    try:
+        from compare.validate import validate
+
+        case = load_case(packaged_case("fig8_validate"), {"dem.repeats": 2} if quick else {})
+        s = validate(case, out / "validate", progress=progress, workers=workers)
+        summary["validate"] = {k: s[k] for k in ("verdict", "worst_relative_error",
+                                                 "worst_field", "worst_time")}
+        lines += [f"**{s['verdict']}**", "", "![Figure 8](validate/fig8.png)", "",
+                  "Full error table: [validate/report.md](validate/report.md)", "",
+                  f"Paper: {PAPER_CLAIMS['Figure 8']}", ""]
+    except Exception as e:
+        summary["validate_error"] = repr(e)
+        lines += [f"Not produced: {e!r}", ""]
+        if progress:
+            traceback.print_exc()
+    summary["wall_s"] = time.perf_counter() - t0
+    lines += [f"Wall time {summary['wall_s']:.0f} s. Versions: " +
+              ", ".join(f"{k} {v}" for k, v in versions().items()), ""]
+    write_text_atomic(out / "report.md", "\n".join(lines))
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=str))
+    if progress:
+        print(f"paper: report in {out / 'report.md'}", file=sys.stderr)
+    return summary

@@ -1,0 +1,244 @@
+"""``icidr validate``: transient DEM ensemble against iCIDR, the paper's Figure 8 (section 6).
+
+Steps: (1) the DEM ensemble with the case's [initial] field (``dem.run_ensemble``, all
+stages; finished repeats are reused, unfinished ones resume); (2) iCIDR at each grid size
+of ``compare.validate_nz`` (``continuum.solve``; profiles at the case's output times plus
+a dense set for the |w|max curve; a finished file of the same case is reused); (3) every
+repeat's ``transient.dump`` coarse-grained into slabs (:mod:`compare.coarse_grain`) at
+the same output times, mean and std over repeats (:mod:`compare.ensemble`); (4) errors
+(:mod:`compare.errors`) of the DEM mean against the finest iCIDR run; (5) the report.
+
+Files written atomically into ``out_dir``: ``report.md``, ``fig8.png``, ``errors.csv``,
+``dem_profiles.csv`` (mean and std per time and bin), ``summary.json``, ``icidr_nz<N>.nc``,
+and the DEM repeats under ``dem/``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from compare.ensemble import EnsembleProfiles, repeat_profiles
+from compare.errors import ErrorTable, bin_average, relative_errors
+from icidr.provenance import atomic_path, versions, write_text_atomic
+
+METRIC = ("max over bins of |DEM mean - iCIDR bin average| / scale (and the RMS over bins), "
+          "scale = V0 for u and w, phi0 for phi; the iCIDR profile is averaged over each DEM "
+          "bin (exact integral of its piecewise linear interpolant); times matched within the DEM "
+          "time step")
+
+
+def _say(msg: str, progress: bool) -> None:
+    if progress:
+        print(f"validate: {msg}", file=sys.stderr, flush=True)
+
+
+def dense_output_case(case, n: int = 201):
+    """The case with its output times plus ``n`` even times (for the |w|max(t) curve)."""
+    t_end = case.continuum.t_end
+    ts = sorted(set(np.round(np.linspace(0.0, t_end, n), 12).tolist()) |
+                set(case.output_times))
+    return case.replace({"continuum.output_times": ts})
+
+
+def run_continuum(case, out_dir: Path, nz: int, *, progress=True):
+    """iCIDR at ``nz`` into ``icidr_nz<nz>.nc`` (reused when the same case is there)."""
+    from continuum import solve
+    from continuum.io import read_profiles, write_profiles
+
+    c = dense_output_case(case).replace({"continuum.nz": nz})
+    path = out_dir / f"icidr_nz{nz}.nc"
+    if path.exists():
+        try:
+            old = read_profiles(path)
+            if old.case is not None and old.case.to_dict() == c.to_dict():
+                _say(f"{path.name}: reused (status {old.status})", progress)
+                return old
+        except Exception:  # unreadable: recompute
+            pass
+    _say(f"iCIDR nz = {nz} to t = {c.continuum.t_end:g}", progress)
+    sol = solve(c, progress=progress or None)
+    if progress:
+        print(file=sys.stderr)
+    write_profiles(sol, path)
+    return sol
+
+
+def dem_ensemble_profiles(case, dem_dir: Path, repeats, *, progress=True):
+    """Coarse-grain the transient dump of every finished repeat -> EnsembleProfiles."""
+    runs = []
+    for k, r in enumerate(repeats):
+        if not r.ok:
+            continue
+        _say(f"coarse-graining {r.dir.name} ({k + 1}/{len(repeats)})", progress)
+        runs.append(repeat_profiles(r.dir, case, "transient"))
+    if not runs:
+        raise RuntimeError("no DEM repeat finished; see the repeats' run.json / lammps.out")
+    return EnsembleProfiles.from_profiles(runs)
+
+
+def compare_to(ens: EnsembleProfiles, sol, case) -> ErrorTable:
+    return relative_errors(ens.z, ens.t, ens.mean, sol.z, sol.t,
+                           {"phi": sol.phi, "u": sol.u, "w": sol.w},
+                           bin_height=ens.bin_height, phi0=case.cell.phi0, V0=1.0,
+                           time_tol=0.5 * case.dem.dt + 1e-9)
+
+
+def figure_8(ens: EnsembleProfiles, sols: dict, case, path, times=None) -> None:
+    """(a-c) phi, u, w profiles at several times: DEM mean +- std (circles) vs iCIDR (lines);
+    (d) |w|max vs t: DEM max over bins vs iCIDR (max over the same bins, and pointwise)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if times is None:
+        times = [t for t in ens.t if t > 0][:: max(1, len(ens.t) // 4)][:4] or list(ens.t)
+    nz_fine = max(sols)
+    sol = sols[nz_fine]
+    fig, ax = plt.subplots(1, 4, figsize=(15, 4))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for c, t in zip(colors, times):
+        i = int(np.argmin(np.abs(ens.t - t)))
+        j = int(np.argmin(np.abs(sol.t - t)))
+        for a, name in zip(ax[:3], ("phi", "u", "w")):
+            a.errorbar(ens.mean[name][i], ens.z, xerr=ens.std[name][i], fmt="o", ms=4,
+                       color=c, mfc="none", label=f"DEM t = {ens.t[i]:g}")
+            a.plot(getattr(sol, name)[j], sol.z, "-", color=c,
+                   label=f"iCIDR nz={nz_fine} t = {sol.t[j]:g}")
+            for nz, s in sols.items():
+                if nz != nz_fine:
+                    jj = int(np.argmin(np.abs(s.t - t)))
+                    a.plot(getattr(s, name)[jj], s.z, ":", color=c)
+    for a, lab in zip(ax[:3], (r"$\phi$", r"$\hat u$", r"$\hat w$")):
+        a.set(xlabel=lab, ylabel=r"$\hat z$")
+    ax[0].legend(fontsize=6)
+    wm, ws = ens.w_max
+    ax[3].errorbar(ens.t, wm, yerr=ws, fmt="o", color="k", mfc="none",
+                   label="DEM max over bins")
+    for nz, s in sorted(sols.items()):
+        edges = ens.edges
+        wb = np.abs(bin_average(s.z, s.w, edges)).max(axis=1)
+        ax[3].plot(s.t, wb, "-" if nz == nz_fine else ":", label=f"iCIDR nz={nz}, bin avg")
+    ax[3].plot(sol.t, np.abs(sol.w).max(axis=1), "--", color="gray", lw=0.8,
+               label=f"iCIDR nz={nz_fine}, pointwise")
+    ax[3].set(xlabel=r"$\hat t$", ylabel=r"$|\hat w|_{max}$")
+    ax[3].legend(fontsize=7)
+    fig.suptitle(f"Figure 8: DEM ({ens.n} repeats, mean $\\pm$ std) vs iCIDR, "
+                 f"phi0 = {case.cell.phi0:g}, H = {case.cell.H:g}")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def profiles_csv(ens: EnsembleProfiles) -> str:
+    names = list(ens.mean)
+    head = "t,z," + ",".join(f"{n}_mean,{n}_std" for n in names)
+    lines = [head]
+    for i, t in enumerate(ens.t):
+        for k, z in enumerate(ens.z):
+            vals = ",".join(f"{ens.mean[n][i, k]:.8g},{ens.std[n][i, k]:.8g}" for n in names)
+            lines.append(f"{t:.8g},{z:.8g},{vals}")
+    return "\n".join(lines) + "\n"
+
+
+def verdict(table: ErrorTable, tolerance: float) -> str:
+    worst, name, t = table.worst
+    if worst < 0:
+        return "NO COMPARISON (no common output times)"
+    word = "AGREES" if worst < tolerance else "DOES NOT AGREE"
+    return (f"{word}: largest relative error {100 * worst:.2f} % ({name} at t = {t:g}) vs "
+            f"the paper's claim < {100 * tolerance:g} %")
+
+
+def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed) -> str:
+    nz_fine = max(sols)
+    tab = tables[nz_fine]
+    lines = [
+        "# icidr validate: transient DEM vs iCIDR (Figure 8, section 6)",
+        "",
+        f"Case: phi0 = {case.cell.phi0:g}, H = {case.cell.H:g}, initial = "
+        f"{case.initial.kind} (a-hat = {case.initial.u_amplitude:g}, b-hat = "
+        f"{case.initial.w_amplitude:g}), DEM N = {case.dem.n_particles}, "
+        f"{ens.n} repeats finished" + (f" ({len(failed)} failed)" if failed else "") + ".",
+        "",
+        f"**Verdict: {verdict(tab, case.compare.tolerance)}** (iCIDR nz = {nz_fine}).",
+        "",
+        f"Error metric: {METRIC}.",
+        f"Bins: {len(ens.z)} of height {ens.bin_height:g}, phi by "
+        f"'{case.compare.phi_method}'.",
+        "",
+        "![Figure 8](fig8.png)",
+        "",
+        f"## Relative errors, DEM mean vs iCIDR nz = {nz_fine}",
+        "",
+        tab.markdown(),
+    ]
+    for nz, t in sorted(tables.items()):
+        if nz != nz_fine:
+            lines += ["", f"## Relative errors vs iCIDR nz = {nz}", "", t.markdown()]
+    if tab.missing_times:
+        lines += ["", f"DEM times without an iCIDR profile (solver stopped at "
+                      f"t = {sols[nz_fine].t_end:g}, status {sols[nz_fine].status}): "
+                      f"{tab.missing_times}"]
+    if failed:
+        lines += ["", "Failed repeats: " + "; ".join(f"{r.dir.name}: {r.error}" for r in failed)]
+    tot = sum(timings.values())
+    lines += ["", "## Time", "",
+              "| part | seconds | share |", "|---|---|---|"]
+    for k, v in timings.items():
+        lines.append(f"| {k} | {v:.1f} | {100 * v / tot:.1f} % |" if tot > 0 else
+                     f"| {k} | {v:.1f} | |")
+    lines += ["", "Versions: " + ", ".join(f"{k} {v}" for k, v in versions().items()), ""]
+    return "\n".join(lines)
+
+
+def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dict:
+    """Run (or resume) the whole comparison; return the summary (also in summary.json)."""
+    from dem import run_ensemble
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    timings = {}
+    t0 = time.perf_counter()
+    res = run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
+                       workers=workers, progress=progress, repeats=repeats)
+    timings["DEM (LAMMPS)"] = time.perf_counter() - t0
+    failed = [r for r in res.repeats if not r.ok]
+    sols = {}
+    t0 = time.perf_counter()
+    for nz in case.compare.validate_nz:
+        sols[nz] = run_continuum(case, out, nz, progress=progress)
+    timings["iCIDR"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ens = dem_ensemble_profiles(case, out / "dem", res.repeats, progress=progress)
+    tables = {nz: compare_to(ens, s, case) for nz, s in sols.items()}
+    timings["analysis (coarse-graining, errors)"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    nz_fine = max(sols)
+    figure_8(ens, sols, case, out / "fig8.png")
+    write_text_atomic(out / "errors.csv", tables[nz_fine].csv())
+    write_text_atomic(out / "dem_profiles.csv", profiles_csv(ens))
+    timings["report (figure, files)"] = time.perf_counter() - t0
+    worst, field, t_worst = tables[nz_fine].worst
+    summary = {
+        "verdict": verdict(tables[nz_fine], case.compare.tolerance),
+        "agrees": bool(0 <= worst < case.compare.tolerance),
+        "worst_relative_error": worst, "worst_field": field, "worst_time": t_worst,
+        "tolerance": case.compare.tolerance, "metric": METRIC,
+        "errors": {str(nz): tb.rows() for nz, tb in tables.items()},
+        "repeats_ok": ens.n, "repeats_failed": [r.dir.name for r in failed],
+        "icidr_status": {str(nz): s.status for nz, s in sols.items()},
+        "timings_s": timings, "case": case.to_toml(), "versions": versions(),
+    }
+    write_text_atomic(out / "report.md", report_markdown(case, ens, tables, sols, timings,
+                                                         failed))
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
+    _say(summary["verdict"], progress)
+    _say(f"report: {out / 'report.md'}", progress)
+    return summary
