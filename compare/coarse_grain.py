@@ -210,10 +210,13 @@ def _fields(sums, volume, z, t, method, bin_height, H) -> Profiles:
 
 
 def _check_box(frame: Frame) -> float:
+    """The common cell height of the frames (MDAnalysis keeps the box in float32, so
+    heights that agree to 1e-5 are the same cell)."""
     ly = np.asarray(frame.ly, float)
-    if np.ptp(ly) > 1e-9 * ly[0]:
-        raise ValueError("frames with different cell heights cannot be binned together")
-    return float(ly[0])
+    if np.ptp(ly) > 1e-5 * ly[0]:
+        raise ValueError(f"frames with different cell heights ({ly.min()} .. {ly.max()}) "
+                         "cannot be binned together")
+    return float(np.mean(ly))
 
 
 _CHUNK = 32768  # particles per chunk: keeps the temporaries in cache (2-3x faster)

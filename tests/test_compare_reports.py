@@ -1,0 +1,102 @@
+"""Report writers of validate and fit on synthetic inputs; the end-to-end chain (slow)."""
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from compare.ensemble import EnsembleProfiles
+from compare.fit import SteadyPoint, mu_of_I, PAPER_TABLE_1
+from compare.table1 import write_fit
+from compare.validate import compare_to, figure_8, report_markdown, verdict
+from icidr.case import load_case
+
+TINY = {"dem.n_particles": 250, "cell.H": 10.0, "dem.steady_time": 10.0,
+        "dem.steady_window": 5.0, "dem.prepare_time": 3.0, "continuum.t_end": 1.0,
+        "continuum.output_times": [0.0, 0.5, 1.0], "dem.repeats": 2,
+        "compare.validate_nz": [21, 41]}
+
+
+def synthetic_ensemble_and_solution(offset_u=0.0):
+    H, nb = 10.0, 5
+    z = (np.arange(nb) + 0.5) * 2.0
+    t = np.array([0.0, 0.5, 1.0])
+    zz = np.linspace(0, H, 401)
+    k = 2 * np.pi / H
+    dec = np.exp(-t)[:, None]
+    sol = SimpleNamespace(z=zz, t=t, phi=0.78 + 0 * dec * zz, u=zz / H + 0.16 * dec * np.sin(k * zz),
+                          w=-0.1 * dec * np.sin(k * zz), status="finished", t_end=1.0)
+    e = np.concatenate([z - 1, [z[-1] + 1]])
+    s = -(np.cos(k * e[1:]) - np.cos(k * e[:-1])) / (k * 2.0)
+    mean = {"phi": np.full((3, nb), 0.78), "u": z / H + 0.16 * dec * s + offset_u,
+            "w": -0.1 * dec * s}
+    std = {n: np.full((3, nb), 0.01) for n in mean}
+    ens = EnsembleProfiles(z, t, mean, std, 3, (np.abs(mean["w"]).max(1), np.full(3, 0.01)),
+                           2.0, H)
+    return ens, sol
+
+
+def test_validate_report_on_synthetic_profiles(tmp_path):
+    case = load_case(None, TINY)
+    ens, sol = synthetic_ensemble_and_solution(offset_u=0.03)
+    tab = compare_to(ens, sol, case)
+    np.testing.assert_allclose(tab.max_err["u"], 0.03, atol=1e-5)
+    assert verdict(tab, 0.025).startswith("DOES NOT AGREE")
+    ens0, _ = synthetic_ensemble_and_solution()
+    assert verdict(compare_to(ens0, sol, case), 0.025).startswith("AGREES")
+    figure_8(ens, {21: sol, 41: sol}, case, tmp_path / "fig8.png")
+    md = report_markdown(case, ens, {41: tab}, {21: sol, 41: sol}, {"DEM (LAMMPS)": 1.0}, [])
+    assert (tmp_path / "fig8.png").stat().st_size > 10000
+    assert "3.00 %" in md and "Error metric" in md and "phi0" in md
+
+
+def test_fit_outputs_and_material_block_is_includable(tmp_path):
+    rng = np.random.default_rng(7)
+    pts = []
+    for phi0 in np.linspace(0.70, 0.80, 6):
+        I = (PAPER_TABLE_1["phi_c"] - phi0) / PAPER_TABLE_1["a"]
+        mu = mu_of_I(I, PAPER_TABLE_1["mu_s"], PAPER_TABLE_1["mu_d"], PAPER_TABLE_1["I0"])
+        pts.append(SteadyPoint(phi0, I * (1 + 0.01 * rng.normal()), mu * (1 + 0.01 *
+                                rng.normal()), phi0, 0.1, 1 / 30, 0.01 * I, 0.01 * mu, 0, 10))
+    s = write_fit(pts, tmp_path)
+    for f in ("table1.md", "table1.csv", "points.csv", "fig1.png", "material.toml",
+              "report.md", "summary.json"):
+        assert (tmp_path / f).exists(), f
+    (tmp_path / "case.toml").write_text('include = "material.toml"\n[cell]\nphi0 = 0.75\n')
+    c = load_case(tmp_path / "case.toml")
+    assert c.material.mu_s == pytest.approx(s["params"]["mu_s"])
+    assert c.material.a == pytest.approx(s["params"]["a"])
+    assert abs(c.material.phi_c - 0.817) < 0.01
+    assert "0.248" in (tmp_path / "table1.md").read_text()
+
+
+@pytest.mark.slow
+def test_validate_end_to_end_on_a_tiny_case_writes_every_report_file(tmp_path):
+    from compare.smoke import check_chain
+    from compare.validate import validate
+
+    case = load_case(None, TINY | {"initial.kind": "sine"})
+    s = validate(case, tmp_path, progress=False, workers=1)
+    for f in ("report.md", "fig8.png", "errors.csv", "dem_profiles.csv", "summary.json",
+              "icidr_nz21.nc", "icidr_nz41.nc"):
+        assert (tmp_path / f).exists(), f
+    summ = json.loads((tmp_path / "summary.json").read_text())
+    assert summ["repeats_ok"] == 2 and len(summ["errors"]["41"]) == 3  # t = 0, 0.5, 1
+    assert np.isfinite(s["worst_relative_error"])
+    # at t = 0 the DEM carries the initial field: small error in u and w
+    row0 = summ["errors"]["41"][0]
+    assert row0["u_max"] < 0.05 and row0["w_max"] < 0.05
+    assert check_chain(tmp_path / "dem", case) == []
+
+
+@pytest.mark.slow
+def test_fit_end_to_end_on_a_tiny_case(tmp_path):
+    from compare.table1 import run_fit
+
+    case = load_case(None, TINY | {"compare.fit_phi0": [0.76, 0.78, 0.80]})
+    s = run_fit(case, tmp_path, progress=False, workers=1)
+    I = [p["I"] for p in s["points"]]
+    assert I[0] > I[1] > I[2] > 0  # denser -> slower (2.11)
+    assert all(0 < p["mu"] < 1 for p in s["points"])
+    assert (tmp_path / "fig1.png").exists() and (tmp_path / "material.toml").exists()
