@@ -38,6 +38,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from icidr.case import CaseError
+from icidr.provenance import versions
 from dem.lees_edwards import V0, cell_length, shear_rate
 from dem.velocity_field import replacement_commands
 
@@ -264,7 +265,19 @@ def _transient(case, sch: Schedule) -> list[str]:
     ]
 
 
-def deck_text(case, *, seed: int, ranks: int, stages=STAGES, header: str = "") -> str:
+def header(case, *, repeat: int, seed: int, ranks: int) -> str:
+    """Provenance comment block: what made the deck, with which case, seed, ranks, versions."""
+    v = ", ".join(f"{k} {x}" for k, x in versions().items())
+    return "\n".join([
+        "icidr DEM deck: 2-D polydisperse disks, Lees-Edwards shear cell",
+        "(Schaeffer et al., J. Fluid Mech. 2019, appendix C and section 6)",
+        f"repeat {repeat}, seed {seed}, MPI ranks {ranks}",
+        f"versions: {v}",
+        f"run: mpiexec -n {ranks} lmp -in in.deck   (any LAMMPS with the GRANULAR package)",
+        "case:", *("  " + line for line in case.to_toml().splitlines()), ""])
+
+
+def deck_text(case, *, seed: int, ranks: int, stages=STAGES, repeat: int = 0) -> str:
     """The whole deck for ``stages`` (a contiguous part of prepare, steady, transient)."""
     stages = tuple(stages)
     bad = [s for s in stages if s not in STAGES]
@@ -276,7 +289,8 @@ def deck_text(case, *, seed: int, ranks: int, stages=STAGES, header: str = "") -
     stages = tuple(STAGES[i] for i in idx)
     sch = schedule(case)
     first = stages[0]
-    lines = [*(f"# {h}" if h else "#" for h in header.splitlines()),
+    head = header(case, repeat=repeat, seed=seed, ranks=ranks)
+    lines = [*(f"# {h}" if h else "#" for h in head.splitlines()),
              f"variable start index {first}  # resume: lmp -in in.deck -var start STAGE",
              f"if \"${{start}} == {first}\" then \"log log.lammps\" "
              "else \"log log.lammps append\"",

@@ -92,17 +92,6 @@ def _read_json(path: Path) -> dict:
         return {}
 
 
-def _header(case, index: int, seed: int, ranks: int, lau: Launcher) -> str:
-    v = ", ".join(f"{k} {x}" for k, x in versions().items())
-    return "\n".join([
-        "icidr DEM deck: 2-D polydisperse disks, Lees-Edwards shear cell",
-        "(Schaeffer et al., J. Fluid Mech. 2019, appendix C and section 6)",
-        f"repeat {index}, seed {seed}, MPI ranks {ranks}",
-        f"versions: {v}",
-        f"run: mpiexec -n {ranks} lmp -in in.deck   (any LAMMPS with the GRANULAR package)",
-        "case:", *("  " + line for line in case.to_toml().splitlines()), ""])
-
-
 def _last_error(rdir: Path) -> str:
     for name in ("log.lammps", "lammps.out"):
         p = rdir / name
@@ -211,7 +200,7 @@ def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | N
                 meta["stage_ranks"][s] = ranks
             write_text_atomic(rdir / "in.deck",
                               deck_text(case, seed=seed, ranks=ranks, stages=stages,
-                                        header=_header(case, index, seed, ranks, lau)))
+                                        repeat=index))
             write_text_atomic(meta_path, json.dumps(meta, indent=1))
             cmd = lau.command(ranks) + ["-in", "in.deck", "-var", "start", start,
                                         "-log", "none", "-screen", "none", "-nocite"]

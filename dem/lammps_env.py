@@ -75,7 +75,7 @@ def load_libmpi() -> str | None:
     except metadata.PackageNotFoundError:
         return None
     for f in files:
-        if f.name.startswith("libmpi.so"):
+        if f.name == "libmpi.so.12":  # libmpi.so is a linker script, not a library
             path = str(f.locate())
             ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
             return path

@@ -6,9 +6,9 @@ H = 30 within about 5 time units, i.e. a strain of 0.2; ``bench/dem_transient_ca
 prints the run). The verdict is taken over the last ``dem.steady_window`` of the stage:
 
 * the window is cut into two halves, each into ``blocks`` blocks of block-averaged rows;
-* for the pressure, the shear stress and the fluctuation kinetic energy, the difference of
-  the two half means must be below ``z`` (3) combined standard errors of those means (from
-  the scatter of the block means): no drift detectable within the noise;
+* for the pressure, the shear stress and the fluctuation kinetic energy, Welch's t-test of
+  the block means of the first half against those of the second must not detect a drift
+  (p-value above ``p_min`` = 1e-3): no drift within the noise;
 * and every value must be finite and positive (pressure, shear stress, kinetic energy).
 
 A repeat that fails the test is still kept; run.json records ``steady: false`` with the
@@ -29,18 +29,20 @@ class Verdict:
     steady: bool
     window: tuple[float, float]
     means: dict
-    drift_in_se: dict  # |second half - first half| / combined standard error
+    p_drift: dict  # p-value of Welch's t-test, first half vs second half of the window
     reason: str = ""
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def judge(t, series: dict, window: float, *, blocks: int = 5, z: float = 3.0) -> Verdict:
+def judge(t, series: dict, window: float, *, blocks: int = 5, p_min: float = 1e-3) -> Verdict:
     """Plateau verdict over the last ``window`` of the times ``t`` (see module doc)."""
+    from scipy.stats import ttest_ind
+
     t = np.asarray(t, dtype=float)
     sel = t >= t[-1] - window if len(t) else np.zeros(0, bool)
-    means, drift, reasons = {}, {}, []
+    means, pvals, reasons = {}, {}, []
     if sel.sum() < 2 * blocks:
         return Verdict(False, (float(t[0]) if len(t) else 0.0, float(t[-1]) if len(t) else 0.0),
                        {}, {}, f"only {int(sel.sum())} series rows in the window")
@@ -52,15 +54,10 @@ def judge(t, series: dict, window: float, *, blocks: int = 5, z: float = 3.0) ->
             continue
         if means[q] <= 0:
             reasons.append(f"mean {q} = {means[q]:.3g} <= 0")
-        halves = np.array_split(x, 2)
-        m, se = [], []
-        for h in halves:
-            b = np.array([c.mean() for c in np.array_split(h, blocks)])
-            m.append(b.mean())
-            se.append(b.std(ddof=1) / np.sqrt(blocks))
-        s = float(np.hypot(*se))
-        drift[q] = float(abs(m[1] - m[0]) / s) if s > 0 else float("inf")
-        if drift[q] > z:
-            reasons.append(f"{q} drifts by {drift[q]:.1f} standard errors")
-    return Verdict(not reasons, (float(t[sel][0]), float(t[sel][-1])), means, drift,
+        first, second = ([c.mean() for c in np.array_split(h, blocks)]
+                         for h in np.array_split(x, 2))
+        pvals[q] = float(ttest_ind(first, second, equal_var=False).pvalue)
+        if not pvals[q] > p_min:
+            reasons.append(f"{q} drifts between the halves of the window (p = {pvals[q]:.2g})")
+    return Verdict(not reasons, (float(t[sel][0]), float(t[sel][-1])), means, pvals,
                    "; ".join(reasons))

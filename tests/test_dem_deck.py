@@ -1,0 +1,77 @@
+"""The deck text, the cell geometry, the step schedule, and the [initial] field in LAMMPS syntax."""
+
+import numpy as np
+import pytest
+
+from icidr.case import CaseError, load_case, packaged_case
+from icidr.initial import InitialField
+from dem.deck import DUMP_COLUMNS, deck_text, schedule
+from dem.lammps_env import new_lammps
+from dem.lees_edwards import cell_length, disk_areas, wrap_y
+from dem.velocity_field import lammps_expressions
+
+
+def test_cell_length_gives_phi0():
+    case = load_case()
+    L = cell_length(case)
+    n_each = case.dem.n_particles // 5
+    assert n_each * disk_areas(case).sum() / (L * case.cell.H) == pytest.approx(0.78, rel=1e-12)
+
+
+def test_deck_has_the_appendix_c_model_and_contract_columns():
+    text = deck_text(load_case(packaged_case("fig8_validate")), seed=3, ranks=2)
+    for needle in ["units lj", "dimension 2", "atom_style sphere", "pair_style granular",
+                   "hooke 10000.0 4.2 tangential linear_history 5000.0 0.0 0.4 damping velocity",
+                   "fix integ all nve/sphere disc", "fix twod all enforce2d",
+                   "comm_modify vel yes", "region cell prism", "xy erate", "remap v",
+                   "compute temp_deform all temp/deform",
+                   "compute stress all stress/atom temp_deform", "density/disc",
+                   f"custom 1 transient.dump {DUMP_COLUMNS}", "write_restart steady.restart"]:
+        assert needle in text, needle
+    assert DUMP_COLUMNS == ("id type radius mass x y vx vy omegaz c_stress[1] c_stress[2] "
+                            "c_stress[4]")
+    assert "seed 3, MPI ranks 2" in text and "phi0 = 0.78" in text  # provenance comments
+
+
+def test_schedule_hits_output_times():
+    case = load_case(packaged_case("fig8_validate"))
+    s = schedule(case)
+    t = (np.array(s.transient_frames) - s.transient_t0) * s.dt
+    np.testing.assert_allclose(t, case.output_times, atol=s.dt / 2)
+    assert s.transient_frames[0] == s.transient_t0 == s.steady_end
+
+
+def test_bad_stage_and_window_are_case_errors():
+    case = load_case()
+    with pytest.raises(CaseError, match="allowed are prepare, steady, transient"):
+        deck_text(case, seed=1, ranks=1, stages=("warmup",))
+    with pytest.raises(CaseError, match="consecutive"):
+        deck_text(case, seed=1, ranks=1, stages=("prepare", "transient"))
+    with pytest.raises(CaseError, match="dem.steady_window"):
+        schedule(case.replace({"dem.steady_window": 500.0}))
+
+
+def test_wrap_y_applies_the_lees_edwards_shift():
+    y, vx = wrap_y([31.0, -1.0, 5.0], [1.5, -0.5, 0.2], 30.0)
+    np.testing.assert_allclose(y, [1.0, 29.0, 5.0])
+    np.testing.assert_allclose(vx, [0.5, 0.5, 0.2])
+
+
+@pytest.mark.parametrize("kind", ["steady", "gaussian_w", "sine"])
+def test_lammps_expressions_equal_initial_field(kind):
+    """The field LAMMPS imposes is InitialField itself (evaluated by LAMMPS at 200 heights)."""
+    case = load_case(overrides={"initial.kind": kind, "initial.eps": 0.3})
+    field = InitialField.from_case(case)
+    u, w = lammps_expressions(field)
+    lmp = new_lammps()
+    for c in ["units lj", "dimension 2", "atom_style sphere", "boundary p p p",
+              "region b block 0 5 0 30 -0.5 0.5", "create_box 1 b",
+              "create_atoms 1 random 200 7 NULL", f"variable u atom \"{u}\"",
+              f"variable w atom \"{w}\""]:
+        lmp.command(c)
+    y = lmp.numpy.extract_atom("x")[:200, 1].copy()
+    uu = lmp.numpy.extract_variable("u", "all", 1)[:200].copy()
+    ww = lmp.numpy.extract_variable("w", "all", 1)[:200].copy()
+    lmp.close()
+    np.testing.assert_allclose(uu, field.u(y), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(ww, field.w(y), rtol=1e-12, atol=1e-14)

@@ -1,0 +1,171 @@
+"""Real LAMMPS runs at small N: preparation, steady shear, velocity replacement, ensembles."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from dem import outputs, run_ensemble
+from dem.deck import schedule
+from dem.ensemble import run_repeat
+from dem.lammps_env import new_lammps
+from dem.smoke import binned_means, check_repeat, first_frame_mismatch, smoke_case
+from icidr.cli import main as icidr_main
+from icidr.initial import InitialField
+
+# 250 disks, H = 10, steady 50 (frames in the last 40), transient to t = 1, 2 ranks
+CASE = smoke_case()
+
+
+def _restart_frame(rdir, name, tmp):
+    """The atoms of a restart file, read in-process, as a dump-like frame sorted by id."""
+    lmp = new_lammps()
+    lmp.command(f"read_restart {rdir / f'{name}.restart'}")
+    n = lmp.get_natoms()
+    ex = lmp.numpy.extract_atom
+    ids = ex("id")[:n].copy()
+    x, v = ex("x")[:n].copy(), ex("v")[:n].copy()
+    cols = {"id": ids, "radius": ex("radius")[:n].copy(), "mass": ex("rmass")[:n].copy(),
+            "x": x[:, 0], "y": x[:, 1], "vx": v[:, 0], "vy": v[:, 1]}
+    lo, hi, xy, *_ = lmp.extract_box()
+    lmp.close()
+    order = np.argsort(ids)
+    return outputs.DumpFrame(0, (lo[0], hi[0], lo[1], hi[1], xy),
+                             {k: c[order] for k, c in cols.items()})
+
+
+@pytest.fixture(scope="module")
+def run2(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dem2")
+    res = run_ensemble(CASE, out, progress=False)
+    assert res.ok, res.repeats[0].error
+    return res.repeats[0].dir
+
+
+def test_preparation_packing(run2, tmp_path):
+    f = _restart_frame(run2, "prepare", tmp_path)
+    H, n = CASE.cell.H, CASE.dem.n_particles
+    assert f.n_atoms == n
+    L = f.box[1] - f.box[0]
+    assert f.box[4] == 0.0
+    pos = np.column_stack([np.mod(f["x"] - f.box[0], L), np.mod(f["y"], H)])
+    r = f["radius"]
+    pairs = cKDTree(pos, boxsize=[L, H]).query_pairs(1.2, output_type="ndarray")
+    d = pos[pairs[:, 0]] - pos[pairs[:, 1]]
+    d -= np.round(d / [L, H]) * [L, H]
+    overlap = r[pairs[:, 0]] + r[pairs[:, 1]] - np.hypot(d[:, 0], d[:, 1])
+    assert overlap.max() < 0.01  # below 1 % of d
+    assert np.all(f["vx"] == 0) and np.all(f["vy"] == 0)
+    # phi by centres in bins of 2d: uniform within 4 Poisson standard deviations
+    a = np.pi * r * r
+    edges = np.linspace(0, H, 6)
+    area, _ = np.histogram(pos[:, 1], edges, weights=a)
+    phi = area / (L * np.diff(edges))
+    n_bin = n * np.diff(edges) / H
+    sd = CASE.cell.phi0 * np.sqrt((1 + a.var() / a.mean() ** 2) / n_bin)
+    assert np.all(np.abs(phi - CASE.cell.phi0) < 4 * sd), (phi, sd)
+    # kinetic energy held small: temperature at the end of the preparation run
+    log = (run2 / "log.lammps").read_text().split("Loop time")[1]
+    last = [ln.split() for ln in log.splitlines() if len(ln.split()) == 5][-1]
+    assert float(last[3]) <= 1.01e-3 * CASE.dem.prepare_temperature
+
+
+def test_steady_shear_on_two_ranks(run2):
+    assert check_repeat(CASE, run2) == []  # linear u within noise, finite stress, all atoms
+    s = outputs.read_series_csv(run2 / "series.csv")
+    st = s["stage"] == "steady"
+    tau, mu, inertial = (np.mean(s[k][st]) for k in ("shear_stress", "mu", "I"))
+    assert tau > 0 and 0 < mu < 1 and 0 < inertial < 1
+    meta = json.loads((run2 / "run.json").read_text())
+    assert meta["status"] == "finished" and meta["ranks"] == 2 and meta["seed"] == 12345
+    assert meta["steady"]["steady"], meta["steady"]
+    assert "lammps" in meta["versions"]
+    assert [t for _, t in meta["dumps"]["transient"]] == pytest.approx([0.0, 0.5, 1.0],
+                                                                       abs=1e-3)
+
+
+def test_first_transient_frame_carries_initial_field(run2, tmp_path):
+    first = outputs.read_dump(run2 / "transient.dump")[0]
+    worst = first_frame_mismatch(CASE, first)
+    assert max(worst.values()) < 1e-6  # bin means are the field (the same bins as LAMMPS)
+    # the fluctuations about the bin means are those of the steady state's last step
+    old = _restart_frame(run2, "steady", tmp_path)
+    f = InitialField.from_case(CASE)
+    assert np.array_equal(old["id"], first["id"])
+    H, hb = CASE.cell.H, CASE.dem.replace_bin_height
+    np.testing.assert_allclose(first["y"], old["y"], atol=1e-8)  # same step
+    y = np.mod(first["y"], H)
+    _, mean_old, _ = binned_means(old, H, hb, {"vx": old["vx"], "vy": old["vy"]})
+    b = np.minimum((y / hb).astype(int), len(mean_old["vx"]) - 1)
+    np.testing.assert_allclose(first["vx"] - f.u(y), old["vx"] - mean_old["vx"][b], atol=1e-8)
+    np.testing.assert_allclose(first["vy"] - f.w(y), old["vy"] - mean_old["vy"][b], atol=1e-8)
+    assert np.std(first["vx"] - f.u(y)) > 0.01  # fluctuations were kept
+
+
+def test_dropping_fluctuations_gives_the_field_exactly(run2, tmp_path):
+    case = CASE.replace({"dem.keep_fluctuations": False})
+    rdir = tmp_path / "repeat_000"
+    rdir.mkdir()
+    for name in ("prepare.restart", "steady.restart"):
+        shutil.copy(run2 / name, rdir / name)
+    r = run_repeat(case, 0, tmp_path, stages=("transient",), ranks=2)
+    assert r.ok, r.error
+    first = outputs.read_dump(rdir / "transient.dump")[0]
+    f = InitialField.from_case(case)
+    y = np.mod(first["y"], case.cell.H)
+    np.testing.assert_allclose(first["vx"], f.u(y), atol=1e-8)
+    np.testing.assert_allclose(first["vy"], f.w(y), atol=1e-8)
+
+
+def test_same_seed_and_ranks_reproduce_and_one_rank_agrees(tmp_path):
+    short = CASE.replace({"dem.steady_time": 20.0, "dem.steady_window": 15.0})
+    a = run_ensemble(short, tmp_path / "a", stages="prepare,steady", progress=False)
+    b = run_ensemble(short, tmp_path / "b", stages="prepare,steady", progress=False)
+    c = run_ensemble(short, tmp_path / "c", stages="prepare,steady", progress=False, ranks=1)
+    assert a.ok and b.ok and c.ok
+    da, db = (r.repeats[0].dir for r in (a, b))
+    assert (da / "steady.dump").read_bytes() == (db / "steady.dump").read_bytes()
+    assert (da / "series.csv").read_bytes() == (db / "series.csv").read_bytes()
+    # 1 rank vs 2 ranks: the same statistics (means over the window, block standard errors)
+    s2, s1 = (outputs.read_series_csv(r.repeats[0].dir / "series.csv") for r in (a, c))
+    for q in ("pressure", "shear_stress", "kinetic_energy"):
+        m, se = [], []
+        for s in (s1, s2):
+            x = s[q][(s["stage"] == "steady") & (s["t"] >= 5.0)]
+            blocks = np.array([v.mean() for v in np.array_split(x, 5)])
+            m.append(blocks.mean())
+            se.append(blocks.std(ddof=1) / np.sqrt(5))
+        assert abs(m[0] - m[1]) < 4 * np.hypot(*se), (q, m, se)
+
+
+def test_ensemble_failure_isolated_and_resume(tmp_path):
+    case = CASE.replace({"dem.n_particles": 100, "cell.H": 6.0, "dem.steady_time": 4.0,
+                         "dem.steady_window": 2.0, "dem.prepare_time": 1.0,
+                         "dem.repeats": 2, "dem.ranks": 1, "continuum.t_end": 0.5,
+                         "continuum.output_times": [0.0, 0.5]})
+    res = run_ensemble(case, tmp_path, stages="prepare", progress=False)
+    assert res.ok
+    r0, r1 = (r.dir for r in res.repeats)
+    prep_mtime = (r0 / "prepare.restart").stat().st_mtime_ns
+    (r1 / "prepare.restart").write_bytes(b"not a restart file")
+    res = run_ensemble(case, tmp_path, progress=False)
+    assert [r.ok for r in res.repeats] == [True, False]
+    assert "ERROR" in res.repeats[1].error
+    assert json.loads((r1 / "run.json").read_text())["status"] == "failed"
+    assert (r0 / "prepare.restart").stat().st_mtime_ns == prep_mtime  # resumed, not redone
+    assert (r0 / "transient.restart").exists()
+    assert len(outputs.dump_steps(r0 / "transient.dump")) == 2
+    done_mtime = (r0 / "transient.dump").stat().st_mtime_ns
+    (r1 / "prepare.restart").unlink()
+    res = run_ensemble(case, tmp_path, progress=False)
+    assert res.ok
+    assert (r0 / "transient.dump").stat().st_mtime_ns == done_mtime  # finished: skipped
+    s = schedule(case)
+    steps = outputs.dump_steps(r1 / "transient.dump")
+    assert steps == list(s.transient_frames)
+
+
+def test_icidr_smoke_passes(tmp_path):
+    assert icidr_main(["smoke", "--out", str(tmp_path)]) == 0
