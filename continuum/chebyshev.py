@@ -76,8 +76,8 @@ class ChebyshevGrid:
     def mass_flux(self, phi, w):
         return phi * w
 
-    def advect(self, w, f):
-        return w * (self.D @ f)
+    def advect(self, w, *fields):
+        return [w * (self.D @ f) for f in fields]
 
     def mass_flux_jac(self, phi, w):
         return np.diag(w), np.diag(phi)

@@ -67,52 +67,73 @@ class FDGrid:
             phis = 0.5 * (phi[1:] + phi[:-1])
         return phis * wf
 
-    def advect(self, w, f):
-        """w f_z at nodes (upwind or centred); wall rows are unused (w = 0 there)."""
-        h = self.h
-        g = np.empty(self.n, dtype=np.result_type(w, f))
+    def node_gradient(self, w):
+        """Diagonals (lower, main, upper), indexed by row, of the nodal f_z used in w f_z:
+        backward difference where w > 0, forward otherwise ('upwind'), or centred;
+        one-sided at the walls (where w = 0 and the rows are unused by u and w)."""
+        n, h = self.n, self.h
+        lower, main, upper = np.zeros(n), np.zeros(n), np.zeros(n)
         if self.transport == "upwind":
-            back = np.empty_like(g)
-            fwd = np.empty_like(g)
-            back[1:] = (f[1:] - f[:-1]) / h
-            back[0] = (f[1] - f[0]) / h
-            fwd[:-1] = back[1:]
-            fwd[-1] = back[-1]
-            g = np.where(w > 0, back, fwd)
+            pos = (np.real(w) > 0).astype(float)
+            main[:] = (2 * pos - 1) / h
+            lower[1:] = -pos[1:] / h
+            upper[:-1] = (1 - pos[:-1]) / h
         else:
-            g[1:-1] = (f[2:] - f[:-2]) / (2 * h)
-            g[0] = (f[1] - f[0]) / h
-            g[-1] = (f[-1] - f[-2]) / h
-        return w * g
+            lower[1:] = -1 / (2 * h)
+            upper[:-1] = 1 / (2 * h)
+        main[0], upper[0] = -1 / h, 1 / h
+        main[-1], lower[-1] = 1 / h, -1 / h
+        return lower, main, upper
+
+    def nodal_gradient(self, w, *fields):
+        """f_z at nodes for each field f, stencil of :meth:`node_gradient` (side set by w)."""
+        lo, mi, up = self.node_gradient(w)
+        out = []
+        for f in fields:
+            g = mi * f
+            g[1:] += lo[1:] * f[:-1]
+            g[:-1] += up[:-1] * f[1:]
+            out.append(g)
+        return out
+
+    def advect(self, w, *fields):
+        """w f_z at nodes for each field f."""
+        return [w * g for g in self.nodal_gradient(w, *fields)]
+
+    def face_jacobian_to_nodes(self, aL, aR):
+        """Diagonals (lower, main, upper) of Div applied to a face quantity q_{i+1/2} whose
+        derivatives w.r.t. its left and right node values are aL, aR (length N-1)."""
+        n = self.n
+        lower, main, upper = np.zeros(n), np.zeros(n), np.zeros(n)
+        main[:-1] += aL
+        upper[:-1] += aR
+        lower[1:] -= aL
+        main[1:] -= aR
+        V = self.weights
+        return lower / V, main / V, upper / V
+
+    def mass_flux_face_derivatives(self, phi, w):
+        """((dF/dphi_L, dF/dphi_R), (dF/dw_L, dF/dw_R)) of the face fluxes F_{i+1/2}."""
+        wf = 0.5 * (w[1:] + w[:-1])
+        if self.transport == "upwind":
+            left = (wf >= 0).astype(float)
+            phis = np.where(wf >= 0, phi[:-1], phi[1:])
+            dphi = (wf * left, wf * (1 - left))
+        else:
+            phis = 0.5 * (phi[1:] + phi[:-1])
+            dphi = (0.5 * wf, 0.5 * wf)
+        return dphi, (0.5 * phis, 0.5 * phis)
 
     # -- the same operators as sparse matrices (Jacobian) -----------------------------------
     def mass_flux_jac(self, phi, w):
         """(dF/dphi, dF/dw) as sparse (N-1) x N matrices."""
-        wf = 0.5 * (w[1:] + w[:-1])
         n = self.n
-        if self.transport == "upwind":
-            left = (wf >= 0).astype(float)
-            P = sp.diags([left, 1 - left], [0, 1], shape=(n - 1, n))
-            phis = np.where(wf >= 0, phi[:-1], phi[1:])
-        else:
-            P = self.A
-            phis = 0.5 * (phi[1:] + phi[:-1])
-        return (sp.diags(wf) @ P).tocsr(), (sp.diags(phis) @ self.A).tocsr()
+        (pL, pR), (wL, wR) = self.mass_flux_face_derivatives(phi, w)
+        return (sp.diags([pL, pR], [0, 1], shape=(n - 1, n), format="csr"),
+                sp.diags([wL, wR], [0, 1], shape=(n - 1, n), format="csr"))
 
     def advect_jac(self, w, f):
         """(d(w f_z)/dw, d(w f_z)/df) as sparse N x N matrices."""
-        n, h = self.n, self.h
-        if self.transport == "upwind":
-            pos = (w > 0).astype(float)       # backward difference where w > 0, else forward
-            main = (2 * pos - 1) / h
-            lower = -pos[1:] / h
-            upper = (1 - pos[:-1]) / h
-        else:
-            main = np.zeros(n)
-            lower = np.full(n - 1, -1 / (2 * h))
-            upper = np.full(n - 1, 1 / (2 * h))
-        main[0], upper[0] = -1 / h, 1 / h      # one-sided at the walls, as in advect()
-        main[-1], lower[-1] = 1 / h, -1 / h
-        Gn = sp.diags([lower, main, upper], [-1, 0, 1], shape=(n, n), format="csr")
-        fz = Gn @ f
-        return sp.diags(fz).tocsr(), (sp.diags(w) @ Gn).tocsr()
+        lo, mi, up = self.node_gradient(w)
+        Gn = sp.diags([lo[1:], mi, up[:-1]], [-1, 0, 1], format="csr")
+        return sp.diags(Gn @ f).tocsr(), (sp.diags(w) @ Gn).tocsr()

@@ -44,6 +44,8 @@ class ShearCellModel:
         # indices of the unknowns in the full (phi, u, w) vector of length 3n
         self.unknown = np.concatenate([np.arange(n), n + np.arange(1, n - 1),
                                        2 * n + np.arange(1, n - 1)])
+        if not grid.dense:
+            self._build_fd_pattern()
 
     @classmethod
     def from_case(cls, case):
@@ -75,12 +77,123 @@ class ShearCellModel:
         phis, uz, wz = g.at_stress_points(phi, u, w)
         T, S = self.rheo.stresses(phis, uz, wz)
         dphi = -g.div(g.mass_flux(phi, w))
-        du = g.div(T) / phi - g.advect(w, u)
-        dw = g.div(S) / phi - g.advect(w, w)
+        adv_u, adv_w = g.advect(w, u, w)
+        du = g.div(T) / phi - adv_u
+        dw = g.div(S) / phi - adv_w
         return np.concatenate([dphi, du[1:-1], dw[1:-1]])
 
     # -- Jacobian ---------------------------------------------------------------------------
+    def _build_fd_pattern(self):
+        """Fixed CSC structure of the FD Jacobian: equation e at node i depends on variable
+        v at nodes i-1, i, i+1 (27 diagonals), restricted to the unknowns."""
+        n = self.n
+        reduced = np.full(3 * n, -1)
+        reduced[self.unknown] = np.arange(self.size)
+        e, v, o, i = np.meshgrid(np.arange(3), np.arange(3), np.arange(3), np.arange(n),
+                                 indexing="ij")
+        j = i + o - 1
+        ok = (j >= 0) & (j < n)
+        r = np.where(ok, reduced[e * n + i], -1)
+        c = np.where(ok, reduced[v * n + np.clip(j, 0, n - 1)], -1)
+        keep = (r >= 0) & (c >= 0)
+        src = np.ravel_multi_index(tuple(x[keep] for x in (e, v, o, i)), (3, 3, 3, n))
+        rows, cols = r[keep], c[keep]
+        order = sp.csc_matrix((np.arange(1, rows.size + 1, dtype=float), (rows, cols)),
+                              shape=(self.size, self.size))
+        self._csc_src = src[order.data.astype(int) - 1]
+        self._csc_indices, self._csc_indptr = order.indices.copy(), order.indptr.copy()
+        # node-major order of the unknowns: the Jacobian is banded in it (for banded LU)
+        node = np.concatenate([np.arange(n), np.arange(1, n - 1), np.arange(1, n - 1)])
+        var = np.repeat([0, 1, 2], [n, n - 2, n - 2])
+        self.band_order = np.lexsort((var, node))
+        pos = np.empty(self.size, dtype=int)
+        pos[self.band_order] = np.arange(self.size)
+        self.bandwidth = k = int(np.max(np.abs(pos[rows] - pos[cols])))
+        # LAPACK gbtrf layout (3k+1, size): entry (r, c) of the permuted matrix at [2k+r-c, c]
+        pr, pc = pos[rows], pos[cols]
+        self._band_dst = (2 * k + pr - pc) * self.size + pc
+        self._band_src = src
+
+    def _fd_diagonals(self, y):
+        """The 27 diagonals Jd[equation, variable, offset + 1, row node] of the FD Jacobian
+        in full (phi, u, w) coordinates, from the face-flux derivatives (chain rule)."""
+        g = self.grid
+        n = self.n
+        phi, u, w = self.unpack(y)
+        phis, uz, wz = g.at_stress_points(phi, u, w)
+        T, S, dT, dS = self.rheo.flux_derivatives(phis, uz, wz)
+        Jd = np.zeros((3, 3, 3, n))
+        h = g.h
+        (pL, pR), (wL, wR) = g.mass_flux_face_derivatives(phi, w)
+        Jd[0, 0] = -np.array(g.face_jacobian_to_nodes(pL, pR))
+        Jd[0, 2] = -np.array(g.face_jacobian_to_nodes(wL, wR))
+        inv_phi = 1 / phi
+        for eq, X, dX in ((1, T, dT), (2, S, dS)):
+            Jd[eq, 0] = g.face_jacobian_to_nodes(dX[0] / 2, dX[0] / 2)
+            Jd[eq, 1] = g.face_jacobian_to_nodes(-dX[1] / h, dX[1] / h)
+            Jd[eq, 2] = g.face_jacobian_to_nodes(-dX[2] / h, dX[2] / h)
+            Jd[eq] *= inv_phi
+            Jd[eq, 0, 1] -= g.div(X) * inv_phi ** 2
+        Gn = np.array(g.node_gradient(w))                  # (3, n) lower, main, upper
+        Jd[1, 1] -= w * Gn
+        Jd[2, 2] -= w * Gn
+        u_z, w_z = g.nodal_gradient(w, u, w)
+        Jd[1, 2, 1] -= u_z                                   # d(w u_z)/dw = u_z
+        Jd[2, 2, 1] -= w_z
+        return Jd
+
+    def jacobian_band(self, t, y):
+        """FD Jacobian in LAPACK band storage of the node-major order ``band_order``."""
+        k = self.bandwidth
+        band = np.zeros((3 * k + 1) * self.size)
+        band[self._band_dst] = self._fd_diagonals(y).ravel()[self._band_src]
+        return band.reshape(3 * k + 1, self.size)
+
     def jacobian(self, t, y):
+        """Exact Jacobian: CSC (FD, assembled from its 27 diagonals) or dense (Chebyshev)."""
+        if self.grid.dense:
+            return self._jacobian_dense(y)
+        data = self._fd_diagonals(y).ravel()[self._csc_src]
+        return sp.csc_matrix((data, self._csc_indices, self._csc_indptr),
+                             shape=(self.size, self.size))
+
+    def _jacobian_dense(self, y):
+        """Collocation Jacobian (A = I, G = Div = D): column scalings and one matrix product."""
+        g = self.grid
+        n = self.n
+        D = g.D
+        phi, u, w = self.unpack(y)
+        _, uz, wz = g.at_stress_points(phi, u, w)
+        T, S, dT, dS = self.rheo.flux_derivatives(phi, uz, wz)
+        inv_phi = 1 / phi
+        inner = slice(1, n - 1)
+        Di = D[:, inner]
+        J = np.empty((self.size, self.size))
+        p_, u_, w_ = slice(0, n), slice(n, 2 * n - 2), slice(2 * n - 2, 3 * n - 4)
+        J[p_, p_] = -D * w                                  # -D diag(w)
+        J[p_, u_] = 0.0
+        J[p_, w_] = -Di * phi[inner]                        # -D diag(phi), interior columns
+        prod = D[inner] @ np.hstack([dT[1][:, None] * Di, dT[2][:, None] * Di,
+                                     dS[1][:, None] * Di, dS[2][:, None] * Di])
+        m = n - 2
+        r = inv_phi[inner, None]
+        Dw = w[inner, None] * Di[inner]                     # w D on interior rows/columns
+        for a, (X, dX) in enumerate(((T, dT), (S, dS))):
+            rows_ = u_ if a == 0 else w_
+            J[rows_, p_] = r * (D[inner] * dX[0])
+            J[rows_, u_] = r * prod[:, (2 * a) * m:(2 * a + 1) * m]
+            J[rows_, w_] = r * prod[:, (2 * a + 1) * m:(2 * a + 2) * m]
+            divX = g.div(X)[inner]
+            J[rows_.start + np.arange(m), 1 + np.arange(m)] -= divX * inv_phi[inner] ** 2
+        J[u_, u_] -= Dw
+        J[w_, w_] -= Dw
+        uz_n, wz_n = D @ u, D @ w
+        J[u_.start + np.arange(m), w_.start + np.arange(m)] -= uz_n[inner]
+        J[w_.start + np.arange(m), w_.start + np.arange(m)] -= wz_n[inner]
+        return J
+
+    def jacobian_operators(self, t, y):
+        """The Jacobian by operator algebra (dense for Chebyshev; sparse reference for FD)."""
         g = self.grid
         phi, u, w = self.unpack(y)
         phis, uz, wz = g.at_stress_points(phi, u, w)
@@ -123,7 +236,15 @@ class ShearCellModel:
         blocks = [[Jpp, Jpu, Jpw], [Juphi, Juu, Juw], [Jwphi, Jwu, Jww]]
         k = self.unknown
         if dense:
-            return np.block(blocks)[np.ix_(k, k)]
+            n = self.n
+            sl = (slice(0, n), slice(1, n - 1), slice(1, n - 1))   # unknowns of phi, u, w
+            off = np.cumsum([0, n, n - 2])
+            J = np.empty((self.size, self.size))
+            for a in range(3):
+                for b in range(3):
+                    J[off[a]:off[a] + (n if a == 0 else n - 2),
+                      off[b]:off[b] + (n if b == 0 else n - 2)] = blocks[a][b][sl[a], sl[b]]
+            return J
         J = sp.bmat(blocks, format="csr")
         return J[k][:, k].tocsc()
 

@@ -74,7 +74,11 @@ def icidr_sqrt_pressure(mat: Material, phi, u_z, w_z):
 
     sqrt(p) = 2/(M Psi) * ( sqrt(w_z^2 + M^2 (u_z^2 + w_z^2)/4) - w_z ) >= 0.
     """
-    M, Psi = mat.M(phi), mat.Psi(phi)
+    Psi = mat.Psi(phi)
+    return _icidr_sqrt_pressure(mat.mu(Psi), Psi, u_z, w_z)
+
+
+def _icidr_sqrt_pressure(M, Psi, u_z, w_z):
     R = np.sqrt(w_z * w_z + M * M * (u_z * u_z + w_z * w_z) / 4)
     return 2 / (M * Psi) * (R - w_z)
 
@@ -165,9 +169,10 @@ class MuIPhiI(Rheology):
         return bagnold_pressure(self.mat, phi, u_z, w_z)
 
     def stresses(self, phi, u_z, w_z):
-        Psi2 = self.mat.Psi(phi) ** 2
+        Psi = self.mat.Psi(phi)
+        Psi2 = Psi * Psi
         g = np.sqrt(u_z * u_z + w_z * w_z)
-        k = self.mat.M(phi) / Psi2 * g          # = M p / |grad u|, (3.14)-(3.15)
+        k = self.mat.mu(Psi) / Psi2 * g          # = M p / |grad u|, (3.14)-(3.15)
         return k * u_z, -g * g / Psi2 + k * w_z
 
 
@@ -180,8 +185,10 @@ class ICIDR(Rheology):
         return icidr_pressure(self.mat, phi, u_z, w_z)
 
     def stresses(self, phi, u_z, w_z):
-        sp = icidr_sqrt_pressure(self.mat, phi, u_z, w_z)
-        k = self.mat.M(phi) / self.mat.Psi(phi) * sp
+        Psi = self.mat.Psi(phi)
+        M = self.mat.mu(Psi)
+        sp = _icidr_sqrt_pressure(M, Psi, u_z, w_z)
+        k = M / Psi * sp
         return k * u_z, -sp * sp + k * w_z
 
 

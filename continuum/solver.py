@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.integrate import BDF
+from scipy.linalg.lapack import dgbtrf, dgbtrs
 
 from continuum.model import ShearCellModel
 from icidr.initial import InitialField
@@ -38,6 +39,50 @@ class Solution:
     message: str = ""
     last_state: dict = field(default_factory=dict)  # phi, u, w at t_end (last good state)
     stats: dict = field(default_factory=dict)       # steps, rhs and Jacobian calls, wall time
+
+
+class BandedBDF(BDF):
+    """scipy's BDF with the Newton matrices I - c J in LAPACK band storage (gbtrf/gbtrs).
+
+    ``model.jacobian_band`` gives J with half-bandwidth k in the node-major order
+    ``model.band_order`` (k = 5 for FD), already in the (3k+1, n) layout of gbtrf, so
+    ``I - c J`` is an array operation and each factorisation costs O(N k^2). Error control,
+    order selection and Jacobian reuse are scipy's; only ``J``, ``I``, ``lu`` and
+    ``solve_lu`` (attributes set by ``BDF.__init__``) are replaced.
+    """
+
+    def __init__(self, fun, t0, y0, t_bound, *, model, **kw):
+        super().__init__(fun, t0, y0, t_bound, jac=model.jacobian, **kw)
+        n, k = self.n, model.bandwidth
+        order = model.band_order
+
+        def jac(t, y):
+            self.njev += 1
+            return model.jacobian_band(t, y)
+
+        self.jac = jac
+        self.J = model.jacobian_band(t0, self.y)
+        eye = np.zeros((3 * k + 1, n))
+        eye[2 * k] = 1.0
+        self.I = eye
+
+        def lu(A):
+            self.nlu += 1
+            lub, piv, info = dgbtrf(A, k, k, overwrite_ab=True)
+            if info < 0:
+                raise ValueError(f"dgbtrf: illegal argument {-info}")
+            return lub, piv, info
+
+        def solve_lu(LU, b):
+            lub, piv, info = LU
+            if info > 0:                      # exactly singular: let Newton fail and retry
+                return np.full_like(b, np.nan)
+            x, _ = dgbtrs(lub, k, k, b[order], piv)
+            out = np.empty_like(x)
+            out[order] = x
+            return out
+
+        self.lu, self.solve_lu = lu, solve_lu
 
 
 def print_progress(t: float, t_end: float, elapsed: float) -> None:
@@ -83,7 +128,10 @@ def solve(case, *, progress=None, jacobian: str = "exact", model=None) -> Soluti
 
     start = time.perf_counter()
     with np.errstate(all="ignore"):
-        bdf = BDF(fun, 0.0, y0, c.t_end, rtol=c.rtol, atol=c.atol, **kw)
+        if jacobian == "exact" and not model.grid.dense:
+            bdf = BandedBDF(fun, 0.0, y0, c.t_end, rtol=c.rtol, atol=c.atol, model=model)
+        else:
+            bdf = BDF(fun, 0.0, y0, c.t_end, rtol=c.rtol, atol=c.atol, **kw)
     states, times = [], []
     k = 0
     while k < len(t_out) and t_out[k] <= 0.0:

@@ -79,3 +79,23 @@ def test_fd_jacobian_is_block_tridiagonal():
     assert J.shape == (m.size, m.size)
     assert J.nnz <= m.sparsity().nnz
     assert abs(J).multiply(m.sparsity()).nnz == (abs(J) > 0).nnz
+
+
+@pytest.mark.parametrize("rheology, scheme, transport", COMBOS)
+def test_fast_jacobian_equals_operator_algebra(rheology, scheme, transport):
+    """The assembled fast paths (FD diagonals, band storage; Chebyshev blocks) equal the
+    generic operator-algebra Jacobian."""
+    m, y = model(rheology, scheme, transport, 31, "sine")
+    y = y + 1e-3 * np.random.default_rng(2).standard_normal(y.size) * (np.arange(y.size) >= m.n)
+    J = m.jacobian(0.0, y)
+    R = m.jacobian_operators(0.0, y)
+    dense = (lambda M: M.toarray() if hasattr(M, "toarray") else M)
+    J, R = dense(J), dense(R)
+    assert np.max(np.abs(J - R)) < 1e-13 * np.max(np.abs(R))
+    if not m.grid.dense:
+        k, order = m.bandwidth, m.band_order
+        band = m.jacobian_band(0.0, y)
+        P = J[np.ix_(order, order)]
+        r, c = np.nonzero(np.abs(P) > 0)
+        assert np.max(np.abs(r - c)) <= k
+        assert np.allclose(band[2 * k + r - c, c], P[r, c], rtol=0, atol=0)
