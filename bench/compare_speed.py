@@ -127,7 +127,9 @@ def bench_validate(vdir: Path | None):
                "--set", "dem.repeats=2", "--set", "compare.validate_nz=[21, 41]"]
         subprocess.run(cmd, check=False, stdout=subprocess.DEVNULL)
     s = json.loads((vdir / "summary.json").read_text())
-    tm = s["timings_s"]
+    tm = dict(s["timings_s"])
+    if s.get("lammps_wall_s_as_run"):  # DEM reused in this invocation: its time as run
+        tm["DEM (LAMMPS)"] = max(tm.get("DEM (LAMMPS)", 0.0), s["lammps_wall_s_as_run"])
     tot = sum(tm.values())
     ana = tm.get("analysis (coarse-graining, errors)", 0.0)
     lmp = tm.get("DEM (LAMMPS)", 0.0)

@@ -147,6 +147,29 @@ def profiles_csv(ens: EnsembleProfiles) -> str:
     return "\n".join(lines) + "\n"
 
 
+def noise_floor(ens: EnsembleProfiles, table: ErrorTable) -> dict:
+    """Per field and compared time: max over bins of the DEM mean's standard error
+    (std/sqrt(n)) in the same scale as the errors -- errors near it are DEM noise."""
+    out = {}
+    for name, scale in table.scales.items():
+        idx = [int(np.argmin(np.abs(ens.t - t))) for t in table.t]
+        se = ens.std[name][idx] / np.sqrt(max(ens.n, 1)) / scale
+        out[name] = se.max(axis=1) if se.size else np.zeros(0)
+    return out
+
+
+def lammps_wall_seconds(repeats) -> float:
+    """LAMMPS wall time of the repeats as they were run (sum of run.json wall_seconds)."""
+    tot = 0.0
+    for r in repeats:
+        try:
+            tot += sum(json.loads((r.dir / "run.json").read_text()).get("wall_seconds",
+                                                                        {}).values())
+        except (OSError, ValueError):
+            pass
+    return tot
+
+
 def verdict(table: ErrorTable, tolerance: float) -> str:
     worst, name, t = table.worst
     if worst < 0:
@@ -156,9 +179,15 @@ def verdict(table: ErrorTable, tolerance: float) -> str:
             f"the paper's claim < {100 * tolerance:g} %")
 
 
-def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed) -> str:
+def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
+                    lammps_s: float = 0.0) -> str:
     nz_fine = max(sols)
     tab = tables[nz_fine]
+    noise = noise_floor(ens, tab)
+    noise_rows = ["| t | " + " | ".join(noise) + " |", "|---|" + "---|" * len(noise)]
+    for k, t in enumerate(tab.t):
+        noise_rows.append(f"| {t:g} | " + " | ".join(f"{100 * noise[n][k]:.2f} %"
+                                                     for n in noise) + " |")
     lines = [
         "# icidr validate: transient DEM vs iCIDR (Figure 8, section 6)",
         "",
@@ -178,6 +207,14 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed) 
         f"## Relative errors, DEM mean vs iCIDR nz = {nz_fine}",
         "",
         tab.markdown(),
+        "",
+        "DEM noise floor: max over bins of the standard error of the DEM mean "
+        f"(std/sqrt({ens.n})), same scale. Errors at this level are not resolved.",
+        "",
+        *noise_rows,
+        "",
+        "Note: phi is normalised by phi0, so its errors are small even where the "
+        "profiles' shapes differ (the phi perturbation is ~2 % of phi0); look at the figure.",
     ]
     for nz, t in sorted(tables.items()):
         if nz != nz_fine:
@@ -190,6 +227,12 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed) 
         lines += ["", "Failed repeats: " + "; ".join(f"{r.dir.name}: {r.error}" for r in failed)]
     tot = sum(timings.values())
     lines += ["", "## Time", "",
+              f"LAMMPS wall time of the repeats as they were run (run.json): {lammps_s:.1f} s; "
+              f"analysis (coarse-graining, errors) "
+              f"{timings.get('analysis (coarse-graining, errors)', 0.0):.2f} s = "
+              f"{100 * timings.get('analysis (coarse-graining, errors)', 0.0) / lammps_s:.2f} % "
+              "of it." if lammps_s > 0 else "", "",
+              "This invocation:", "",
               "| part | seconds | share |", "|---|---|---|"]
     for k, v in timings.items():
         lines.append(f"| {k} | {v:.1f} | {100 * v / tot:.1f} % |" if tot > 0 else
@@ -226,6 +269,8 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dic
     write_text_atomic(out / "dem_profiles.csv", profiles_csv(ens))
     timings["report (figure, files)"] = time.perf_counter() - t0
     worst, field, t_worst = tables[nz_fine].worst
+    lammps_s = lammps_wall_seconds(res.repeats)
+    noise = noise_floor(ens, tables[nz_fine])
     summary = {
         "verdict": verdict(tables[nz_fine], case.compare.tolerance),
         "agrees": bool(0 <= worst < case.compare.tolerance),
@@ -234,10 +279,12 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dic
         "errors": {str(nz): tb.rows() for nz, tb in tables.items()},
         "repeats_ok": ens.n, "repeats_failed": [r.dir.name for r in failed],
         "icidr_status": {str(nz): s.status for nz, s in sols.items()},
-        "timings_s": timings, "case": case.to_toml(), "versions": versions(),
+        "noise_floor": {k: v.tolist() for k, v in noise.items()},
+        "timings_s": timings, "lammps_wall_s_as_run": lammps_s,
+        "case": case.to_toml(), "versions": versions(),
     }
     write_text_atomic(out / "report.md", report_markdown(case, ens, tables, sols, timings,
-                                                         failed))
+                                                         failed, lammps_s))
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
     _say(summary["verdict"], progress)
     _say(f"report: {out / 'report.md'}", progress)
