@@ -41,22 +41,10 @@ def _csv(rows: list[dict]) -> str:
 
 
 def run_or_resume(case, path: Path, *, progress=True, force=False):
-    """Solve ``case`` into ``path`` (profiles.nc) unless a finished file of the same case exists."""
-    from continuum import solve
-    from continuum.io import read_profiles, write_profiles
+    from continuum.io import solve_cached
 
-    if path.exists() and not force:
-        try:
-            old = read_profiles(path)
-            if old.case is not None and old.case.to_dict() == case.to_dict():
-                print(f"  {path}: already computed (status {old.status}, t_end "
-                      f"{old.t_end:.6g}); --force to recompute")
-                return old
-        except Exception:  # unreadable or partial: recompute
-            pass
-    sol = solve(case, progress=progress)
-    write_profiles(sol, path)
-    return sol
+    return solve_cached(case, path, progress=progress, force=force,
+                        log=lambda m: print(m + "; --force to recompute"))
 
 
 def cmd_continuum(args) -> int:

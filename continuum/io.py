@@ -80,3 +80,26 @@ def read_profiles(path) -> Solution:
                         message=attr("message"), last_state=last, stats=stats)
     finally:
         f.close()
+
+
+def solve_cached(case, path, *, progress=None, force=False, log=print) -> Solution:
+    """Solve ``case`` into ``path`` unless ``path`` already holds a run of the same case
+    (then it is read back): reruns resume a sweep or a figure set where it stopped."""
+    from pathlib import Path
+
+    from continuum.solver import solve
+
+    path = Path(path)
+    if path.exists() and not force:
+        try:
+            old = read_profiles(path)
+        except Exception:  # unreadable or foreign file: recompute
+            old = None
+        if old is not None and old.case is not None and old.case.to_dict() == case.to_dict():
+            if log:
+                log(f"  {path}: already computed (status {old.status}, t_end {old.t_end:.6g})")
+            return old
+    sol = solve(case, progress=progress)
+    write_profiles(sol, path)
+    return sol
+
