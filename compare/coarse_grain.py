@@ -130,14 +130,17 @@ def _bin_entries(y, r, h, method):
     if method != "area":
         raise ValueError(f"phi method {method!r}: allowed {', '.join(map(repr, PHI_METHODS))}")
     j0 = np.floor((y - r) / h)
+    j0i = j0.astype(np.int64)
     k_max = int(np.ceil(2.0 * np.max(r) / h)) + 1 if r.size else 1
     out, below = [], 0.0
+    edge = j0 * h - y  # height of the slab edge below the disk, relative to its centre
     for k in range(k_max):  # offsets (1-3), not particles
-        j = (j0 + k).astype(np.int64)
+        j = j0i + k if k else j0i
         if k == k_max - 1:
             out.append((j, 1.0 - below))
             break
-        upto = _cumulative_area_fraction((j0 + (k + 1)) * h - y, r)
+        edge += h
+        upto = _cumulative_area_fraction(edge, r)
         out.append((j, upto - below))
         below = upto
     return out
