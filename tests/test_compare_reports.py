@@ -100,3 +100,38 @@ def test_fit_end_to_end_on_a_tiny_case(tmp_path):
     assert I[0] > I[1] > I[2] > 0  # denser -> slower (2.11)
     assert all(0 < p["mu"] < 1 for p in s["points"])
     assert (tmp_path / "fig1.png").exists() and (tmp_path / "material.toml").exists()
+
+
+def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path, monkeypatch):
+    import sys
+    import types
+
+    import compare.table1
+    import compare.validate
+    from compare.paper import make_paper
+
+    def fake_fit(case, out, **kw):
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "table1.md").write_text("| mu_s | 0.25 |")
+        return {"params": {"mu_s": 0.25}, "errors": {"mu_s": 0.01}}
+
+    def fake_validate(case, out, **kw):
+        assert case.dem.repeats == 10 and case.cell.phi0 == 0.78  # the paper's fig. 8 case
+        return {"verdict": "AGREES: largest relative error 1.00 %", "worst_relative_error":
+                0.01, "worst_field": "u", "worst_time": 3.0}
+
+    fig = types.ModuleType("continuum.figures")
+    fig.make_figures = lambda out, quick=False: {"fig4a_png": str(out / "fig4a.png"),
+                                                 "fig4a_t_star": 0.0105}
+    monkeypatch.setitem(sys.modules, "continuum.figures", fig)
+    monkeypatch.setattr(compare.table1, "run_fit", fake_fit)
+    monkeypatch.setattr(compare.validate, "validate", fake_validate)
+    make_paper(tmp_path, progress=False)
+    md = (tmp_path / "report.md").read_text()
+    for s in ("0.01052", "fig4a_t_star | 0.0105", "| mu_s | 0.25 |", "AGREES", "0.248",
+              "< 2.5 %"):
+        assert s in md, s
+    monkeypatch.setattr(compare.validate, "validate", lambda *a, **k: 1 / 0)
+    make_paper(tmp_path, progress=False)
+    md = (tmp_path / "report.md").read_text()
+    assert "Not produced: ZeroDivisionError" in md and "| mu_s | 0.25 |" in md
