@@ -4,7 +4,8 @@ Fields are averaged over x, so the coarse-graining function is 1-D in z: the x-a
 a 2-D Gaussian of standard deviation w is the 1-D Gaussian of the same w (MercuryCG: cut
 at 3w, renormalised here so that it integrates to 1); the Lucy kernel is the 1-D Lucy
 polynomial ``5/(4c) (1 + 3|s|/c)(1 - |s|/c)^3`` with cutoff c. Disks are points at their
-centres. Fields, stress split and Lees–Edwards images are exactly those of
+centres. Each particle's kernel is renormalised on the grid (sum_k psi_k dz = 1), so the
+grid fields conserve mass and momentum exactly (the kernel must span a few grid points). Fields, stress split and Lees–Edwards images are exactly those of
 :mod:`compare.coarse_grain` (same accumulation code).
 """
 
@@ -36,12 +37,19 @@ def _kernel_entries(y, n, H, width, kernel):
     """Per grid offset: (grid index, psi) for z_k = (k + 1/2) H/n within the cutoff."""
     dz = H / n
     _, c = _kernel_weights(np.zeros(1), width, kernel)
+    if c <= dz:
+        raise ValueError(f"kernel cutoff {c:g} must exceed the grid spacing H/n = {dz:g}: "
+                         "use a wider kernel or more points")
     k0 = np.ceil((y - c) / dz - 0.5)
     out = []
+    total = np.zeros_like(y)
     for k in range(int(np.floor(2 * c / dz)) + 2):  # offsets, not particles
         j = k0 + k
-        out.append((j.astype(np.int64), _kernel_weights((j + 0.5) * dz - y, width, kernel)[0]))
-    return out
+        psi = _kernel_weights((j + 0.5) * dz - y, width, kernel)[0]
+        total += psi
+        out.append((j.astype(np.int64), psi))
+    norm = 1.0 / (total * dz)  # discrete normalisation: sum_k psi_k dz = 1 exactly
+    return [(j, psi * norm) for j, psi in out]
 
 
 def kernel_fields(frame: Frame, n_points: int, width: float,

@@ -178,3 +178,16 @@ def test_kernel_fields_tend_to_bin_fields_as_the_kernel_narrows(kernel, widths):
         errs.append(err)
     assert all(b < a for a, b in zip(errs, errs[1:])), errs
     assert errs[-1] < 0.1 * errs[0] and errs[-1] < 5e-3, errs
+
+
+@pytest.mark.parametrize("kernel, width", [("gaussian", 0.7), ("lucy", 1.5)])
+def test_kernel_conserves_mass_and_uses_lees_edwards_images(kernel, width):
+    H, n = 10.0, 200
+    fr = frame([0.3, 5.0], 0.5, vx=[0.03, 0.5], ly=H, lx=4.0)
+    k = kernel_fields(fr, n_points=n, width=width, kernel=kernel)
+    dz = H / n
+    assert (k.phi[0] * dz * 4.0).sum() == pytest.approx(2 * np.pi * 0.25, rel=1e-9)
+    # near the top, only the image of the bottom disk contributes: vx + V0
+    top = k.z > H - 0.2
+    assert np.all(k.rho[0, top] > 0)
+    np.testing.assert_allclose(k.u[0, top], 1.03, rtol=1e-12)
