@@ -16,8 +16,10 @@ Nodes z_i = i h, i = 0..N-1, h = H/(N-1), both walls included; faces at z_{i+1/2
 * The advective terms ``w u_z``, ``w w_z`` of (3.2)-(3.3) at nodes use the upwind
   one-sided difference (``'upwind'``) or the centred difference (``'centred'``).
 
-Every operator exists twice: applied by slicing (the right-hand side, fast) and as a
-``scipy.sparse`` matrix (the Jacobian); the upwind choice is frozen at the current state.
+The operators are applied by slicing (right-hand side); their derivatives are given as
+tridiagonal diagonals (the fast Jacobian of :class:`continuum.model.ShearCellModel`) and as
+``scipy.sparse`` matrices (the reference Jacobian). The upwind side is frozen at the
+current state, which is the exact derivative away from w = 0.
 """
 
 from __future__ import annotations

@@ -11,9 +11,13 @@ walls u(0) = 0, u(H) = 1, w(0) = w(H) = 0 (3.9), phi free. The grid (``FDGrid`` 
 advection. The state is ``y = [phi (N), u (N-2 interior), w (N-2 interior)]``.
 
 The Jacobian is assembled by the chain rule from those operators and the exact
-(complex-step) derivatives of T and S, e.g. d(T_z/phi)/du = diag(1/phi) Div diag(dT/du_z) G:
-block-tridiagonal (``scipy.sparse``) for FD, dense and exact for Chebyshev. The upwind
-choice is frozen at the current state (the exact derivative away from w = 0).
+(complex-step) derivatives of T and S, e.g. d(T_z/phi)/du = diag(1/phi) Div diag(dT/du_z) G.
+FD: every equation at node i depends on nodes i-1, i, i+1 only, so J is 27 diagonals,
+scattered into a fixed CSC pattern (:meth:`jacobian`) or into LAPACK band storage in the
+node-major order (:meth:`jacobian_band`, half-bandwidth 5). Chebyshev: dense and exact
+(column scalings of D and one matrix product). :meth:`jacobian_operators` is the generic
+operator-algebra version both are tested against. The upwind choice is frozen at the
+current state (the exact derivative away from w = 0).
 """
 
 from __future__ import annotations

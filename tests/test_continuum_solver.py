@@ -117,4 +117,5 @@ def test_icidr_fig6_converges_to_steady_state():
         assert s.status == "finished"
         w = s.diagnostics["w_max"]
         assert w[np.searchsorted(s.t, 10.0)] < 0.05 * w[0]
-    assert np.max(np.abs(a.w - sample(b, a.z, "w"))) < 2e-3 * 1 + 0 * a.w.max()
+    for f, tol in (("u", 2e-3), ("w", 2e-3), ("phi", 5e-3)):
+        assert np.max(np.abs(getattr(a, f) - sample(b, a.z, f))) < tol
