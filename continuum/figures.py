@@ -162,18 +162,20 @@ def make_figures(out_dir, *, quick: bool = False, progress=None) -> dict:
 
     # -- figures 6 and 7: iCIDR, FD Nz = 47 (circles) and 201 (lines) -----------------------
     t_end = 10.0 if quick else 20.0
-    times = [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 20.0]
-    times = [t for t in times if t <= t_end]
-    outs = sorted(set(times) | set(np.linspace(0, t_end, 201).round(10)))
-    opts = [f"continuum.t_end={t_end}", f"continuum.output_times={list(map(float, outs))}"]
+    snap = {6: [0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0],     # (3.16) relaxes fast
+            7: [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 20.0]}
     for fig_no, name, fields in ((6, "fig6_icidr", ("w",)), (7, "fig7_icidr", ("u", "w", "phi"))):
-        c = _case(name, *opts)
+        times = [t for t in snap[fig_no] if t <= t_end]
+        outs = sorted(set(times) | set(np.linspace(0, t_end, 201).round(10)))
+        c = _case(name, f"continuum.t_end={t_end}",
+                  f"continuum.output_times={list(map(float, outs))}")
         s47 = run(f"{name}_fd_47", c.replace({"continuum.nz": 47}))
         s201 = run(f"{name}_fd_201", c.replace({"continuum.nz": 201}))
         ncols = len(fields) + (2 if fig_no == 7 else 1)
         fig, ax = plt.subplots(1, ncols, figsize=(3.2 * ncols, 4))
         for a, f in zip(ax, fields):
-            _snapshots(a, s201, f, times, "-", "Nz = 201")
+            _snapshots(a, s201, f, times, "-", "Nz = 201 (t = " +
+                       ", ".join(f"{t:g}" for t in times) + ")")
             _snapshots(a, s47, f, times, "o", "Nz = 47", mfc="none", ms=3)
             a.set_xlabel(f)
             a.set_ylabel("z")
@@ -185,9 +187,10 @@ def make_figures(out_dir, *, quick: bool = False, progress=None) -> dict:
             ax[-2].set_xlim(-2, 4)
             ax[-2].set_xlabel(r"$\chi$ at t = 0")
         a = ax[-1]
-        a.plot(s201.t, s201.diagnostics["w_max"], "r-", label="Nz = 201")
-        a.plot(s47.t[::4], s47.diagnostics["w_max"][::4], "bo", mfc="none", ms=3,
-               label="Nz = 47")
+        plot = a.semilogy if fig_no == 6 else a.plot
+        plot(s201.t, s201.diagnostics["w_max"], "r-", label="Nz = 201")
+        plot(s47.t[::4], s47.diagnostics["w_max"][::4], "bo", mfc="none", ms=3,
+             label="Nz = 47")
         a.set_xlabel("t")
         a.set_ylabel("max |w|")
         a.legend(fontsize=7)
