@@ -10,9 +10,9 @@ slab velocities u(z), and
     mu = ||tau||/p,      I = gamma_dot d / sqrt(p/rho_*)            (2.9) with w_z = 0,
 
 with d the mean diameter and rho_* the grain density of the case. The point of a run is the
-mean over all (repeat, block) samples, its uncertainty the standard error of that mean
-(std/sqrt(n); blocks are treated as independent, which holds when a block is longer than
-the stress correlation time).
+mean over all (repeat, block) samples; its uncertainty is the larger of the standard error
+over all blocks (std/sqrt(n), valid when a block is longer than the stress correlation
+time) and the standard error of the repeat means (independent runs, always valid).
 
 Fits (scipy.optimize.curve_fit, ``absolute_sigma=True``, so the covariance is that of the
 stated errors):
@@ -92,12 +92,20 @@ def steady_point(phi0: float, repeats: list[Profiles], *, n_blocks: int, d: floa
     s = {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
     n = len(s["I"])
 
-    def se(x):
-        return float(np.std(x, ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
+    def se(x, key):
+        """max(SE over all blocks, SE of the repeat means): blocks of one repeat may be
+        correlated (then the repeat scatter is the honest one)."""
+        blocks = float(np.std(x, ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
+        if len(parts) < 2:
+            return blocks
+        means = np.array([q[key].mean() for q in parts])
+        reps = float(np.std(means, ddof=1) / np.sqrt(len(means)))
+        return max(blocks, reps) if np.isfinite(blocks) else reps
 
     return SteadyPoint(phi0, float(s["I"].mean()), float(s["mu"].mean()),
                        float(s["phi"].mean()), float(s["p"].mean()),
-                       float(s["gamma_dot"].mean()), se(s["I"]), se(s["mu"]), se(s["phi"]),
+                       float(s["gamma_dot"].mean()), se(s["I"], "I"), se(s["mu"], "mu"),
+                       se(s["phi"], "phi"),
                        n, s)
 
 

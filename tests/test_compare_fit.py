@@ -60,3 +60,25 @@ def test_block_samples_measure_mu_and_I_from_stress_and_shear_rate():
     np.testing.assert_allclose(s["I"], g / np.sqrt(p))
     np.testing.assert_allclose(s["phi"], 0.78)
     assert len(s["I"]) == 4
+
+
+def test_steady_point_error_is_the_larger_of_block_and_repeat_scatter():
+    from compare.coarse_grain import Profiles
+    from compare.fit import steady_point
+
+    def prof(p):
+        nf, nb = 10, 5
+        z = (np.arange(nb) + 0.5) * 2.0
+        sig = np.zeros((nf, nb, 3))
+        sig[..., 0] = sig[..., 1] = -p
+        sig[..., 2] = 0.4 * p
+        u = np.broadcast_to(z / 10.0, (nf, nb)).copy()
+        return Profiles(z, np.arange(nf) * 1.0, np.full((nf, nb), 0.78), 0 * u, u,
+                        0 * u, sig, sig, 0 * sig, "area", 2.0, 10.0)
+
+    # each repeat is constant in time (block scatter 0), the repeats differ: I scatters
+    pt = steady_point(0.78, [prof(0.08), prof(0.10)], n_blocks=5, d=1.0, rho=1.0)
+    I = [0.1 / np.sqrt(0.08), 0.1 / np.sqrt(0.10)]
+    assert pt.I == pytest.approx(np.mean(I))
+    assert pt.sI == pytest.approx(np.std(I, ddof=1) / np.sqrt(2), rel=1e-9)
+    assert pt.mu == pytest.approx(0.4) and pt.smu == pytest.approx(0.0, abs=1e-12)
