@@ -51,7 +51,8 @@ def converge(case, nz_list, *, progress=None, solver=solve) -> dict:
     rows = []
     for nz in nz_list[:-1]:
         e = errors_against(sols[nz], finest)
-        rows.append({"nz": nz, "h": H / (nz - 1), "status": sols[nz].status, **e})
+        rows.append({"nz": nz, "h": H / (nz - 1), "status": sols[nz].status, **e,
+                     **{f"order_{f}": float("nan") for f in FIELDS}})
     for a, b in zip(rows, rows[1:]):
         for f in FIELDS:
             with np.errstate(divide="ignore", invalid="ignore"):

@@ -66,3 +66,12 @@ def test_cli_sweep_and_stability(tmp_path, capsys):
     assert text[2].startswith("81,blew_up")
     assert main(["stability", "fig3_muI", "--out", str(tmp_path / "st")]) == 0
     assert (tmp_path / "st" / "stability.csv").exists()
+
+
+def test_cli_converge_prints_orders(tmp_path, capsys):
+    assert main(["converge", "fig6_icidr", "--nz", "21,41,81", "--set", "continuum.t_end=1.0",
+                 "--set", "continuum.output_times=[0.5, 1.0]", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "errors vs Nz = 81" in out and (tmp_path / "converge.csv").exists()
+    rows = (tmp_path / "converge.csv").read_text().splitlines()
+    assert rows[0].startswith("nz,h,status,phi,u,w") and len(rows) == 3

@@ -119,3 +119,11 @@ def test_icidr_fig6_converges_to_steady_state():
         assert w[np.searchsorted(s.t, 10.0)] < 0.05 * w[0]
     for f, tol in (("u", 2e-3), ("w", 2e-3), ("phi", 5e-3)):
         assert np.max(np.abs(getattr(a, f) - sample(b, a.z, f))) < tol
+
+
+def test_mu_i_blows_up_from_ic_5_7_even_at_nz_47():
+    """Sec. 5: for (5.7) mu(I),Phi(I) is strongly ill-posed; even the coarse FD grid fails."""
+    s = run("continuum.rheology=muI", "initial.kind=sine", "continuum.scheme=fd",
+            "continuum.nz=47", "continuum.t_end=20.0")
+    assert s.status == "blew_up" and s.t_end < 20.0
+    assert all(np.all(np.isfinite(v)) for v in s.last_state.values())
