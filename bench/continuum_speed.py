@@ -7,7 +7,7 @@ iCIDR, IC (5.7), t in [0, 20]:
   3. Chebyshev Nz = 201 (exact dense Jacobian)                   -- goal < 3 s.
 Also: FD Nz = 201 with a finite-difference Jacobian on the known sparsity pattern.
 
-    OMP_NUM_THREADS=1 .venv/bin/python bench/continuum_speed.py [--repeat N]
+    OMP_NUM_THREADS=1 .venv/bin/python bench/continuum_speed.py [--repeat N] [--cpu]
 """
 
 from __future__ import annotations
@@ -19,14 +19,17 @@ from continuum import solve
 from icidr.case import load_case
 
 
+CLOCK = time.perf_counter
+
+
 def timed(overrides, jacobian="exact", repeat=1):
     case = load_case(None, ["initial.kind=sine", "continuum.rheology=icidr",
                             "continuum.t_end=20.0", *overrides])
     best, sol = float("inf"), None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         sol = solve(case, jacobian=jacobian)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, CLOCK() - t0)
     assert sol.status == "finished", sol.message
     return best, sol
 
@@ -34,7 +37,12 @@ def timed(overrides, jacobian="exact", repeat=1):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=1, help="best of N for the fast runs")
+    ap.add_argument("--cpu", action="store_true", help="time by process CPU time (steadier "
+                    "than wall time on a shared machine)")
     args = ap.parse_args()
+    global CLOCK
+    CLOCK = time.process_time if args.cpu else time.perf_counter
+    print(f"clock: {'process CPU time' if args.cpu else 'wall time'}")
     r = args.repeat
     fd201, s = timed(["continuum.scheme=fd", "continuum.nz=201"], repeat=r)
     print(f"FD   Nz=201  exact Jacobian    {fd201:8.3f} s  ({s.stats['steps']} steps, "
