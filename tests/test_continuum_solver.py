@@ -127,3 +127,16 @@ def test_mu_i_blows_up_from_ic_5_7_even_at_nz_47():
             "continuum.nz=47", "continuum.t_end=20.0")
     assert s.status == "blew_up" and s.t_end < 20.0
     assert all(np.all(np.isfinite(v)) for v in s.last_state.values())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["gaussian_w", "sine"])
+def test_fd_and_chebyshev_converge_to_the_same_icidr_solution(kind):
+    """Cross-scheme check: FD Nz = 801 and Chebyshev Nz = 201 agree to < 1e-3 (measured:
+    ~1e-4 in phi, <= 5e-5 in u, <= 5e-4 in w)."""
+    opts = [f"initial.kind={kind}", "continuum.t_end=10.0",
+            "continuum.output_times=[1.0, 3.0, 10.0]"]
+    a = run(*opts, "continuum.scheme=fd", "continuum.nz=801")
+    b = run(*opts, "continuum.scheme=chebyshev", "continuum.nz=201")
+    for f in ("phi", "u", "w"):
+        assert np.max(np.abs(sample(b, a.z, f) - getattr(a, f))) < 1e-3
