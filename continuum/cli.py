@@ -73,9 +73,9 @@ def cmd_sweep(args) -> int:
         rows.append({"nz": nz, "status": sol.status, "t_end": sol.t_end})
         print(f"  {sol.status}, t_end = {sol.t_end:.6g}")
     write_text_atomic(out / "sweep.csv", _csv(rows))
-    print(f"{'Nz':>6} {'status':>9} {'t*':>10}")
+    print(f"{'Nz':>6} {'status':>9} {'t_end (t* if blew_up)':>22}")
     for r in rows:
-        print(f"{r['nz']:6d} {r['status']:>9} {r['t_end']:10.5g}")
+        print(f"{r['nz']:6d} {r['status']:>9} {r['t_end']:22.5g}")
     print(f"wrote {out / 'sweep.csv'}")
     return 0
 
@@ -106,8 +106,9 @@ def cmd_stability(args) -> int:
     print(f"initial field '{case.initial.kind}', {len(chi)} points; chi > 0 at {ill.sum()}")
     print(f"mu(I),Phi(I): Lambda > 0 at {(Lm > 1e-6).sum()} points; agrees with chi > 0 at "
           f"{int(((Lm > 1e-6) == ill).sum())}/{len(chi)}; max Lambda {Lm.max():.3g}")
-    print(f"iCIDR: max Lambda {Li.max():.3g} (<= 0: bounded growth); max Re lambda over xi "
-          f"in [{tab['xi'][0]:g}, {tab['xi'][-1]:g}]: {gi.max():.3g}")
+    print(f"iCIDR: Lambda = Re lambda/xi^2 at xi = 1e4 at most {Li.max():.2g} (~0: bounded "
+          f"growth); max Re lambda over xi in [{tab['xi'][0]:g}, {tab['xi'][-1]:g}]: "
+          f"{gi.max():.3g}")
     if args.out:
         out = Path(args.out)
         rows = [{"z": float(z), "chi": float(a), "Lambda_muI": float(b),
