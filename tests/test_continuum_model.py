@@ -99,3 +99,12 @@ def test_fast_jacobian_equals_operator_algebra(rheology, scheme, transport):
         r, c = np.nonzero(np.abs(P) > 0)
         assert np.max(np.abs(r - c)) <= k
         assert np.allclose(band[2 * k + r - c, c], P[r, c], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("rheology", ["muI", "icidr"])
+def test_saturating_phi_form_keeps_the_exact_steady_state(rheology):
+    """The alternative Phi(I) below (2.11) plugs in: (3.10) is still an exact equilibrium."""
+    m, y = model(rheology, "fd", "upwind", 47, "steady",
+                 ["material.phi_form=saturating", "material.phi_min=0.6", "material.I_star=0.3"])
+    assert np.max(np.abs(m.rhs(0.0, y))) < 1e-13
+
