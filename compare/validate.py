@@ -47,24 +47,14 @@ def dense_output_case(case, n: int = 201):
 
 def run_continuum(case, out_dir: Path, nz: int, *, progress=True):
     """iCIDR at ``nz`` into ``icidr_nz<nz>.nc`` (reused when the same case is there)."""
-    from continuum import solve
-    from continuum.io import read_profiles, write_profiles
+    from continuum.io import solve_cached
 
     c = dense_output_case(case).replace({"continuum.nz": nz})
-    path = out_dir / f"icidr_nz{nz}.nc"
-    if path.exists():
-        try:
-            old = read_profiles(path)
-            if old.case is not None and old.case.to_dict() == c.to_dict():
-                _say(f"{path.name}: reused (status {old.status})", progress)
-                return old
-        except Exception:  # unreadable: recompute
-            pass
     _say(f"iCIDR nz = {nz} to t = {c.continuum.t_end:g}", progress)
-    sol = solve(c, progress=progress or None)
+    sol = solve_cached(c, out_dir / f"icidr_nz{nz}.nc", progress=progress or None,
+                       log=(lambda m: _say(m.strip(), True)) if progress else None)
     if progress:
         print(file=sys.stderr)
-    write_profiles(sol, path)
     return sol
 
 
