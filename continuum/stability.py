@@ -91,3 +91,16 @@ def stability_table(case, rheologies=("muI", "icidr"), xi=None):
         out[f"Lambda_{name}"] = leading_coefficient(r, phis, uz, wz)
         out[f"growth_{name}"] = growth_rate(r, phis, uz, wz, xi)   # (n_points, n_xi)
     return out
+
+
+def quasi_static_rate(rheo: Rheology, phi0: float, u_z: float) -> float:
+    """Decay rate of phi perturbations of the steady state (3.10) when inertia is negligible.
+
+    Linearising phi_t = -phi0 w_z with T and S uniform in z (momentum balance without
+    inertia) gives, for every mean-free phi profile, phi'_t = lambda_qs phi' with
+    lambda_qs = phi0 (T_uz S_phi - S_uz T_phi)/(T_uz S_wz - T_wz S_uz), independent of the
+    wavenumber; the long-time relaxation of phi (and of u, slaved to it) is this slow.
+    """
+    _, _, dT, dS = rheo.flux_derivatives(np.array(phi0), np.array(u_z), np.array(0.0))
+    (Tp, Tu, Tw), (Sp, Su, Sw) = dT, dS
+    return float(phi0 * (Tu * Sp - Su * Tp) / (Tu * Sw - Tw * Su))

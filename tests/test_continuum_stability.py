@@ -42,3 +42,27 @@ def test_numerical_lambda_equals_closed_form_a9():
     assert np.all(np.abs(num[~pos]) < 1e-6 * np.abs(ana[~pos]).max())
     # (A 16)-(A 18): Lambda_+ > 0 <=> chi > 0
     assert np.array_equal(pos, chi(MAT, phi, uz, wz) > 0)
+
+
+@pytest.mark.parametrize("rheology", ["muI", "icidr"])
+def test_steady_state_is_linearly_stable_and_slow_phi_modes_match_quasi_static_rate(rheology):
+    """Eigenvalues of the discrete Jacobian at (3.10) (Chebyshev): none grows; for iCIDR the
+    slow phi modes accumulate at the quasi-static rate -0.0274 (inertia slows only the
+    lowest ones, down to -0.0025): the phi profile of (5.7) relaxes on a ~100 time scale."""
+    from continuum.model import ShearCellModel
+    from continuum.rheology import RHEOLOGIES
+    from continuum.stability import quasi_static_rate
+    from icidr.initial import InitialField
+
+    c = load_case(None, ["initial.kind=steady", "continuum.scheme=chebyshev", "continuum.nz=41",
+                         f"continuum.rheology={rheology}"])
+    m = ShearCellModel.from_case(c)
+    ev = np.sort(np.linalg.eigvals(m.jacobian(0.0, m.initial_state(InitialField.from_case(c))))
+                 .real)[::-1]
+    assert ev[0] < 1e-10
+    if rheology == "muI":   # its phi modes relax as fast as momentum diffuses: no separation
+        return
+    lam = quasi_static_rate(RHEOLOGIES[rheology](MAT), 0.78, 1 / 30)
+    assert lam < 0
+    slow = ev[(ev < -1e-8) & (ev > 1.5 * lam)]
+    assert slow.min() == pytest.approx(lam, rel=0.02) and np.all(slow >= lam * 1.001)
