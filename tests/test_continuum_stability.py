@@ -66,3 +66,24 @@ def test_steady_state_is_linearly_stable_and_slow_phi_modes_match_quasi_static_r
     assert lam < 0
     slow = ev[(ev < -1e-8) & (ev > 1.5 * lam)]
     assert slow.min() == pytest.approx(lam, rel=0.02) and np.all(slow >= lam * 1.001)
+
+
+def test_fd_smooth_slow_modes_match_chebyshev():
+    """The slowest smooth phi modes about (3.10) are the same for both discretisations.
+    (FD also has weakly damped odd-even phi modes, decay -> 0 like h^2: face averaging of
+    phi does not see a checkerboard; they are not excited by smooth data.)"""
+    from continuum.model import ShearCellModel
+    from icidr.initial import InitialField
+
+    rates = {}
+    for scheme, nz in (("fd", 101), ("chebyshev", 41)):
+        c = load_case(None, ["initial.kind=steady", f"continuum.scheme={scheme}",
+                             f"continuum.nz={nz}"])
+        m = ShearCellModel.from_case(c)
+        J = m.jacobian(0.0, m.initial_state(InitialField.from_case(c)))
+        ev, V = np.linalg.eig(J.toarray() if hasattr(J, "toarray") else J)
+        phi = V[:m.n].real
+        changes = (np.abs(np.diff(np.sign(phi), axis=0)) > 0).sum(axis=0)
+        keep = (changes >= 1) & (changes <= 3) & (ev.real < -1e-4)
+        rates[scheme] = np.sort(ev.real[keep])[::-1][:3]
+    assert np.allclose(rates["fd"], rates["chebyshev"], rtol=0.01)
