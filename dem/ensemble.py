@@ -145,7 +145,7 @@ def _collect(case, rdir: Path, meta: dict, stages: tuple[str, ...]) -> dict:
     for stage, t0 in (("steady", sch.prepare_end), ("transient", sch.transient_t0)):
         p = rdir / f"{stage}.dump"
         if (rdir / f"{stage}.restart").exists() and p.exists():
-            dumps[stage] = [[s, (s - t0) * dt] for s in outputs.dump_steps(p)]
+            dumps[stage] = [[s, round((s - t0) * dt, 12)] for s in outputs.dump_steps(p)]
     meta["dumps"] = dumps
     problems = []
     st = [r for r in rows if r["stage"] == "steady"]

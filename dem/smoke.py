@@ -155,9 +155,12 @@ def run_smoke(out: str | Path | None = None, overrides=()) -> int:
         problems = check_repeat(case, r.dir)
         ser = outputs.read_series_csv(r.dir / "series.csv")
         st = ser["stage"] == "steady"
+        chi2, pval, slope = linearity(*steady_profile(outputs.read_dump(r.dir / "steady.dump"),
+                                                      case.cell.H))
         print(f"icidr smoke: N = {case.dem.n_particles}, {case.dem.ranks} MPI ranks, "
               f"{time.time() - t0:.1f} s: steady mu = {np.mean(ser['mu'][st]):.3f}, "
-              f"I = {np.mean(ser['I'][st]):.3f}")
+              f"I = {np.mean(ser['I'][st]):.3f}, mean u profile: H du/dz = "
+              f"{slope * case.cell.H:.3f}, linear-fit p = {pval:.2g}")
     if problems:
         for p in problems:
             print(f"icidr smoke: FAILED: {p}", file=sys.stderr)
