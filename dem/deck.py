@@ -204,7 +204,7 @@ def _prepare(case, sch: Schedule, seed: int) -> list[str]:
         f"velocity all create {T!r} {seed} dist gaussian",
         f"fix integ all nve/limit {PREPARE_MAX_STEP}",
         f"fix hold_ke all temp/rescale 10 {T!r} {T!r} 0.0 1.0  # kinetic energy held small",
-        *_thermo(sch, "temp press"),
+        *_thermo(sch, "temp press pxy"),  # 6 columns like the shearing stages (progress)
         f"run {sch.prepare_hot}",
         "unfix integ",
         "unfix hold_ke",

@@ -68,7 +68,9 @@ def test_preparation_packing(run2, tmp_path):
     assert np.all(np.abs(phi - CASE.cell.phi0) < 4 * sd), (phi, sd)
     # kinetic energy held small: temperature at the end of the preparation run
     log = (run2 / "log.lammps").read_text().split("Loop time")[1]
-    last = [ln.split() for ln in log.splitlines() if len(ln.split()) == 5][-1]
+    rows = [ln.split() for ln in log.splitlines()]
+    last = [r for r in rows if len(r) == 6 and all(c.replace(".", "").replace("-", "")
+                                                   .replace("e", "").isdigit() for c in r)][-1]
     assert float(last[3]) <= 1.01e-3 * CASE.dem.prepare_temperature
 
 
