@@ -2,14 +2,20 @@
 
 The steady stage starts from u = z/H, w = 0 with zero granular temperature; the
 temperature, pressure and shear stress then rise to a plateau (at phi0 = 0.78, N = 900,
-H = 30 within about 5 time units, i.e. a strain of 0.2; ``bench/dem_transient_case.py``
-prints the run). The verdict is taken over the last ``dem.steady_window`` of the stage:
+H = 30 the 2-unit running mean of the kinetic energy is within 10 % of its window mean by
+t = 5.5-9.1 in 10 repeats, a strain of 0.2-0.3; ``bench/dem_transient_case.py`` prints it),
+so the default ``dem.steady_time`` = 50 with the verdict over its last 20 leaves a wide
+margin. The verdict is taken over the last ``dem.steady_window`` of the stage:
 
 * the window is cut into two halves, each into ``blocks`` blocks of block-averaged rows;
 * for the pressure, the shear stress and the fluctuation kinetic energy, Welch's t-test of
   the block means of the first half against those of the second must not detect a drift
   (p-value above ``p_min`` = 1e-3): no drift within the noise;
 * and every value must be finite and positive (pressure, shear stress, kinetic energy).
+
+The verdict uses cell averages. The mean velocity profile of a single repeat carries slow
+shear modes (decay time ~ H^2/(4 pi^2 nu) ~ 7 at H = 30, nu ~ 3), so judging *its*
+linearity needs windows much longer than that (tests/test_dem_slow.py uses 120).
 
 A repeat that fails the test is still kept; run.json records ``steady: false`` with the
 figures and the ensemble prints a warning (lengthen ``dem.steady_time``).

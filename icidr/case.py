@@ -138,7 +138,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "ranks": Key(1, int, "MPI ranks per repeat", "", check=lambda n: n >= 1,
                      allowed=">= 1"),
         "steady_time": Key(50.0, FLOAT, "simulated time of steady shear from u = z/H before "
-                           "the transient (stress and kinetic energy plateau after ~5 at "
+                           "the transient (stress and kinetic energy plateau after 5-10 at "
                            "phi0 = 0.78; see dem/steady.py)", "sec. 6", check=_pos,
                            allowed="> 0"),
         "keep_fluctuations": Key(True, bool, "keep each particle's velocity fluctuation about "
