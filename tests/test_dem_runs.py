@@ -171,3 +171,17 @@ def test_ensemble_failure_isolated_and_resume(tmp_path):
 
 def test_icidr_smoke_passes(tmp_path):
     assert icidr_main(["smoke", "--out", str(tmp_path)]) == 0
+
+
+def test_icidr_dem_command(tmp_path, capsys):
+    args = ["dem", "fig8_validate", "--out", str(tmp_path), "--quiet",
+            "--set", "dem.n_particles=100", "--set", "cell.H=6.0", "--set", "dem.repeats=1",
+            "--set", "dem.steady_time=3.0", "--set", "dem.steady_window=2.0",
+            "--set", "dem.prepare_time=1.0"]
+    assert icidr_main(args + ["--stages", "prepare,steady"]) == 0
+    assert (tmp_path / "repeat_000" / "steady.restart").exists()
+    assert not (tmp_path / "repeat_000" / "transient.dump").exists()
+    assert icidr_main(args + ["--stages", "warmup"]) == 2
+    assert "allowed are prepare, steady, transient" in capsys.readouterr().err
+    assert icidr_main(args + ["--set", "dem.seed=99"]) == 2  # another case in the same --out
+    assert "different case or seed" in capsys.readouterr().err
