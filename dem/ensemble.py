@@ -126,7 +126,7 @@ def last_step(rdir: Path) -> int | None:
     return None
 
 
-def _collect(case, rdir: Path, meta: dict, stages: tuple[str, ...]) -> dict:
+def _collect(case, rdir: Path, meta: dict) -> dict:
     """After LAMMPS: series.csv, dump frame lists, steadiness, sanity checks -> run.json."""
     sch = schedule(case)
     dt = sch.dt
@@ -214,7 +214,7 @@ def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | N
             meta.setdefault("wall_seconds", {})[",".join(todo)] = round(time.time() - t0, 3)
             if rc != 0 or first_missing_stage(rdir, stages) is not None:
                 raise RuntimeError(_last_error(rdir) + f" (exit code {rc})")
-        checks = _collect(case, rdir, meta, stages)
+        checks = _collect(case, rdir, meta)
         if checks["problems"]:
             raise RuntimeError("; ".join(checks["problems"]))
         meta["status"] = "finished"

@@ -32,11 +32,6 @@ def shear_rate(case) -> float:
     return V0 / case.cell.H
 
 
-def streaming_velocity(y, H: float) -> np.ndarray:
-    """u = V0 y/H: the profile removed by ``compute temp/deform`` (box bottom at y = 0)."""
-    return V0 * np.asarray(y, dtype=float) / H
-
-
 def wrap_y(y, vx, H: float):
     """Map heights into [0, H) with the Lees–Edwards velocity shift (-V0 per upward crossing)."""
     y = np.asarray(y, dtype=float)
