@@ -185,3 +185,18 @@ def test_icidr_dem_command(tmp_path, capsys):
     assert "allowed are prepare, steady, transient" in capsys.readouterr().err
     assert icidr_main(args + ["--set", "dem.seed=99"]) == 2  # another case in the same --out
     assert "different case or seed" in capsys.readouterr().err
+
+
+def test_resumed_run_is_identical_to_uninterrupted(tmp_path):
+    """Every stage starts from clear + read_restart, so stopping between stages changes nothing."""
+    case = CASE.replace({"dem.n_particles": 100, "cell.H": 6.0, "dem.steady_time": 3.0,
+                         "dem.steady_window": 2.0, "dem.prepare_time": 1.0, "dem.ranks": 1,
+                         "continuum.t_end": 0.5, "continuum.output_times": [0.0, 0.5]})
+    a = run_ensemble(case, tmp_path / "a", progress=False)
+    run_ensemble(case, tmp_path / "b", stages="prepare", progress=False)
+    run_ensemble(case, tmp_path / "b", stages="prepare,steady", progress=False)
+    b = run_ensemble(case, tmp_path / "b", progress=False)
+    assert a.ok and b.ok
+    for name in ("steady.dump", "transient.dump", "series.csv"):
+        assert ((tmp_path / "a/repeat_000" / name).read_bytes()
+                == (tmp_path / "b/repeat_000" / name).read_bytes()), name
