@@ -2,7 +2,9 @@
 
 Dump columns (contracts.md): ``id type radius mass x y vx vy omegaz c_stress[1]
 c_stress[2] c_stress[4]``; per-atom stress is stress x area with the sign of -virial, its
-kinetic part about u = V0 y/H. ``series.csv`` (written by :func:`write_series_csv`) has one
+kinetic part about u = V0 y/H. Positions are as LAMMPS holds them: an atom not yet remapped
+(LAMMPS remaps at neighbour-list rebuilds) can lie a little outside [0, H); wrap it with the
+Lees–Edwards velocity shift (:func:`dem.lees_edwards.wrap_y`). ``series.csv`` (written by :func:`write_series_csv`) has one
 row per averaging interval of the shearing stages:
 
 * ``t``: time within the stage (steady: since u = z/H was imposed; transient: since the

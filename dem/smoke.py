@@ -28,6 +28,7 @@ import numpy as np
 from icidr.case import load_case, packaged_case
 from icidr.initial import InitialField
 from dem import outputs
+from dem.lees_edwards import wrap_y
 
 P_MIN = 1e-3  # p-value below which the profile is not linear within noise
 SLOPE_TOL = 0.2
@@ -43,6 +44,16 @@ SMOKE_OVERRIDES = {
 def smoke_case(overrides=()):
     case = load_case(packaged_case("fig8_validate"), SMOKE_OVERRIDES)
     return case.replace(dict(overrides)) if overrides else case
+
+
+def le_wrapped(frame: outputs.DumpFrame, H: float) -> outputs.DumpFrame:
+    """The frame with every y in [0, H) and the Lees–Edwards shift applied to vx.
+
+    LAMMPS remaps atoms into the box only when it rebuilds neighbour lists, so a dump can
+    hold an atom just outside [0, H) (about 5 in 10^5 atom-frames at N = 900).
+    """
+    y, vx = wrap_y(frame["y"], frame["vx"], H)
+    return outputs.DumpFrame(frame.step, frame.box, {**frame.columns, "y": y, "vx": vx})
 
 
 def binned_means(frame: outputs.DumpFrame, H: float, bin_height: float, values: dict):
@@ -66,6 +77,7 @@ def steady_profile(frames, H: float, bin_height: float = 2.0, blocks: int = 4):
     """
     per = []
     for f in frames:
+        f = le_wrapped(f, H)
         zc, m, _ = binned_means(f, H, bin_height, {"u": f["vx"]})
         per.append(m["u"])
     per = np.array(per)
@@ -91,7 +103,8 @@ def first_frame_mismatch(case, frame: outputs.DumpFrame, bin_height: float = 2.0
     """Largest |binned mean - binned field| / standard error for u and w in ``frame``."""
     H = case.cell.H
     f = InitialField.from_case(case)
-    y = np.mod(frame["y"], H)
+    frame = le_wrapped(frame, H)
+    y = frame["y"]
     zc, m, count = binned_means(frame, H, bin_height,
                                 {"u": frame["vx"], "w": frame["vy"],
                                  "fu": f.u(y), "fw": f.w(y),
