@@ -204,9 +204,33 @@ def table_1_markdown(fit: FitResult) -> str:
         z = (v - paper) / e if e > 0 else float("nan")
         rows.append(f"| {k} | {v:.4f} | {e:.4f} | {paper} | {z:+.1f} |")
     rows.append("")
-    rows.append(f"chi^2/dof: mu(I) {fit.chi2_mu:.2f}/{fit.dof_mu}, "
+    rows.append(f"chi^2/dof of the fit: mu(I) {fit.chi2_mu:.2f}/{fit.dof_mu}, "
                 f"Phi(I) {fit.chi2_phi:.2f}/{fit.dof_phi}")
+    cm, cp = paper_chi2(fit.points)
+    rows.append(f"chi^2 of the paper's Table 1 values against these points: mu(I) {cm:.2f}, "
+                f"Phi(I) {cp:.2f} ({len(fit.points)} points)")
+    I = [p.I for p in fit.points]
+    loose = [k for k in PAPER_TABLE_1 if not fit.errors[k] < 0.5 * abs(fit.params[k])]
+    if loose:
+        rows.append(f"Not constrained by data with I in [{min(I):.3g}, {max(I):.3g}] "
+                    f"(error > 50 %): {', '.join(loose)}; add lower phi0 (larger I) to "
+                    "compare.fit_phi0.")
     return "\n".join(rows)
+
+
+def paper_chi2(points) -> tuple[float, float]:
+    """chi^2 of Table 1's (2.10) and (2.11) against the points (same errors as the fit)."""
+    P = PAPER_TABLE_1
+    I = np.array([p.I for p in points])
+    sI = _finite_sigma(np.array([p.sI for p in points]), 1e-12)
+    mu = np.array([p.mu for p in points])
+    smu = _finite_sigma(np.array([p.smu for p in points]), 1e-12)
+    slope = (P["mu_d"] - P["mu_s"]) * P["I0"] / (I + P["I0"]) ** 2
+    cm = np.sum((mu - mu_of_I(I, P["mu_s"], P["mu_d"], P["I0"])) ** 2 /
+                (smu ** 2 + (slope * sI) ** 2))
+    phi0 = np.array([p.phi0 for p in points])
+    cp = np.sum(((P["phi_c"] - phi0) / P["a"] - I) ** 2 / sI ** 2)
+    return float(cm), float(cp)
 
 
 def table_1_csv(fit: FitResult) -> str:
