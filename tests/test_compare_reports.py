@@ -88,6 +88,14 @@ def test_validate_end_to_end_on_a_tiny_case_writes_every_report_file(tmp_path):
     row0 = summ["errors"]["41"][0]
     assert row0["u_max"] < 0.05 and row0["w_max"] < 0.05
     assert check_chain(tmp_path / "dem", case) == []
+    # a corrupted frame is found: one atom's stress becomes nan
+    dump = tmp_path / "dem" / "repeat_001" / "transient.dump"
+    lines = dump.read_text().split("\n")
+    cols = lines[9].split()
+    lines[9] = " ".join(cols[:-1] + ["nan"])
+    dump.write_text("\n".join(lines))
+    problems = check_chain(tmp_path / "dem", case)
+    assert problems and any("repeat_001/transient" in p and "non-finite" in p for p in problems)
 
 
 @pytest.mark.slow
