@@ -200,3 +200,17 @@ def test_resumed_run_is_identical_to_uninterrupted(tmp_path):
     for name in ("steady.dump", "transient.dump", "series.csv"):
         assert ((tmp_path / "a/repeat_000" / name).read_bytes()
                 == (tmp_path / "b/repeat_000" / name).read_bytes()), name
+
+
+def test_many_output_times(tmp_path):
+    """The default 201 evenly spaced output times (a long next-dump expression) all appear."""
+    case = CASE.replace({"dem.n_particles": 100, "cell.H": 6.0, "dem.steady_time": 1.0,
+                         "dem.steady_window": 1.0, "dem.prepare_time": 1.0, "dem.ranks": 1,
+                         "continuum.t_end": 1.0, "continuum.output_times": [],
+                         "continuum.n_outputs": 201})
+    res = run_ensemble(case, tmp_path, progress=False)
+    assert res.ok, res.repeats[0].error
+    meta = json.loads((res.repeats[0].dir / "run.json").read_text())
+    t = [x[1] for x in meta["dumps"]["transient"]]
+    assert len(t) == 201
+    np.testing.assert_allclose(t, case.output_times, atol=case.dem.dt / 2)
