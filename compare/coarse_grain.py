@@ -155,14 +155,15 @@ def _accumulate(frame: Frame, vx, entries, nb: int):
     ``entries``: per offset, (unwrapped target index ``(nf, N)``, weight or ``None`` for 1).
     The image number ``floor(j/nb)`` wraps the index and shifts vx by ``-floor(j/nb) V0``
     (the velocity of that Lees–Edwards image); ``vx`` is that of the wrapped frame
-    (:func:`_wrap`). Each offset is a sparse (targets x particles)
-    matrix with one entry per column, applied to each quantity.
+    (:func:`_wrap`). All offsets form one sparse (targets x particles) matrix with k entries
+    per column, applied to each quantity.
     """
     nf, N = np.shape(frame.y)
+    n = nf * N
+    k = len(entries)
     vz = np.asarray(frame.vy, float)
     m = np.asarray(frame.mass, float)
     r = np.asarray(frame.radius, float)
-    sc = contact_stress(frame)
     q = np.empty((_NQ, nf, N))
     np.multiply(np.pi * r, r, out=q[0])
     q[1] = m
@@ -171,28 +172,31 @@ def _accumulate(frame: Frame, vx, entries, nb: int):
     np.multiply(q[2], vx, out=q[4])
     np.multiply(q[3], vz, out=q[5])
     np.multiply(q[2], vz, out=q[6])
+    sc = contact_stress(frame)
     q[7:10] = 0.0 if sc is None else np.moveaxis(sc, -1, 0)
-    q = q.reshape(_NQ, nf * N)
-    frame_off = (np.arange(nf, dtype=np.int64) * nb)[:, None]
-    cols = np.arange(nf * N + 1)
-    sums = np.zeros((_NQ, nf * nb))
-    for j, wgt in entries:
-        wgt = np.ones(nf * N) if wgt is None else np.ravel(wgt)
-        outside = np.flatnonzero((j < 0) | (j >= nb))
-        img = np.floor_divide(j.ravel()[outside], nb)
-        jj = j + frame_off
-        if outside.size:
-            jj = jj.ravel()
-            jj[outside] -= img * nb
-        S = csc_matrix((wgt, jj.ravel(), cols), shape=(nf * nb, nf * N))
-        for i in range(_NQ):
-            sums[i] += S @ q[i]
-        if outside.size:  # entries that are Lees–Edwards images: vx -> vx + s
-            s = -frame.V0 * img
-            ww = wgt[outside]
-            mi, pxi, pzi = q[1, outside], q[2, outside], q[3, outside]
-            for i, dq in ((2, mi * s), (4, 2 * s * pxi + mi * s * s), (6, s * pzi)):
-                sums[i] += np.bincount(jj[outside], ww * dq, minlength=nf * nb)
+    q = q.reshape(_NQ, n)
+    itype = np.int32 if nf * nb < 2 ** 31 else np.int64  # scipy's index type: no copy
+    J = np.empty((n, k), itype)
+    W = np.empty((n, k))
+    for c, (j, wgt) in enumerate(entries):
+        J[:, c] = j.ravel()
+        W[:, c] = 1.0 if wgt is None else np.ravel(wgt)
+    J = J.reshape(n * k)
+    W = W.reshape(n * k)
+    outside = np.flatnonzero((J < 0) | (J >= nb))
+    img = np.floor_divide(J[outside], nb)
+    J[outside] -= img * nb
+    J.reshape(nf, N * k)[...] += (np.arange(nf, dtype=itype) * nb)[:, None]
+    S = csc_matrix((W, J, np.arange(0, k * n + 1, k)), shape=(nf * nb, n))
+    sums = np.stack([S @ qi for qi in q])
+    if outside.size:  # entries that are Lees–Edwards images: vx -> vx + s
+        s = -frame.V0 * img
+        ww = W[outside]
+        part = outside // k
+        mi, pxi, pzi = q[1, part], q[2, part], q[3, part]
+        jj = J[outside]
+        for i, dq in ((2, mi * s), (4, 2 * s * pxi + mi * s * s), (6, s * pzi)):
+            sums[i] += np.bincount(jj, ww * dq, minlength=nf * nb)
     return sums.reshape(_NQ, nf, nb)
 
 
