@@ -68,7 +68,9 @@ def make_paper(out_dir, *, quick=False, progress=True, workers=None) -> dict:
     try:
         from compare.table1 import run_fit
 
-        fit_case = load_case(None, {"dem.repeats": 2} if quick else {})
+        # the DEM of Figure 8's case (the steady stage does not depend on [initial])
+        fit_case = load_case(packaged_case("fig8_validate"),
+                             {"dem.repeats": 2} if quick else {})
         s = run_fit(fit_case, out / "fit", progress=progress, workers=workers)
         summary["fit"] = {"params": s["params"], "errors": s["errors"]}
         lines += [(out / "fit" / "table1.md").read_text(), "", "![Figure 1](fit/fig1.png)", "",
