@@ -296,8 +296,12 @@ def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
               f"to run -> {out_dir}", file=sys.stderr, flush=True)
         mon.start()
 
+    stopping = threading.Event()
+
     def one(k):
         r = run_repeat(case, k, out_dir, stages=stages, ranks=ranks, lau=lau, procs=procs)
+        if stopping.is_set():
+            return r
         done.append(r)
         if mon:
             mon.finished_steps += steps_of[k]
@@ -305,14 +309,20 @@ def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
             print(f"dem: {r.dir.name} (seed {r.seed}) {msg}", file=sys.stderr, flush=True)
         return r
 
+    ex = ThreadPoolExecutor(max_workers=workers)
+    futures = []
     try:
-        with ThreadPoolExecutor(max_workers=workers) as ex:
-            results = list(ex.map(one, range(n)))
-    except BaseException:
+        futures = [ex.submit(one, k) for k in range(n)]
+        results = [f.result() for f in futures]
+    except BaseException:  # Ctrl-C etc.: stop the running LAMMPS; a rerun resumes
+        stopping.set()
+        for f in futures:
+            f.cancel()
         for p, *_ in list(procs.values()):
             p.terminate()
         raise
     finally:
+        ex.shutdown(wait=True)
         if mon:
             mon.stop.set()
     for r in results:
