@@ -214,3 +214,34 @@ def test_many_output_times(tmp_path):
     t = [x[1] for x in meta["dumps"]["transient"]]
     assert len(t) == 201
     np.testing.assert_allclose(t, case.output_times, atol=case.dem.dt / 2)
+
+
+def test_per_atom_stress_convention(run2):
+    """sum(stress/atom)/A: p = -(sxx + syy)/(2A) and tau = sxy/A equal compute pressure (contracts)."""
+    from dem.deck import _shear_block, pair_coeff, schedule as sched
+
+    lmp = new_lammps()
+    lmp.command(f"read_restart {run2 / 'steady.restart'}")
+    for c in ["comm_modify vel yes", "neighbor 0.2 bin", "pair_style granular",
+              pair_coeff(CASE), "fix integ all nve/sphere disc", "fix twod all enforce2d",
+              f"timestep {CASE.dem.dt}"]:
+        lmp.command(c)
+    for c in _shear_block(CASE, sched(CASE), "check"):
+        if not c.startswith("fix series"):
+            lmp.command(c)
+    for c in ["compute s_sum all reduce sum c_stress[1] c_stress[2] c_stress[4]",
+              "thermo_style custom step c_press c_press[4] c_s_sum[1] c_s_sum[2] c_s_sum[3]",
+              "run 10"]:
+        lmp.command(c)
+    lo, hi, *_ = lmp.extract_box()
+    area = (hi[0] - lo[0]) * (hi[1] - lo[1])
+    from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR, LMP_TYPE_VECTOR
+
+    p = lmp.extract_compute("press", LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR)
+    pxy = lmp.numpy.extract_compute("press", LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR)[3]
+    s = lmp.numpy.extract_compute("s_sum", LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR)[:3].copy()
+    lmp.close()
+    assert p > 0
+    assert -(s[0] + s[1]) / (2 * area) == pytest.approx(p, rel=1e-9)
+    assert s[2] / area == pytest.approx(-pxy, rel=1e-9)
+    assert -pxy > 0  # shear stress tau_xz > 0 for u_z > 0
