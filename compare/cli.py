@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from icidr.case import CaseError
@@ -21,8 +22,12 @@ def _validate(args) -> int:
 
     case = case_from_args(args)
     out = Path(args.out or "icidr_validate")
-    s = validate(case, out, progress=not args.quiet, workers=args.workers,
-                 repeats=args.repeats)
+    try:
+        s = validate(case, out, progress=not args.quiet, workers=args.workers,
+                     repeats=args.repeats)
+    except RuntimeError as e:  # e.g. no DEM repeat finished: one line, not a traceback
+        print(f"icidr validate: error: {e}", file=sys.stderr)
+        return 1
     print(f"icidr validate: {s['verdict']}\nicidr validate: report in {out / 'report.md'}")
     return 0 if s["agrees"] else 1
 
@@ -34,8 +39,12 @@ def _fit(args) -> int:
     if args.phi0:
         case = case.replace({"compare.fit_phi0": _float_list(args.phi0, "--phi0")})
     out = Path(args.out or "icidr_fit")
-    s = run_fit(case, out, progress=not args.quiet, workers=args.workers,
-                repeats=args.repeats)
+    try:
+        s = run_fit(case, out, progress=not args.quiet, workers=args.workers,
+                    repeats=args.repeats)
+    except RuntimeError as e:  # e.g. too few steady points for the fit
+        print(f"icidr fit: error: {e}", file=sys.stderr)
+        return 1
     p, e = s["params"], s["errors"]
     print("icidr fit: " + ", ".join(f"{k} = {p[k]:.4f} +- {e[k]:.4f} (paper {s['paper'][k]})"
                                     for k in p))
