@@ -93,3 +93,27 @@ def test_missing_columns_are_named(tmp_path):
     path, _ = write_dump(tmp_path, "bad.dump", cols="id type x y z vx vy")
     with pytest.raises(ValueError, match="radius"):
         read_dump(path)
+
+
+def test_mdanalysis_does_not_wrap_atoms_outside_the_box_and_binning_does(tmp_path):
+    # hand-written in LAMMPS's exact format: one atom 0.1 below ylo (not yet remapped)
+    text = """ITEM: TIMESTEP
+100
+ITEM: NUMBER OF ATOMS
+2
+ITEM: BOX BOUNDS xy xz yz pp pp pp
+-0.5 10 -0.5
+2 12 0
+-0.5 0.5 0
+ITEM: ATOMS id type radius mass x y vx vy omegaz c_stress[1] c_stress[2] c_stress[4]
+2 1 0.5 0.785398 4 7 0.5 0 0 0 0 0
+1 1 0.5 0.785398 3 1.9 -0.01 0 0 0 0 0
+"""
+    path = tmp_path / "out.dump"
+    path.write_text(text)
+    f = read_dump(path, V0=1.0)
+    np.testing.assert_allclose(f.y[0], [-0.1, 5.0], atol=1e-6)  # sorted by id, y - ylo
+    np.testing.assert_allclose(f.lx, 10.0) and np.testing.assert_allclose(f.ly, 10.0)
+    p = bin_fields(f, bin_height=2.0)
+    assert p.u[0, -1] == pytest.approx(0.99, abs=1e-6)  # the image at the top: vx + V0
+    assert (p.phi[0] * 20.0).sum() == pytest.approx(2 * math.pi * 0.25, rel=1e-6)
