@@ -106,13 +106,14 @@ def bench_dump():
                 np.loadtxt(io.StringIO("\n".join(lines[k * (n + 9) + 9:(k + 1) * (n + 9)])))
 
         tb = best_of(loadtxt, 2)
-        tc = best_of(lambda: bin_fields(read_dump(path)), 1) - t
+        frames = read_dump(path)
+        tc = best_of(lambda: bin_fields(frames), 3)
         print(f"[2] reading a {n}-disk dump ({nf} frames) through MDAnalysis")
         print(f"    MDAnalysis: {nf / t:8.1f} frames/s ({n * nf / t / 1e6:.2f} M "
               f"particle-frames/s); np.loadtxt of the same text: {nf / tb:8.1f} frames/s "
               f"(MDAnalysis takes {t / tb:.1f} x as long)")
-        print(f"    coarse-graining those frames afterwards: {max(tc, 1e-9) / t * 100:.1f} % "
-              "of the reading time")
+        print(f"    coarse-graining those frames afterwards: {100 * tc / t:.1f} % of the "
+              "reading time")
 
 
 def bench_validate(vdir: Path | None):
