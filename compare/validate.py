@@ -148,6 +148,20 @@ def noise_floor(ens: EnsembleProfiles, table: ErrorTable) -> dict:
     return out
 
 
+def phi_shape_rows(ens: EnsembleProfiles, sol, table: ErrorTable, phi0: float) -> list:
+    """Markdown rows: phi error relative to the iCIDR phi perturbation at each time."""
+    rows = ["| t | max abs(phi_iCIDR - phi0) | phi error / perturbation |", "|---|---|---|"]
+    for t in table.t:
+        i = int(np.argmin(np.abs(ens.t - t)))
+        j = int(np.argmin(np.abs(sol.t - t)))
+        c = bin_average(sol.z, sol.phi[j], ens.edges)
+        pert = float(np.max(np.abs(c - phi0)))
+        err = float(np.max(np.abs(ens.mean["phi"][i] - c)))
+        ratio = f"{err / pert:.2f}" if pert > 1e-12 else "(no perturbation)"
+        rows.append(f"| {t:g} | {pert:.4f} | {ratio} |")
+    return rows
+
+
 def lammps_wall_seconds(repeats) -> float:
     """LAMMPS wall time of the repeats as they were run (sum of run.json wall_seconds)."""
     tot = 0.0
@@ -204,7 +218,11 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
         *noise_rows,
         "",
         "Note: phi is normalised by phi0, so its errors are small even where the "
-        "profiles' shapes differ (the phi perturbation is ~2 % of phi0); look at the figure.",
+        "profiles' shapes differ: the phi perturbation is only a few % of phi0. Relative "
+        "to the size of the iCIDR perturbation, max over bins of |phi_DEM - phi_iCIDR| / "
+        "max over bins of |phi_iCIDR - phi0| is:",
+        "",
+        *phi_shape_rows(ens, sols[nz_fine], tab, case.cell.phi0),
     ]
     for nz, t in sorted(tables.items()):
         if nz != nz_fine:
