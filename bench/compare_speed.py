@@ -35,12 +35,14 @@ from compare.kernel import kernel_fields  # noqa: E402
 
 
 def best_of(fn, repeat=5):
+    """Best CPU time of this process (time.process_time): on a shared machine, time slices
+    given to other processes do not count (cache and memory contention still do)."""
     fn()
     times = []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         fn()
-        times.append(time.perf_counter() - t)
+        times.append(time.process_time() - t)
     return min(times)
 
 
