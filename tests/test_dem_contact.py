@@ -28,7 +28,7 @@ def _two_disks(case, v_rel=1.0, offset=0.0, friction=True):
 
 def test_disk_mass_is_pi_over_4():
     lmp = _two_disks(load_case())
-    m = lmp.numpy.extract_atom("rmass")[:2]
+    m = lmp.numpy.extract_atom("rmass")[:2].copy()  # a view dies with lmp.close()
     lmp.close()
     np.testing.assert_allclose(m, np.pi / 4, rtol=1e-12)
 

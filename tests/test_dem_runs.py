@@ -36,12 +36,17 @@ def _restart_frame(rdir, name, tmp):
                              {k: c[order] for k, c in cols.items()})
 
 
+SMOKE_RC = {}
+
+
 @pytest.fixture(scope="module")
 def run2(tmp_path_factory):
+    """The ``icidr smoke`` run itself (2 ranks), kept for the tests below."""
     out = tmp_path_factory.mktemp("dem2")
-    res = run_ensemble(CASE, out, progress=False)
-    assert res.ok, res.repeats[0].error
-    return res.repeats[0].dir
+    SMOKE_RC["rc"] = icidr_main(["smoke", "--out", str(out)])
+    rdir = out / "repeat_000"
+    assert json.loads((rdir / "run.json").read_text())["status"] == "finished"
+    return rdir
 
 
 def test_preparation_packing(run2, tmp_path):
@@ -121,21 +126,28 @@ def test_dropping_fluctuations_gives_the_field_exactly(run2, tmp_path):
     np.testing.assert_allclose(first["vy"], f.w(y), atol=1e-8)
 
 
-def test_same_seed_and_ranks_reproduce_and_one_rank_agrees(tmp_path):
-    short = CASE.replace({"dem.steady_time": 20.0, "dem.steady_window": 15.0})
+def test_same_seed_and_ranks_reproduce(tmp_path):
+    short = CASE.replace({"dem.steady_time": 4.0, "dem.steady_window": 2.0,
+                          "dem.prepare_time": 2.0})
     a = run_ensemble(short, tmp_path / "a", stages="prepare,steady", progress=False)
     b = run_ensemble(short, tmp_path / "b", stages="prepare,steady", progress=False)
-    c = run_ensemble(short, tmp_path / "c", stages="prepare,steady", progress=False, ranks=1)
-    assert a.ok and b.ok and c.ok
+    assert a.ok and b.ok
     da, db = (r.repeats[0].dir for r in (a, b))
     assert (da / "steady.dump").read_bytes() == (db / "steady.dump").read_bytes()
     assert (da / "series.csv").read_bytes() == (db / "series.csv").read_bytes()
-    # 1 rank vs 2 ranks: the same statistics (means over the window, block standard errors)
-    s2, s1 = (outputs.read_series_csv(r.repeats[0].dir / "series.csv") for r in (a, c))
+
+
+def test_one_rank_agrees_with_two_statistically(run2, tmp_path):
+    """Means over the steady window (block standard errors) of 1 rank vs the 2-rank smoke run."""
+    c = run_ensemble(CASE, tmp_path, stages="prepare,steady", progress=False, ranks=1)
+    assert c.ok, c.repeats[0].error
+    assert json.loads((c.repeats[0].dir / "run.json").read_text())["ranks"] == 1
+    s2, s1 = (outputs.read_series_csv(d / "series.csv") for d in (run2, c.repeats[0].dir))
+    t0 = CASE.dem.steady_time - CASE.dem.steady_window
     for q in ("pressure", "shear_stress", "kinetic_energy"):
         m, se = [], []
         for s in (s1, s2):
-            x = s[q][(s["stage"] == "steady") & (s["t"] >= 5.0)]
+            x = s[q][(s["stage"] == "steady") & (s["t"] >= t0)]
             blocks = np.array([v.mean() for v in np.array_split(x, 5)])
             m.append(blocks.mean())
             se.append(blocks.std(ddof=1) / np.sqrt(5))
@@ -169,8 +181,8 @@ def test_ensemble_failure_isolated_and_resume(tmp_path):
     assert steps == list(s.transient_frames)
 
 
-def test_icidr_smoke_passes(tmp_path):
-    assert icidr_main(["smoke", "--out", str(tmp_path)]) == 0
+def test_icidr_smoke_passes(run2):
+    assert SMOKE_RC["rc"] == 0
 
 
 def test_icidr_dem_command(tmp_path, capsys):
