@@ -82,3 +82,14 @@ def test_packaged_cases_load():
         load_case(packaged_case(name))
     with pytest.raises(CaseError, match="available"):
         packaged_case("nope")
+
+
+def test_readme_documents_every_key_with_its_default():
+    """The README's key table is `icidr keys`: regenerate it when the schema changes."""
+    from pathlib import Path
+
+    from icidr.case import keys_markdown
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    table = readme.split("<!-- keys:begin -->\n", 1)[1].split("<!-- keys:end -->", 1)[0]
+    assert table.strip() == keys_markdown().strip()
