@@ -140,3 +140,15 @@ def test_fd_and_chebyshev_converge_to_the_same_icidr_solution(kind):
     b = run(*opts, "continuum.scheme=chebyshev", "continuum.nz=201")
     for f in ("phi", "u", "w"):
         assert np.max(np.abs(sample(b, a.z, f) - getattr(a, f))) < 1e-3
+
+
+def test_banded_lu_bdf_matches_scipys_own_bdf():
+    """BandedBDF swaps only the linear algebra inside scipy's BDF (a private interface):
+    it must give the same solution as scipy's BDF on the same problem, to the tolerance."""
+    case = load_case(None, ["initial.kind=sine", "continuum.scheme=fd", "continuum.nz=31",
+                            "continuum.t_end=2.0", "continuum.n_outputs=5"])
+    banded = solve(case)                           # exact Jacobian, LAPACK band LU
+    plain = solve(case, jacobian="sparsity")       # scipy's BDF, sparse FD Jacobian, splu
+    assert banded.status == plain.status == "finished"
+    for f in ("phi", "u", "w"):
+        np.testing.assert_allclose(getattr(banded, f), getattr(plain, f), atol=2e-5)
