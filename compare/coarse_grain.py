@@ -37,7 +37,7 @@ Everything is vectorised over particles and frames: pass a stacked :class:`Frame
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import csc_matrix
@@ -233,10 +233,7 @@ def _chunks(f: Frame):
     """Sub-stacks of whole frames with about ``_CHUNK`` particles each."""
     step = max(1, _CHUNK // max(1, f.n_particles))
     for a in range(0, f.n_frames, step):
-        sl = slice(a, a + step)
-        yield replace(f, y=f.y[sl], vx=f.vx[sl], vy=f.vy[sl], radius=f.radius[sl],
-                      mass=f.mass[sl], stress=None if f.stress is None else f.stress[sl],
-                      lx=f.lx[sl], ly=f.ly[sl], time=f.time[sl], x=None)
+        yield f[a:a + step]
 
 
 def _sums(f: Frame, nb: int, make_entries):

@@ -3,9 +3,9 @@
 :class:`SlabProfiles` is an MDAnalysis analysis (``prepare / single frame / conclude`` of
 ``MDAnalysis.analysis.base.AnalysisBase``, results in ``.results``): it collects the
 frames of a LAMMPS dump Universe and coarse-grains them in ONE vectorised call at the end.
-:func:`repeat_profiles` does that for one DEM repeat directory (times from its
-``run.json``), and :class:`EnsembleProfiles` holds the mean and standard deviation over
-repeats, per field, time and bin.
+:func:`repeat_profiles` coarse-grains one DEM repeat directory (frames of
+:func:`repeat_frames`, times from its ``run.json``), and :class:`EnsembleProfiles` holds
+the mean and standard deviation over repeats, per field, time and bin.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import numpy as np
 from MDAnalysis.analysis.base import AnalysisBase
 
 from compare.coarse_grain import Profiles, bin_fields
-from compare.dump_reader import STRESS_COLUMNS, _frame_of, open_dump
-from compare.frames import stack
+from compare.dump_reader import STRESS_COLUMNS, _frame_of, open_dump, read_dump
+from compare.frames import Frame, stack
 
 FIELDS = ("phi", "u", "w", "p", "shear_stress", "mu")
 
@@ -85,8 +85,9 @@ def dump_profiles(path, *, bin_height=2.0, method="area", V0=1.0, dt=None, step0
     return a.results.profiles
 
 
-def repeat_profiles(repeat_dir, case, stage: str = "transient") -> Profiles:
-    """Fields of ``<repeat_dir>/<stage>.dump``; times from its run.json (contracts.md).
+def repeat_frames(repeat_dir, stage: str = "transient") -> Frame:
+    """All frames of ``<repeat_dir>/<stage>.dump`` (stacked); times from its run.json
+    (contracts.md).
 
     transient: t = (step - transient_t0_step) dt, so t = 0 is the velocity replacement;
     steady: t since the start of the steady stage.
@@ -98,8 +99,14 @@ def repeat_profiles(repeat_dir, case, stage: str = "transient") -> Profiles:
         step0 = int(meta["transient_t0_step"])
     else:
         step0 = int(meta.get("stage_end_steps", {}).get("prepare", 0))
-    return dump_profiles(rdir / f"{stage}.dump", bin_height=case.compare.bin_height,
-                         method=case.compare.phi_method, V0=1.0, dt=dt, step0=step0)
+    return read_dump(rdir / f"{stage}.dump", V0=1.0, dt=dt, step0=step0)
+
+
+def repeat_profiles(repeat_dir, case, stage: str = "transient") -> Profiles:
+    """Fields of ``<repeat_dir>/<stage>.dump`` (:func:`repeat_frames`), binned as the case
+    says (``compare.bin_height``, ``compare.phi_method``)."""
+    return bin_fields(repeat_frames(repeat_dir, stage), bin_height=case.compare.bin_height,
+                      method=case.compare.phi_method)
 
 
 @dataclass

@@ -67,6 +67,14 @@ class Frame:
     def n_particles(self) -> int:
         return np.shape(self.y)[-1]
 
+    def __getitem__(self, i) -> "Frame":
+        """Frame ``i`` of the stack (an int: one snapshot ``(N,)``; a slice: a sub-stack)."""
+        f = self.stacked()
+        return replace(f, y=f.y[i], vx=f.vx[i], vy=f.vy[i], radius=f.radius[i],
+                       mass=f.mass[i], stress=None if f.stress is None else f.stress[i],
+                       x=None if f.x is None else f.x[i], lx=f.lx[i], ly=f.ly[i],
+                       time=f.time[i])
+
     def stacked(self) -> "Frame":
         """The same data with a leading frame axis (``(1, N)`` for a single frame)."""
         if np.ndim(self.y) == 2:

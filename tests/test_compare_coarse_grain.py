@@ -142,6 +142,26 @@ def test_stack_of_frames_equals_frames_one_by_one():
             np.testing.assert_allclose(getattr(s, name)[i], getattr(one, name)[0], rtol=1e-12)
 
 
+def test_indexing_a_stack_gives_its_frames():
+    rng = np.random.default_rng(3)
+    frames = [frame(rng.uniform(0, 10, 20), 0.5, vx=rng.normal(size=20),
+                    stress=rng.normal(size=(20, 3)), lx=10.0 + i) for i in range(3)]
+    s = stack(frames)
+    for i, f in enumerate(frames):
+        for name in ("y", "vx", "vy", "radius", "mass", "stress"):
+            np.testing.assert_array_equal(getattr(s[i], name), getattr(f, name))
+        assert s[i].lx == f.lx and s[i].n_frames == 1
+    assert s[1:].n_frames == 2 and np.array_equal(s[1:].lx, [11.0, 12.0])
+
+
+def test_wrap_applies_the_lees_edwards_shift():
+    from compare.coarse_grain import _wrap
+
+    y, vx = _wrap(frame([31.0, -1.0, 5.0], 0.5, vx=[1.5, -0.5, 0.2], ly=30.0).stacked())
+    np.testing.assert_allclose(y, [[1.0, 29.0, 5.0]])
+    np.testing.assert_allclose(vx, [[0.5, 0.5, 0.2]])
+
+
 def test_bins_tile_the_cell():
     assert n_bins(30.0, 2.0) == 15 and n_bins(31.0, 2.0) == 16 and n_bins(1.0, 2.0) == 1
     p = bin_fields(frame([1.0], 0.4, ly=31.0), bin_height=2.0)
