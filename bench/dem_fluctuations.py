@@ -21,9 +21,10 @@ import numpy as np
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from icidr.case import load_case, packaged_case  # noqa: E402
+from compare.coarse_grain import bin_fields  # noqa: E402
+from compare.dump_reader import read_dump  # noqa: E402
 from dem import outputs, run_ensemble  # noqa: E402
 from dem.ensemble import run_repeat  # noqa: E402
-from dem.smoke import binned_means  # noqa: E402
 from icidr.initial import InitialField  # noqa: E402
 
 
@@ -32,7 +33,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=2)
     a = ap.parse_args()
     case = load_case(packaged_case("fig8_validate"))
-    H, N = case.cell.H, case.dem.n_particles
+    N = case.dem.n_particles
     tmp = Path(tempfile.mkdtemp(prefix="bench_dem_fluct_"))
     base = run_ensemble(case, tmp / "keep", repeats=a.repeats, progress=False)
     drop_case = case.replace({"dem.keep_fluctuations": False})
@@ -49,18 +50,15 @@ def main():
         prof, ser = [], []
         for k in range(a.repeats):
             d = tmp / mode / f"repeat_{k:03d}"
-            fr = outputs.read_dump(d / "transient.dump")
-            rows = []
-            for f in fr:
-                m = binned_means(f, H, 2.0, {"u": f["vx"], "w": f["vy"],
-                                            "u2": f["vx"] ** 2, "w2": f["vy"] ** 2})[1]
-                # granular temperature about the binned mean (mass-weighted, per dof)
-                Tg = np.mean(m["u2"] - m["u"] ** 2 + m["w2"] - m["w"] ** 2) / 2
-                rows.append([m["u"], m["w"], np.full_like(m["u"], Tg)])
-            prof.append(rows)
+            p = bin_fields(read_dump(d / "transient.dump"), bin_height=2.0, method="centre")
+            # granular temperature about the binned mean (mass-weighted, per dof): the
+            # kinetic stress is -rho x (velocity variance)
+            var = -(p.sigma_kinetic[..., 0] + p.sigma_kinetic[..., 1]) / p.rho
+            Tg = np.mean(var, axis=1) / 2
+            prof.append(np.stack([p.u, p.w, np.broadcast_to(Tg[:, None], p.u.shape)], axis=1))
+            zc = p.z
             ser.append(outputs.read_series_csv(d / "series.csv"))
         res[mode] = (np.mean(prof, 0), ser)
-    zc = binned_means(fr[0], H, 2.0, {"u": fr[0]["vx"]})[0]
     times = case.output_times
     print(f"N = {N}, {a.repeats} repeats; rms over bins of mean(keep) - mean(drop) and of "
           "each vs the [initial] field at t = 0")

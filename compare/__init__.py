@@ -5,5 +5,5 @@ app. C and (C 1)), :mod:`compare.kernel` (Gaussian/Lucy kernels), :mod:`compare.
 (LAMMPS dumps via MDAnalysis), :mod:`compare.ensemble` (per-repeat profiles, mean/std),
 :mod:`compare.errors` (the error metric), :mod:`compare.fit` ((2.10), (2.11) fits),
 :mod:`compare.table1` (``icidr fit``), :mod:`compare.validate` (``icidr validate``),
-:mod:`compare.paper` (``icidr paper``), :mod:`compare.smoke` (``check_chain``).
+:mod:`compare.paper` (``icidr paper``), :mod:`compare.smoke` (``icidr smoke``, ``check_chain``).
 """

@@ -1,4 +1,4 @@
-"""Commands of the comparison part: ``icidr validate``, ``icidr fit``, ``icidr paper``."""
+"""Commands of the comparison part: ``icidr validate``, ``fit``, ``paper`` and ``smoke``."""
 
 from __future__ import annotations
 
@@ -61,6 +61,12 @@ def _paper(args) -> int:
     return 0
 
 
+def _smoke(args) -> int:
+    from compare.smoke import run_smoke
+
+    return run_smoke(args.out)
+
+
 def _common(p):
     p.add_argument("--workers", type=int, default=None, help="DEM repeats run at once "
                    "(default: cores // dem.ranks)")
@@ -88,3 +94,7 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_paper)
+    s = sub.add_parser("smoke", help="small-N DEM run on 2 MPI ranks; non-zero exit if "
+                       "anything is off")
+    s.add_argument("--out", default=None, help="keep the run in this directory")
+    s.set_defaults(func=_smoke)

@@ -1,26 +1,139 @@
-"""The comparison half of ``icidr smoke``: push a small DEM run through the whole chain.
+"""``icidr smoke``: a small DEM run pushed through the whole chain; problems found.
 
-``check_chain(dem_out_dir, case)`` coarse-grains every finished repeat of a DEM ensemble
-directory (``repeat_*/steady.dump``, ``transient.dump``) with :mod:`compare`, runs a tiny
-iCIDR comparison, and returns the problems found (empty list: the chain works). It checks
-identities that must hold whatever the physics: the area coarse-graining conserves the
-disks' total area exactly, fields are finite, the steady pressure is positive and mu in
-(0, 1), the steady shear rate is V0/H within 30 %, the first transient frame carries the
-[initial] field (DEM vs continuum error at t = 0 below 5 % of V0, or 3 x the ensemble's
-standard error if larger), and the error
-table is finite at every common time.
+:func:`run_smoke` runs the DEM smoke case (:mod:`dem.smoke`: 250 disks, H = 10, 2 MPI
+ranks, sheared for 50 time units with frames in the last 40, then the case's sine field
+(5.7) for one time unit), checks dem's own series (:func:`dem.smoke.series_problems`:
+finite pressure, shear stress and kinetic energy, mean steady shear stress > 0) and then
+:func:`check_chain`.
+
+``check_chain(dem_out_dir, case)`` reads every finished repeat of a DEM ensemble
+directory (``repeat_*/steady.dump``, ``transient.dump``) with :mod:`compare`'s reader,
+coarse-grains it, runs a tiny iCIDR comparison, and returns the problems found (empty
+list: the chain works):
+
+* every frame run.json lists is read and holds all ``dem.n_particles`` atoms, and every
+  per-atom stress is finite (:func:`frame_problems`);
+* the area coarse-graining conserves the disks' total area exactly, fields are finite, the
+  steady pressure is positive and mu in (0, 1), the steady shear rate is V0/H within 30 %;
+* the steady mean u profile is linear within noise: the slab u of the steady frames,
+  averaged over them, fits a straight line with an F-test p-value above :data:`P_MIN`
+  (errors from block means, :func:`steady_profile`) and slope H du/dz within
+  :data:`SLOPE_TOL` of 1 (:func:`linearity`);
+* the first transient frame carries the [initial] field, in two ways: slab by slab, its
+  mean u and w are the field averaged with the same weights over the same particles within
+  :data:`FIELD_SE_MAX` standard errors (:func:`first_frame_mismatch`: the replacement
+  itself); and the DEM vs continuum error at t = 0 is below 5 % of V0, or 3 x the
+  ensemble's standard error if larger (the times and the continuum's initial state);
+* the error table is finite at every common time.
 """
 
 from __future__ import annotations
 
 import json
+import sys
+import tempfile
+import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from compare.coarse_grain import shear_rate
-from compare.ensemble import EnsembleProfiles, repeat_profiles
+from compare.coarse_grain import Profiles, _wrap, bin_fields, shear_rate
+from compare.ensemble import EnsembleProfiles, repeat_frames
 from compare.errors import relative_errors
+from compare.frames import Frame
+
+P_MIN = 1e-3  # p-value below which the profile is not linear within noise
+SLOPE_TOL = 0.2  # |H du/dz - 1| allowed for the steady mean u profile
+FIELD_SE_MAX = 4.0  # first transient frame vs the [initial] field, in standard errors
+
+
+def frame_problems(frames: Frame, n_particles: int, times=None, dt: float = 0.0) -> list[str]:
+    """Atom count and finite per-atom stress of the frames of one dump.
+
+    ``times``: the frame times run.json lists; the reader must return exactly these (a
+    frame missing an atom makes MDAnalysis drop or misread the frames after it).
+    """
+    problems = []
+    t = np.atleast_1d(np.asarray(frames.time, float))
+    if frames.n_particles != n_particles:
+        problems.append(f"frames hold {frames.n_particles} atoms, expected {n_particles}")
+    if times is not None and (len(t) != len(times)
+                              or not np.allclose(t, times, atol=0.5 * dt + 1e-9)):
+        problems.append(f"{len(t)} frames read, run.json lists {len(times)} (a frame "
+                        f"without all {n_particles} atoms?)")
+    if frames.stress is None:
+        problems.append("no per-atom stress columns")
+    else:
+        s = np.asarray(frames.stress, float).reshape(len(t), -1)
+        for k in np.flatnonzero(~np.isfinite(s).all(axis=1)):
+            problems.append(f"frame at t = {t[k]:g}: non-finite per-atom stress")
+    return problems
+
+
+def steady_profile(prof: Profiles, blocks: int = 4):
+    """Mean u per slab over the frames, its standard error and the degrees of freedom of that.
+
+    Frames close in time are correlated, so the error comes from the scatter of ``blocks``
+    consecutive block means, pooled over the slabs (all slabs have the same noise in a
+    homogeneous Lees–Edwards cell): dof = slabs x (blocks - 1).
+    """
+    per = np.asarray(prof.u, float)
+    b = np.array([x.mean(0) for x in np.array_split(per, blocks)])
+    var = np.mean(b.var(0, ddof=1))
+    se = np.full(len(prof.z), np.sqrt(var / blocks))
+    return prof.z, per.mean(0), se, len(prof.z) * (blocks - 1)
+
+
+def linearity(zc, u, se, dof_se: int) -> tuple[float, float, float]:
+    """(chi^2/dof of the weighted line fit, its p-value (F test), fitted slope)."""
+    from scipy.stats import f as f_dist
+
+    w = 1.0 / np.maximum(se, 1e-12) ** 2
+    A = np.column_stack([np.ones_like(zc), zc])
+    coef = np.linalg.solve(A.T @ (A * w[:, None]), A.T @ (w * u))
+    dof = max(1, len(zc) - 2)
+    chi2 = float(np.sum(w * (u - A @ coef) ** 2) / dof)
+    return chi2, float(f_dist.sf(chi2, dof, dof_se)), float(coef[1])
+
+
+def profile_problems(prof: Profiles, H: float) -> tuple[list[str], dict]:
+    """Is the steady mean u profile linear within noise? -> (problems, {chi2, p, slope})."""
+    chi2, pval, slope = linearity(*steady_profile(prof))
+    stats = {"chi2": chi2, "p": pval, "slope": slope}
+    if pval > P_MIN and abs(slope * H - 1) < SLOPE_TOL:
+        return [], stats
+    return [f"steady mean u profile not linear within noise: chi2/dof = {chi2:.2f} "
+            f"(p = {pval:.2g}, needs > {P_MIN}), H du/dz = {slope * H:.3f} "
+            f"(1 +- {SLOPE_TOL})"], stats
+
+
+def first_frame_mismatch(case, frame: Frame, *, bin_height: float | None = None,
+                         method: str | None = None) -> dict:
+    """Largest |slab mean - slab field| / standard error for u and w in one ``frame``.
+
+    The field is the [initial] field at the particles' (wrapped) heights, coarse-grained
+    with the same weights as the velocities; the standard error is the slab's mass-weighted
+    velocity spread over the square root of its particle count (mass / mean mass). Slabs of
+    ``bin_height`` (default ``compare.bin_height``), ``method`` default
+    ``compare.phi_method``.
+    """
+    from icidr.initial import InitialField
+
+    f = InitialField.from_case(case)
+    bh = case.compare.bin_height if bin_height is None else bin_height
+    method = method or case.compare.phi_method
+    frame = frame.stacked()
+    y, _ = _wrap(frame)
+    field = replace(frame, y=y, vx=f.u(y), vy=f.w(y), stress=None)
+    p, q = (bin_fields(g, bin_height=bh, method=method) for g in (frame, field))
+    count = p.rho * (np.asarray(frame.lx, float)[:, None] * p.bin_height) / np.mean(frame.mass)
+    worst = {}
+    for c, k in (("u", 0), ("w", 1)):
+        var = np.maximum(-p.sigma_kinetic[..., k] / p.rho, 0.0)  # mass-weighted spread
+        se = np.sqrt(var / np.maximum(count, 1)) + 1e-9
+        worst[c] = float(np.max(np.abs(getattr(p, c) - getattr(q, c)) / se))
+    return worst
 
 
 def _finished_repeats(dem_out_dir: Path) -> list[Path]:
@@ -34,8 +147,12 @@ def _finished_repeats(dem_out_dir: Path) -> list[Path]:
     return out
 
 
-def check_chain(dem_out_dir, case, *, nz: int = 21) -> list[str]:
-    """Coarse-grain the smoke run's frames and compare with a tiny iCIDR run; -> problems."""
+def check_chain(dem_out_dir, case, *, nz: int = 21, summary: dict | None = None) -> list[str]:
+    """Coarse-grain the smoke run's frames and compare with a tiny iCIDR run; -> problems.
+
+    ``summary``, if given, receives per repeat the steady linearity figures
+    (``{"repeat_000": {"chi2": .., "p": .., "slope": ..}}``).
+    """
     problems: list[str] = []
     reps = _finished_repeats(Path(dem_out_dir))
     if not reps:
@@ -43,33 +160,48 @@ def check_chain(dem_out_dir, case, *, nz: int = 21) -> list[str]:
     H = case.cell.H
     transient = []
     for rdir in reps:
+        listed = json.loads((rdir / "run.json").read_text()).get("dumps", {})
         for stage in ("steady", "transient"):
             if not (rdir / f"{stage}.dump").exists():
                 continue
+            where = f"{rdir.name}/{stage}"
             try:
-                prof = repeat_profiles(rdir, case, stage)
+                frames = repeat_frames(rdir, stage)
+                prof = bin_fields(frames, bin_height=case.compare.bin_height,
+                                  method=case.compare.phi_method)
             except Exception as e:  # a reader failure is a problem, not a crash
-                problems.append(f"{rdir.name}/{stage}.dump: coarse-graining failed: {e}")
+                problems.append(f"{where}.dump: coarse-graining failed: {e}")
                 continue
+            times = [t for _, t in listed[stage]] if stage in listed else None
+            problems += [f"{where}: {p}" for p in
+                         frame_problems(frames, case.dem.n_particles, times, case.dem.dt)]
             for name in ("phi", "u", "w", "p", "mu"):
                 if not np.isfinite(prof.field(name)).all():
-                    problems.append(f"{rdir.name}/{stage}: non-finite {name}")
+                    problems.append(f"{where}: non-finite {name}")
             area = prof.phi.mean(axis=1) * H  # x L gives the disks' area per frame
             if np.ptp(area) > 1e-9 * area.mean():
-                problems.append(f"{rdir.name}/{stage}: disk area not conserved between "
+                problems.append(f"{where}: disk area not conserved between "
                                 f"frames ({area.min():.12g} .. {area.max():.12g})")
             if stage == "steady":
                 p = prof.p.mean()
                 mu = np.nanmean(prof.tau_norm.mean(axis=0)) / p if p > 0 else float("nan")
                 if not p > 0:
-                    problems.append(f"{rdir.name}/steady: mean pressure {p:.3g} not > 0")
+                    problems.append(f"{where}: mean pressure {p:.3g} not > 0")
                 elif not 0 < mu < 1:
-                    problems.append(f"{rdir.name}/steady: mu = {mu:.3g} outside (0, 1)")
+                    problems.append(f"{where}: mu = {mu:.3g} outside (0, 1)")
                 g = float(np.mean(shear_rate(prof)))
                 if abs(g * H - 1) > 0.3:
-                    problems.append(f"{rdir.name}/steady: measured shear rate x H = "
+                    problems.append(f"{where}: measured shear rate x H = "
                                     f"{g * H:.3f}, expected 1 +- 0.3")
+                lin, stats = profile_problems(prof, H)
+                problems += [f"{where}: {p}" for p in lin]
+                if summary is not None:
+                    summary[rdir.name] = stats
             else:
+                worst = first_frame_mismatch(case, frames[0])
+                if max(worst.values()) > FIELD_SE_MAX:
+                    problems.append(f"{where}: first frame does not carry the [initial] "
+                                    f"field: worst slab off by {worst} standard errors")
                 transient.append(prof)
     if not transient:
         return problems + ["no transient.dump to compare with iCIDR"]
@@ -99,3 +231,33 @@ def check_chain(dem_out_dir, case, *, nz: int = 21) -> list[str]:
                 problems.append(f"t = 0: DEM {n} differs from the [initial] field by "
                                 f"{100 * tab.max_err[n][0]:.1f} % (noise {100 * noise[n]:.1f} %)")
     return problems
+
+
+def run_smoke(out: str | Path | None = None, overrides=()) -> int:
+    """``icidr smoke``: 0 if the DEM smoke run and the whole chain pass, else 1."""
+    from dem.smoke import run_smoke_ensemble, series_problems
+    from dem.outputs import read_series_csv
+
+    t0 = time.time()
+    with tempfile.TemporaryDirectory(prefix="icidr_smoke_") as tmp:
+        out_dir = Path(out) if out else Path(tmp)
+        case, r = run_smoke_ensemble(out_dir, overrides)
+        if not r.ok:
+            print(f"icidr smoke: FAILED: repeat failed: {r.error}", file=sys.stderr)
+            return 1
+        problems = series_problems(r.dir)
+        lin: dict = {}
+        problems += check_chain(out_dir, case, summary=lin)
+        ser = read_series_csv(r.dir / "series.csv")
+        st = ser["stage"] == "steady"
+        s = lin.get(r.dir.name, {"slope": float("nan"), "p": float("nan")})
+        print(f"icidr smoke: N = {case.dem.n_particles}, {case.dem.ranks} MPI ranks, "
+              f"{time.time() - t0:.1f} s: steady mu = {np.mean(ser['mu'][st]):.3f}, "
+              f"I = {np.mean(ser['I'][st]):.3f}, mean u profile: H du/dz = "
+              f"{s['slope'] * case.cell.H:.3f}, linear-fit p = {s['p']:.2g}")
+    if problems:
+        for p in problems:
+            print(f"icidr smoke: FAILED: {p}", file=sys.stderr)
+        return 1
+    print("icidr smoke: passed")
+    return 0

@@ -1,4 +1,4 @@
-"""``icidr dem CASE --out DIR [--stages ...]`` and ``icidr smoke``."""
+"""``icidr dem CASE --out DIR [--stages ...]`` (``icidr smoke`` is in ``compare/cli.py``)."""
 
 from __future__ import annotations
 
@@ -24,12 +24,6 @@ def _dem(args) -> int:
     return 0 if res.ok else 1
 
 
-def _smoke(args) -> int:
-    from dem.smoke import run_smoke
-
-    return run_smoke(args.out)
-
-
 def _launcher_args(p):
     p.add_argument("--lmp", default=None, help="LAMMPS executable or command (default: "
                    "$ICIDR_LMP, else lmp of this Python environment, else PATH)")
@@ -51,7 +45,3 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     _launcher_args(p)
     p.set_defaults(func=_dem)
-    s = sub.add_parser("smoke", help="small-N DEM run on 2 MPI ranks; non-zero exit if "
-                       "anything is off")
-    s.add_argument("--out", default=None, help="keep the run in this directory")
-    s.set_defaults(func=_smoke)

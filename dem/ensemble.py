@@ -127,7 +127,7 @@ def last_step(rdir: Path) -> int | None:
 
 
 def _collect(case, rdir: Path, meta: dict) -> dict:
-    """After LAMMPS: series.csv, dump frame lists, steadiness, sanity checks -> run.json."""
+    """After LAMMPS: series.csv, dump frame lists, steadiness, series checks -> run.json."""
     sch = schedule(case)
     dt = sch.dt
     n = case.dem.n_particles
@@ -153,17 +153,11 @@ def _collect(case, rdir: Path, meta: dict) -> dict:
         v = steady.judge([r["t"] for r in st], {q: [r[q] for r in st] for q in steady.QUANTITIES},
                          case.dem.steady_window)
         meta["steady"] = v.to_dict()
+    # Frames are not parsed here: LAMMPS stops on a lost atom (``thermo_modify lost error``
+    # in every stage of the deck), and a non-finite stress shows in the series. The frames
+    # themselves are checked by compare (compare.smoke.check_chain).
     if any(not np.isfinite([r["pressure"], r["shear_stress"]]).all() for r in rows):
         problems.append("non-finite pressure or shear stress in the series")
-    for stage in ("steady", "transient"):
-        if stage in dumps and dumps[stage]:
-            last = outputs.read_dump(rdir / f"{stage}.dump")[-1]
-            if last.n_atoms != n:
-                problems.append(f"{stage}.dump: {last.n_atoms} atoms, expected {n}")
-            s = np.column_stack([last["c_stress[1]"], last["c_stress[2]"],
-                                 last["c_stress[4]"]])
-            if not np.isfinite(s).all():
-                problems.append(f"{stage}.dump: non-finite per-atom stress")
     return {"problems": problems}
 
 

@@ -31,9 +31,3 @@ def shear_rate(case) -> float:
     """Mean shear rate V0/H of the cell (the engineering strain rate of ``fix deform``)."""
     return V0 / case.cell.H
 
-
-def wrap_y(y, vx, H: float):
-    """Map heights into [0, H) with the Lees–Edwards velocity shift (-V0 per upward crossing)."""
-    y = np.asarray(y, dtype=float)
-    n = np.floor(y / H)
-    return y - n * H, np.asarray(vx, dtype=float) - n * V0

@@ -1,11 +1,13 @@
-"""Reading what a DEM repeat wrote: ``dump custom`` frames and the per-stage series files.
+"""What a DEM repeat wrote: the frame timesteps of its dumps and the per-stage series files.
 
 Dump columns (contracts.md): ``id type radius mass x y vx vy omegaz c_stress[1]
 c_stress[2] c_stress[4]``; per-atom stress is stress x area with the sign of -virial, its
 kinetic part about u = V0 y/H. Positions are as LAMMPS holds them: an atom not yet remapped
-(LAMMPS remaps at neighbour-list rebuilds) can lie a little outside [0, H); wrap it with the
-Lees–Edwards velocity shift (:func:`dem.lees_edwards.wrap_y`). ``series.csv`` (written by :func:`write_series_csv`) has one
-row per averaging interval of the shearing stages:
+(LAMMPS remaps at neighbour-list rebuilds) can lie a little outside [0, H). The frames are
+read by ``compare/`` (:func:`compare.dump_reader.read_dump`, which also wraps such atoms with
+the Lees–Edwards velocity shift when binning); here only :func:`dump_steps` scans the
+``ITEM: TIMESTEP`` lines. ``series.csv`` (written by :func:`write_series_csv`) has one row
+per averaging interval of the shearing stages:
 
 * ``t``: time within the stage (steady: since u = z/H was imposed; transient: since the
   velocity replacement), ``stage``, ``step``;
@@ -21,7 +23,6 @@ from __future__ import annotations
 
 import csv
 import io
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,51 +31,6 @@ from icidr.provenance import write_text_atomic
 
 SERIES_COLUMNS = ("t", "pressure", "shear_stress", "kinetic_energy", "stage", "step",
                   "ke_total", "ke_rot", "mu", "I")
-
-
-@dataclass(frozen=True)
-class DumpFrame:
-    """One ``dump custom`` frame: timestep, box (xlo, xhi, ylo, yhi, xy) and named columns."""
-
-    step: int
-    box: tuple[float, float, float, float, float]
-    columns: dict[str, np.ndarray]
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.columns[name]
-
-    @property
-    def n_atoms(self) -> int:
-        return len(next(iter(self.columns.values())))
-
-
-def read_dump(path: str | Path) -> list[DumpFrame]:
-    """All frames of a LAMMPS ``dump custom`` text file (triclinic or orthogonal box)."""
-    frames = []
-    with open(path) as f:
-        lines = f.read().split("\n")
-    i = 0
-    while i < len(lines) and lines[i].startswith("ITEM: TIMESTEP"):
-        step = int(lines[i + 1])
-        n = int(lines[i + 3])
-        head = lines[i + 4]
-        b = [list(map(float, lines[i + 5 + k].split())) for k in range(3)]
-        xy = b[0][2] if "xy" in head else 0.0
-        if "xy" in head:  # bounding box -> box bounds (LAMMPS Howto triclinic)
-            xlo = b[0][0] - min(0.0, xy)
-            xhi = b[0][1] - max(0.0, xy)
-        else:
-            xlo, xhi = b[0][0], b[0][1]
-        names = lines[i + 8].split()[2:]
-        data = np.loadtxt(io.StringIO("\n".join(lines[i + 9:i + 9 + n])), ndmin=2)
-        cols = {name: data[:, k] for k, name in enumerate(names)}
-        if "id" in cols:
-            cols["id"] = cols["id"].astype(int)
-        if "type" in cols:
-            cols["type"] = cols["type"].astype(int)
-        frames.append(DumpFrame(step, (xlo, xhi, b[1][0], b[1][1], xy), cols))
-        i += 9 + n
-    return frames
 
 
 def dump_steps(path: str | Path) -> list[int]:

@@ -1,44 +1,29 @@
-"""The smoke's and the steadiness checks can fail: synthetic data with known answers."""
+"""The smoke's series checks and the steadiness checks can fail: synthetic data with known answers.
+
+The checks on the frames (linear mean u, [initial] field, atom count, per-atom stress) are
+compare's: tests/test_compare_smoke.py.
+"""
 
 import numpy as np
 
-from dem import steady
-from dem.outputs import DumpFrame
-from dem.smoke import first_frame_mismatch, linearity, smoke_case, steady_profile
-
-H = 10.0
+from dem import outputs, steady
+from dem.smoke import series_problems
 
 
-def _frame(rng, u_of_y, w_of_y, n=2000, noise=0.03):
-    y = rng.uniform(0, H, n)
-    cols = {"y": y, "x": rng.uniform(0, 20, n), "mass": rng.choice([0.5, 0.8, 1.1], n),
-            "vx": u_of_y(y) + noise * rng.standard_normal(n),
-            "vy": w_of_y(y) + noise * rng.standard_normal(n)}
-    return DumpFrame(0, (0.0, 20.0, 0.0, H, 0.0), cols)
+def test_series_check_finds_non_finite_values_and_negative_shear_stress(tmp_path):
+    def rows(tau, p=1.0):
+        return [{"t": 0.1 * k, "pressure": p, "shear_stress": tau, "kinetic_energy": 0.5,
+                 "stage": "steady", "step": k, "ke_total": 1.0, "ke_rot": 0.1, "mu": tau / p,
+                 "I": 0.1} for k in range(10)]
 
-
-def test_linear_profile_passes_and_plug_flow_fails():
-    rng = np.random.default_rng(1)
-    lin = [_frame(rng, lambda y: y / H, np.zeros_like) for _ in range(40)]
-    chi2, p, slope = linearity(*steady_profile(lin, H))
-    assert p > 1e-3 and abs(slope * H - 1) < 0.05
-    # shear localised at the Lees-Edwards boundary: flat interior
-    plug = [_frame(rng, lambda y: 0.5 + 0.0 * y + 0.4 * np.tanh((y - 5) / 0.5) * (
-        np.abs(y - 5) > 4), np.zeros_like) for _ in range(40)]
-    chi2, p, slope = linearity(*steady_profile(plug, H))
-    assert p < 1e-6
-
-
-def test_first_frame_check_tells_the_field_apart():
-    case = smoke_case()
-    from icidr.initial import InitialField
-
-    f = InitialField.from_case(case)
-    rng = np.random.default_rng(2)
-    good = _frame(rng, f.u, f.w)
-    bad = _frame(rng, lambda y: y / H, np.zeros_like)  # the field was not imposed
-    assert max(first_frame_mismatch(case, good).values()) < 4
-    assert max(first_frame_mismatch(case, bad).values()) > 10
+    outputs.write_series_csv(tmp_path / "series.csv", rows(0.3))
+    assert series_problems(tmp_path) == []
+    bad = rows(-0.3)
+    bad[4]["pressure"] = float("nan")
+    outputs.write_series_csv(tmp_path / "series.csv", bad)
+    problems = series_problems(tmp_path)
+    assert any("non-finite pressure" in p for p in problems)
+    assert any("shear stress" in p and "not > 0" in p for p in problems)
 
 
 def test_plateau_verdict():

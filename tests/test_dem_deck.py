@@ -7,7 +7,7 @@ from icidr.case import CaseError, load_case, packaged_case
 from icidr.initial import InitialField
 from dem.deck import DUMP_COLUMNS, deck_text, schedule
 from dem.lammps_env import new_lammps
-from dem.lees_edwards import cell_length, disk_areas, wrap_y
+from dem.lees_edwards import cell_length, disk_areas
 from dem.velocity_field import lammps_expressions
 
 
@@ -49,12 +49,6 @@ def test_bad_stage_and_window_are_case_errors():
         deck_text(case, seed=1, ranks=1, stages=("prepare", "transient"))
     with pytest.raises(CaseError, match="dem.steady_window"):
         schedule(case.replace({"dem.steady_window": 500.0}))
-
-
-def test_wrap_y_applies_the_lees_edwards_shift():
-    y, vx = wrap_y([31.0, -1.0, 5.0], [1.5, -0.5, 0.2], 30.0)
-    np.testing.assert_allclose(y, [1.0, 29.0, 5.0])
-    np.testing.assert_allclose(vx, [0.5, 0.5, 0.2])
 
 
 @pytest.mark.parametrize("kind", ["steady", "gaussian_w", "sine"])

@@ -2,16 +2,21 @@
 
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from compare.coarse_grain import bin_fields
+from compare.dump_reader import open_dump, read_dump
+from compare.frames import Frame
+from compare.smoke import check_chain, first_frame_mismatch
 from dem import outputs, run_ensemble
 from dem.deck import schedule
 from dem.ensemble import run_repeat
 from dem.lammps_env import new_lammps
-from dem.smoke import binned_means, check_repeat, first_frame_mismatch, smoke_case
+from dem.smoke import series_problems, smoke_case
 from icidr.cli import main as icidr_main
 from icidr.initial import InitialField
 
@@ -19,21 +24,23 @@ from icidr.initial import InitialField
 CASE = smoke_case()
 
 
-def _restart_frame(rdir, name, tmp):
-    """The atoms of a restart file, read in-process, as a dump-like frame sorted by id."""
+def _restart_frame(rdir, name):
+    """The atoms of a restart file, read in-process (float64), sorted by id, as a compare
+    Frame with the box origin at 0 like the dump reader's -> (frame, ids, step, tilt xy)."""
     lmp = new_lammps()
     lmp.command(f"read_restart {rdir / f'{name}.restart'}")
     n = lmp.get_natoms()
     ex = lmp.numpy.extract_atom
     ids = ex("id")[:n].copy()
     x, v = ex("x")[:n].copy(), ex("v")[:n].copy()
-    cols = {"id": ids, "radius": ex("radius")[:n].copy(), "mass": ex("rmass")[:n].copy(),
-            "x": x[:, 0], "y": x[:, 1], "vx": v[:, 0], "vy": v[:, 1]}
+    radius, mass = ex("radius")[:n].copy(), ex("rmass")[:n].copy()
     lo, hi, xy, *_ = lmp.extract_box()
+    step = lmp.extract_global("ntimestep")
     lmp.close()
-    order = np.argsort(ids)
-    return outputs.DumpFrame(0, (lo[0], hi[0], lo[1], hi[1], xy),
-                             {k: c[order] for k, c in cols.items()})
+    o = np.argsort(ids)
+    f = Frame(y=x[o, 1] - lo[1], x=x[o, 0] - lo[0], vx=v[o, 0], vy=v[o, 1], radius=radius[o],
+              mass=mass[o], lx=hi[0] - lo[0], ly=hi[1] - lo[1], time=float(step))
+    return f, ids[o], step, xy
 
 
 SMOKE_RC = {}
@@ -49,20 +56,20 @@ def run2(tmp_path_factory):
     return rdir
 
 
-def test_preparation_packing(run2, tmp_path):
-    f = _restart_frame(run2, "prepare", tmp_path)
+def test_preparation_packing(run2):
+    f, _, _, xy = _restart_frame(run2, "prepare")
     H, n = CASE.cell.H, CASE.dem.n_particles
-    assert f.n_atoms == n
-    L = f.box[1] - f.box[0]
-    assert f.box[4] == 0.0
-    pos = np.column_stack([np.mod(f["x"] - f.box[0], L), np.mod(f["y"], H)])
-    r = f["radius"]
+    assert f.n_particles == n
+    L = f.lx
+    assert xy == 0.0
+    pos = np.column_stack([np.mod(f.x, L), np.mod(f.y, H)])
+    r = f.radius
     pairs = cKDTree(pos, boxsize=[L, H]).query_pairs(1.2, output_type="ndarray")
     d = pos[pairs[:, 0]] - pos[pairs[:, 1]]
     d -= np.round(d / [L, H]) * [L, H]
     overlap = r[pairs[:, 0]] + r[pairs[:, 1]] - np.hypot(d[:, 0], d[:, 1])
     assert overlap.max() < 0.01  # below 1 % of d
-    assert np.all(f["vx"] == 0) and np.all(f["vy"] == 0)
+    assert np.all(f.vx == 0) and np.all(f.vy == 0)
     # phi by centres in bins of 2d: uniform within 4 Poisson standard deviations
     a = np.pi * r * r
     edges = np.linspace(0, H, 6)
@@ -80,7 +87,9 @@ def test_preparation_packing(run2, tmp_path):
 
 
 def test_steady_shear_on_two_ranks(run2):
-    assert check_repeat(CASE, run2) == []  # linear u within noise, finite stress, all atoms
+    # linear u within noise, finite stress, all atoms (compare); finite series, tau > 0 (dem)
+    assert check_chain(run2.parent, CASE) == []
+    assert series_problems(run2) == []
     s = outputs.read_series_csv(run2 / "series.csv")
     st = s["stage"] == "steady"
     tau, mu, inertial = (np.mean(s[k][st]) for k in ("shear_stress", "mu", "I"))
@@ -93,22 +102,25 @@ def test_steady_shear_on_two_ranks(run2):
                                                                        abs=1e-3)
 
 
-def test_first_transient_frame_carries_initial_field(run2, tmp_path):
-    first = outputs.read_dump(run2 / "transient.dump")[0]
-    worst = first_frame_mismatch(CASE, first)
+def test_first_transient_frame_carries_initial_field(run2):
+    path = run2 / "transient.dump"
+    first = read_dump(path)[0]  # time = the timestep (no dt given)
+    old, ids, step, _ = _restart_frame(run2, "steady")
+    assert np.array_equal(ids, open_dump(path).atoms.ids)  # the same atoms, sorted by id
+    assert first.time == step  # the same step: the restart's positions are the frame's
+    np.testing.assert_allclose(first.y, old.y, atol=1e-5)  # (the reader's are float32)
+    exact = replace(first, y=old.y)  # the frame's velocities at the float64 heights
+    H, hb = CASE.cell.H, CASE.dem.replace_bin_height
+    worst = first_frame_mismatch(CASE, exact, bin_height=hb, method="centre")
     assert max(worst.values()) < 1e-6  # bin means are the field (the same bins as LAMMPS)
     # the fluctuations about the bin means are those of the steady state's last step
-    old = _restart_frame(run2, "steady", tmp_path)
     f = InitialField.from_case(CASE)
-    assert np.array_equal(old["id"], first["id"])
-    H, hb = CASE.cell.H, CASE.dem.replace_bin_height
-    np.testing.assert_allclose(first["y"], old["y"], atol=1e-8)  # same step
-    y = np.mod(first["y"], H)
-    _, mean_old, _ = binned_means(old, H, hb, {"vx": old["vx"], "vy": old["vy"]})
-    b = np.minimum((y / hb).astype(int), len(mean_old["vx"]) - 1)
-    np.testing.assert_allclose(first["vx"] - f.u(y), old["vx"] - mean_old["vx"][b], atol=1e-8)
-    np.testing.assert_allclose(first["vy"] - f.w(y), old["vy"] - mean_old["vy"][b], atol=1e-8)
-    assert np.std(first["vx"] - f.u(y)) > 0.01  # fluctuations were kept
+    y = np.mod(old.y, H)
+    mean_old = bin_fields(old, bin_height=hb, method="centre")
+    b = np.minimum((y / mean_old.bin_height).astype(int), len(mean_old.z) - 1)
+    np.testing.assert_allclose(first.vx - f.u(y), old.vx - mean_old.u[0][b], atol=1e-8)
+    np.testing.assert_allclose(first.vy - f.w(y), old.vy - mean_old.w[0][b], atol=1e-8)
+    assert np.std(first.vx - f.u(y)) > 0.01  # fluctuations were kept
 
 
 def test_dropping_fluctuations_gives_the_field_exactly(run2, tmp_path):
@@ -119,11 +131,14 @@ def test_dropping_fluctuations_gives_the_field_exactly(run2, tmp_path):
         shutil.copy(run2 / name, rdir / name)
     r = run_repeat(case, 0, tmp_path, stages=("transient",), ranks=2)
     assert r.ok, r.error
-    first = outputs.read_dump(rdir / "transient.dump")[0]
+    first = read_dump(rdir / "transient.dump")[0]
+    old, _, step, _ = _restart_frame(rdir, "steady")
+    assert first.time == step  # the replacement's step: the restart's (float64) positions
+    np.testing.assert_allclose(first.y, old.y, atol=1e-5)
     f = InitialField.from_case(case)
-    y = np.mod(first["y"], case.cell.H)
-    np.testing.assert_allclose(first["vx"], f.u(y), atol=1e-8)
-    np.testing.assert_allclose(first["vy"], f.w(y), atol=1e-8)
+    y = np.mod(old.y, case.cell.H)
+    np.testing.assert_allclose(first.vx, f.u(y), atol=1e-8)
+    np.testing.assert_allclose(first.vy, f.w(y), atol=1e-8)
 
 
 def test_same_seed_and_ranks_reproduce(tmp_path):

@@ -5,8 +5,11 @@ import json
 import numpy as np
 import pytest
 
+from compare.coarse_grain import bin_fields
+from compare.ensemble import repeat_frames
+from compare.smoke import check_chain
 from dem import outputs, run_ensemble
-from dem.smoke import binned_means, check_repeat
+from dem.smoke import series_problems
 from icidr.case import load_case, packaged_case
 
 pytestmark = pytest.mark.slow
@@ -26,7 +29,8 @@ def paper_repeat(tmp_path_factory):
 def test_steady_state_matches_table1(paper_repeat):
     """Steady mu and I of the default case against Table 1's mu(I) (2.10) and Phi(I) (2.11)."""
     case, rdir = paper_repeat
-    assert check_repeat(case, rdir) == []
+    assert check_chain(rdir.parent, case) == []
+    assert series_problems(rdir) == []
     meta = json.loads((rdir / "run.json").read_text())
     assert meta["steady"]["steady"], meta["steady"]
     s = outputs.read_series_csv(rdir / "series.csv")
@@ -47,15 +51,14 @@ def test_transient_decays_back_to_steady_shear(paper_repeat):
     rms deviation at t = 20, w drops below a fifth by t = 2.
     """
     case, rdir = paper_repeat
-    frames = outputs.read_dump(rdir / "transient.dump")
+    prof = bin_fields(repeat_frames(rdir, "transient"), bin_height=2.0, method="centre")
     times = [t for _, t in json.loads((rdir / "run.json").read_text())["dumps"]["transient"]]
     H = case.cell.H
     du, dw = [], []
-    for f in frames:
-        zc, m, _ = binned_means(f, H, 2.0, {"u": f["vx"], "w": f["vy"]})
-        d = m["u"] - zc / H
+    for u, w in zip(prof.u, prof.w):
+        d = u - prof.z / H
         du.append(np.sqrt(np.mean((d - d.mean()) ** 2)))
-        dw.append(np.sqrt(np.mean(m["w"] ** 2)))
+        dw.append(np.sqrt(np.mean(w ** 2)))
     assert du[0] == pytest.approx(0.16 / np.sqrt(2), rel=0.05)
     assert dw[0] == pytest.approx(0.1 / np.sqrt(2), rel=0.05)
     i2 = times.index(min(times, key=lambda t: abs(t - 2.0)))
