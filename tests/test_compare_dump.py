@@ -1,9 +1,7 @@
 """Reading real LAMMPS dumps through MDAnalysis: coordinates, box, extra columns, stress."""
 
 import math
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,8 +10,9 @@ import pytest
 from compare.coarse_grain import bin_fields
 from compare.dump_reader import dump_columns, read_dump
 
-LMP = shutil.which("lmp", path=str(Path(sys.executable).parent)) or shutil.which("lmp")
-pytestmark = pytest.mark.skipif(LMP is None, reason="no LAMMPS executable (lammps[mpi])")
+from dem.lammps_env import launcher
+
+LMP = launcher().command(1)  # LAMMPS is a dependency: no LAMMPS is a failure, not a skip
 
 COLS = "id type radius mass x y vx vy omegaz c_stress[1] c_stress[2] c_stress[4]"
 
@@ -50,7 +49,7 @@ dump d all custom 1 {path} {cols}
 dump_modify d format float %.15g
 run {steps}
 """)
-    subprocess.run([LMP, "-in", str(deck), "-screen", "none", "-log", "none"], check=True,
+    subprocess.run([*LMP, "-in", str(deck), "-screen", "none", "-log", "none"], check=True,
                    cwd=tmp_path)
     x = np.array([[3.0, ylo + 2.95], [3.9, ylo + 3.05], [7.0, ylo + 5.7]])
     return path, x

@@ -2,13 +2,13 @@
 
 import numpy as np
 import pytest
+import xarray as xr
 
 from continuum import solve
 from continuum.io import read_profiles, write_profiles
 from icidr.case import load_case
 from icidr.cli import main
 
-xr = pytest.importorskip("xarray")
 
 
 def small(*extra):
