@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from compare.fit import (PAPER_TABLE_1, SteadyPoint, block_samples, fit_points, mu_of_I,
-                         phi_of_I, table_1_markdown)
+                         table_1_markdown)
 
 TRUE = PAPER_TABLE_1
 

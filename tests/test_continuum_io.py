@@ -1,7 +1,6 @@
 """profiles.nc round trip, xarray readability, the command line."""
 
 import numpy as np
-import pytest
 import xarray as xr
 
 from continuum import solve

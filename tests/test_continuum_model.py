@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 
 from continuum.chebyshev import ChebyshevGrid
 from continuum.model import ShearCellModel

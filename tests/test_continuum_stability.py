@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from continuum.rheology import ICIDR, Material, MuIPhiI, chi
-from continuum.stability import growth_rate, lambda_plus_mu_i, leading_coefficient, stability_table
+from continuum.rheology import Material, MuIPhiI, chi
+from continuum.stability import lambda_plus_mu_i, leading_coefficient, stability_table
 from icidr.case import load_case
 
 MAT = Material()
