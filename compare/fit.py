@@ -133,25 +133,35 @@ def _finite_sigma(s, floor):
     return np.where(np.isfinite(s) & (s > 0), s, floor)
 
 
+def _effective_variance_fit(model, x, y, p0, sigma, n_iter, **kw):
+    """curve_fit with errors ``sigma(params)`` that depend on the fit (effective variance:
+    the error in x propagated through the model's slope), iterated to a fixed point."""
+    popt = np.asarray(p0, float)
+    for _ in range(n_iter):
+        sig = sigma(popt)
+        new, pcov = curve_fit(model, x, y, p0=popt, sigma=sig, absolute_sigma=True,
+                              maxfev=20000, **kw)
+        done = np.allclose(new, popt, rtol=1e-10, atol=1e-12)
+        popt = new
+        if done:
+            break
+    chi2 = float(np.sum(((y - model(x, *popt)) / sig) ** 2))
+    return popt, pcov, chi2
+
+
 def fit_mu(I, mu, sI, smu, p0=(0.25, 0.6, 0.15), n_iter=10):
     """(2.10) by weighted least squares with effective variance; -> (popt, pcov, chi2)."""
     I, mu = np.asarray(I, float), np.asarray(mu, float)
     floor = 1e-3 * max(np.ptp(mu), 1e-3)
     smu = _finite_sigma(smu, floor)
     sI = _finite_sigma(sI, 0.0) if sI is not None else np.zeros_like(I)
-    popt = np.asarray(p0, float)
     bounds = ([-np.inf, -np.inf, 1e-8], [np.inf, np.inf, np.inf])
-    for _ in range(n_iter):
-        slope = (popt[1] - popt[0]) * popt[2] / (I + popt[2]) ** 2  # dmu/dI
-        sig = np.sqrt(smu ** 2 + (slope * sI) ** 2)
-        new, pcov = curve_fit(mu_of_I, I, mu, p0=popt, sigma=sig, absolute_sigma=True,
-                              bounds=bounds, maxfev=20000)
-        done = np.allclose(new, popt, rtol=1e-10, atol=1e-12)
-        popt = new
-        if done:
-            break
-    chi2 = float(np.sum(((mu - mu_of_I(I, *popt)) / sig) ** 2))
-    return popt, pcov, chi2
+
+    def sigma(p):
+        slope = (p[1] - p[0]) * p[2] / (I + p[2]) ** 2  # dmu/dI
+        return np.sqrt(smu ** 2 + (slope * sI) ** 2)
+
+    return _effective_variance_fit(mu_of_I, I, mu, p0, sigma, n_iter, bounds=bounds)
 
 
 def fit_phi(phi, I, sI, sphi=None, p0=(0.82, 0.3)):
@@ -163,17 +173,8 @@ def fit_phi(phi, I, sI, sphi=None, p0=(0.82, 0.3)):
     def model(ph, phi_c, a):
         return (phi_c - ph) / a
 
-    popt = np.asarray(p0, float)
-    for _ in range(10):
-        sig = np.sqrt(sI ** 2 + (sphi / popt[1]) ** 2)
-        new, pcov = curve_fit(model, phi, I, p0=popt, sigma=sig, absolute_sigma=True,
-                              maxfev=20000)
-        done = np.allclose(new, popt, rtol=1e-10, atol=1e-12)
-        popt = new
-        if done:
-            break
-    chi2 = float(np.sum(((I - model(phi, *popt)) / sig) ** 2))
-    return popt, pcov, chi2
+    return _effective_variance_fit(model, phi, I, p0,
+                                   lambda p: np.sqrt(sI ** 2 + (sphi / p[1]) ** 2), 10)
 
 
 def fit_points(points: list[SteadyPoint], *, phi_from: str = "phi0") -> FitResult:

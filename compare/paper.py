@@ -36,6 +36,48 @@ def _rel(path: Path, base: Path) -> str:
         return str(path)
 
 
+def _continuum_section(out: Path, quick: bool, case, progress, workers):
+    from continuum.figures import make_figures
+
+    res = make_figures(out / "continuum", quick=quick)
+    lines = ["| item | this suite |", "|---|---|"]
+    for k, v in res.items():
+        if isinstance(v, (str, Path)) and str(v).endswith(".png"):
+            lines.append(f"| {k} | ![{k}]({_rel(Path(v), out)}) |")
+        else:
+            lines.append(f"| {k} | {v} |")
+    lines += ["", "Paper: " + "; ".join(f"{k}: {PAPER_CLAIMS[k]}" for k in
+                                        ("Figure 4a", "Figure 4b", "Figures 6, 7")), ""]
+    return {k: str(v) for k, v in res.items()}, lines
+
+
+def _fit_section(out: Path, quick: bool, case, progress, workers):
+    from compare.table1 import run_fit
+
+    # the DEM of Figure 8's case (the steady stage does not depend on [initial])
+    s = run_fit(case, out / "fit", progress=progress, workers=workers)
+    return ({"params": s["params"], "errors": s["errors"]},
+            [(out / "fit" / "table1.md").read_text(), "", "![Figure 1](fit/fig1.png)", "",
+             f"Paper: {PAPER_CLAIMS['Figure 1 / Table 1']}", ""])
+
+
+def _validate_section(out: Path, quick: bool, case, progress, workers):
+    from compare.validate import validate
+
+    s = validate(case, out / "validate", progress=progress, workers=workers)
+    return ({k: s[k] for k in ("verdict", "worst_relative_error", "worst_field", "worst_time")},
+            [f"**{s['verdict']}**", "", "![Figure 8](validate/fig8.png)", "",
+             "Full error table: [validate/report.md](validate/report.md)", "",
+             f"Paper: {PAPER_CLAIMS['Figure 8']}", ""])
+
+
+SECTIONS = (  # (summary key, heading, builder -> (summary value, Markdown lines))
+    ("continuum", "Figures 2, 3, 4a, 4b, 6, 7 (continuum)", _continuum_section),
+    ("fit", "Table 1 and Figure 1 (steady DEM fit of (2.10), (2.11))", _fit_section),
+    ("validate", "Figure 8 (transient DEM vs iCIDR)", _validate_section),
+)
+
+
 def make_paper(out_dir, *, quick=False, progress=True, workers=None) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -43,60 +85,17 @@ def make_paper(out_dir, *, quick=False, progress=True, workers=None) -> dict:
              "", "Each item beside the paper's published value (the text's numbers).", ""]
     summary = {}
     t0 = time.perf_counter()
-    # continuum figures 2, 3, 4a, 4b, 6, 7
-    lines += ["## Figures 2, 3, 4a, 4b, 6, 7 (continuum)", ""]
-    try:
-        from continuum.figures import make_figures
-
-        res = make_figures(out / "continuum", quick=quick)
-        summary["continuum"] = {k: str(v) for k, v in res.items()}
-        lines += ["| item | this suite |", "|---|---|"]
-        for k, v in res.items():
-            if isinstance(v, (str, Path)) and str(v).endswith(".png"):
-                lines.append(f"| {k} | ![{k}]({_rel(Path(v), out)}) |")
-            else:
-                lines.append(f"| {k} | {v} |")
-        lines += ["", "Paper: " + "; ".join(f"{k}: {PAPER_CLAIMS[k]}" for k in
-                                            ("Figure 4a", "Figure 4b", "Figures 6, 7")), ""]
-    except Exception as e:  # report and go on with the other figures
-        summary["continuum_error"] = repr(e)
-        lines += [f"Not produced: {e!r}", ""]
-        if progress:
-            traceback.print_exc()
-    # Table 1 and Figure 1
-    lines += ["## Table 1 and Figure 1 (steady DEM fit of (2.10), (2.11))", ""]
-    try:
-        from compare.table1 import run_fit
-
-        # the DEM of Figure 8's case (the steady stage does not depend on [initial])
-        fit_case = load_case(packaged_case("fig8_validate"),
-                             {"dem.repeats": 2} if quick else {})
-        s = run_fit(fit_case, out / "fit", progress=progress, workers=workers)
-        summary["fit"] = {"params": s["params"], "errors": s["errors"]}
-        lines += [(out / "fit" / "table1.md").read_text(), "", "![Figure 1](fit/fig1.png)", "",
-                  f"Paper: {PAPER_CLAIMS['Figure 1 / Table 1']}", ""]
-    except Exception as e:
-        summary["fit_error"] = repr(e)
-        lines += [f"Not produced: {e!r}", ""]
-        if progress:
-            traceback.print_exc()
-    # Figure 8
-    lines += ["## Figure 8 (transient DEM vs iCIDR)", ""]
-    try:
-        from compare.validate import validate
-
-        case = load_case(packaged_case("fig8_validate"), {"dem.repeats": 2} if quick else {})
-        s = validate(case, out / "validate", progress=progress, workers=workers)
-        summary["validate"] = {k: s[k] for k in ("verdict", "worst_relative_error",
-                                                 "worst_field", "worst_time")}
-        lines += [f"**{s['verdict']}**", "", "![Figure 8](validate/fig8.png)", "",
-                  "Full error table: [validate/report.md](validate/report.md)", "",
-                  f"Paper: {PAPER_CLAIMS['Figure 8']}", ""]
-    except Exception as e:
-        summary["validate_error"] = repr(e)
-        lines += [f"Not produced: {e!r}", ""]
-        if progress:
-            traceback.print_exc()
+    case = load_case(packaged_case("fig8_validate"), {"dem.repeats": 2} if quick else {})
+    for key, heading, build in SECTIONS:
+        lines += [f"## {heading}", ""]
+        try:
+            summary[key], body = build(out, quick, case, progress, workers)
+            lines += body
+        except Exception as e:  # report it and go on with the other sections
+            summary[f"{key}_error"] = repr(e)
+            lines += [f"Not produced: {e!r}", ""]
+            if progress:
+                traceback.print_exc()
     summary["wall_s"] = time.perf_counter() - t0
     lines += [f"Wall time {summary['wall_s']:.0f} s. Versions: " +
               ", ".join(f"{k} {v}" for k, v in versions().items()), ""]
