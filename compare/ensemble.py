@@ -24,28 +24,6 @@ from compare.frames import Frame, stack
 
 FIELDS = ("phi", "u", "w", "p", "shear_stress", "mu")
 
-_TRANSIENT_KEYS = ("t_end", "output_times", "n_outputs")
-
-
-def dem_case(case, stages=("prepare", "steady", "transient")):
-    """The case as the DEM sees it: keys the DEM does not read reset to their defaults.
-
-    The DEM driver reuses a finished repeat only if the whole case matches, so without
-    this a new ``compare.validate_nz`` or ``continuum.nz`` would rerun LAMMPS. The DEM reads
-    no [compare] key, of [continuum] only the transient's times, and for steady-only runs
-    neither [initial] nor [continuum].
-    """
-    from icidr.case import SCHEMA
-
-    over = {f"compare.{k}": key.default for k, key in SCHEMA["compare"].items()}
-    keep = _TRANSIENT_KEYS if "transient" in stages else ()
-    over.update({f"continuum.{k}": key.default for k, key in SCHEMA["continuum"].items()
-                 if k not in keep})
-    if "transient" not in stages:
-        over.update({f"initial.{k}": key.default for k, key in SCHEMA["initial"].items()})
-    return case.replace(over)
-
-
 class SlabProfiles(AnalysisBase):
     """Slab fields of every frame of a dump Universe (:func:`compare.dump_reader.open_dump`).
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.ensemble import dem_case, repeat_profiles
+from compare.ensemble import repeat_profiles
 from compare.fit import (PAPER_TABLE_1, figure_1, fit_points, points_csv, steady_point,
                          table_1_csv, table_1_markdown)
 from icidr.case import CaseError, to_toml
@@ -50,7 +50,7 @@ def measure(case, out_dir, *, progress=True, workers=None, repeats=None, run=Tru
         sub = out / f"phi0_{phi0:.4f}"
         t0 = time.perf_counter()
         _say(f"phi0 = {phi0:g}: steady DEM in {sub}", progress)
-        res = run_ensemble(dem_case(c, ("prepare", "steady")), sub,
+        res = run_ensemble(c, sub,
                            stages=("prepare", "steady"), workers=workers,
                            progress=progress, repeats=repeats)
         timings["DEM (LAMMPS)"] += time.perf_counter() - t0

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.ensemble import EnsembleProfiles, dem_case, repeat_profiles
+from compare.ensemble import EnsembleProfiles, repeat_profiles
 from compare.errors import ErrorTable, bin_average, relative_errors
 from icidr.provenance import atomic_path, versions, write_text_atomic
 
@@ -257,7 +257,7 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dic
     out.mkdir(parents=True, exist_ok=True)
     timings = {}
     t0 = time.perf_counter()
-    res = run_ensemble(dem_case(case), out / "dem", stages=("prepare", "steady", "transient"),
+    res = run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
                        workers=workers, progress=progress, repeats=repeats)
     timings["DEM (LAMMPS)"] = time.perf_counter() - t0
     failed = [r for r in res.repeats if not r.ok]

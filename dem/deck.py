@@ -28,9 +28,11 @@ Stages:
    from the replacement (t = 0 is the first frame); ``transient.restart``.
 
 Each shearing stage writes ``series_<stage>.dat`` (``fix ave/time`` averages over
-``dem.series_interval``): pressure (Pxx + Pyy)/2 and Pxy of ``compute pressure`` with the
-``temp/deform`` bias (kinetic part about u = V0 y/H), the granular temperature, and the
-total translational and rotational kinetic energies.
+``dem.series_interval`` of samples every SERIES_NEVERY steps): pressure (Pxx + Pyy)/2, Pxy,
+Pxx and Pyy of ``compute pressure`` with the ``temp/deform`` bias (kinetic part about
+u = V0 y/H), the granular temperature, and the total translational and rotational kinetic
+energies; and ``slabs_<stage>.dat`` (``fix ave/chunk`` over ``dem.slab_interval`` in slabs
+of about ``dem.slab_height``): centre-counted density, mean velocity and stress per slab.
 """
 
 from __future__ import annotations
@@ -70,6 +72,7 @@ class Schedule:
     steady_frames: tuple[int, ...]
     transient_frames: tuple[int, ...]
     series_every: int
+    slab_every: int
     stage_end: dict = field(default_factory=dict)
 
     @property
@@ -80,6 +83,11 @@ class Schedule:
     def stage_start(self, stage: str) -> int:
         return {"prepare": 0, "steady": self.prepare_end,
                 "transient": self.steady_end}[stage]
+
+
+def _every(interval: float, dt: float) -> int:
+    """Steps of an averaging interval: a multiple of the sampling stride SERIES_NEVERY."""
+    return max(SERIES_NEVERY, SERIES_NEVERY * round(interval / dt / SERIES_NEVERY))
 
 
 def schedule(case) -> Schedule:
@@ -97,9 +105,10 @@ def schedule(case) -> Schedule:
     t_end = case.continuum.t_end
     transient_end = steady_end + max(1, _steps(t_end, dt))
     tr = sorted({steady_end + _steps(t, dt) for t in case.output_times})
-    n_int = max(SERIES_NEVERY, SERIES_NEVERY * round(d.series_interval / dt / SERIES_NEVERY))
+    n_int = _every(d.series_interval, dt)
     return Schedule(dt, hot, prep_end, window_start, steady_end, transient_end,
                     steady_frames, tuple(tr), n_int,
+                    n_int * max(1, round(d.slab_interval / (n_int * dt))),
                     {"prepare": prep_end, "steady": steady_end, "transient": transient_end})
 
 
@@ -149,8 +158,24 @@ def _shear_block(case, sch: Schedule, stage: str) -> list[str]:
         "compute ke_rot all reduce sum v_erot_disk",
         "compute ke_tot all ke",
         f"fix series all ave/time {SERIES_NEVERY} {n // SERIES_NEVERY} {n} c_press "
-        f"c_press[4] c_temp_deform c_ke_tot c_ke_rot file series_{stage}.dat",
+        f"c_press[4] c_temp_deform c_ke_tot c_ke_rot c_press[1] c_press[2] "
+        f"file series_{stage}.dat",
+        *_slabs(case, sch, stage),
         *_thermo(sch, "c_temp_deform c_press c_press[4]"),
+    ]
+
+
+def _slabs(case, sch: Schedule, stage: str) -> list[str]:
+    """Per-slab time averages (``fix ave/chunk``) over ``dem.slab_interval``: centre-counted
+    mass density, mean velocity and summed per-atom stress x area (norm all: per-atom means;
+    dem.outputs.read_slabs turns them into slab stresses)."""
+    n_slabs = max(1, round(case.cell.H / case.dem.slab_height))
+    n = sch.slab_every
+    return [
+        f"compute slab all chunk/atom bin/1d y 0.0 {1.0 / n_slabs!r} units reduced",
+        f"fix slabs all ave/chunk {SERIES_NEVERY} {n // SERIES_NEVERY} {n} slab "
+        f"density/mass vx vy c_stress[1] c_stress[2] c_stress[4] norm all "
+        f"file slabs_{stage}.dat format \" %.12g\"",
     ]
 
 
@@ -306,10 +331,4 @@ def deck_text(case, *, seed: int, ranks: int, stages=STAGES, repeat: int = 0) ->
         lines += block
     lines.append("print \"icidr: all stages finished\"")
     return "\n".join(lines) + "\n"
-
-
-def n_steps(case, stages=STAGES) -> int:
-    sch = schedule(case)
-    return sum(sch.stage_end[s] - sch.stage_start(s) for s in stages)
-
 

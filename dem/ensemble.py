@@ -31,7 +31,7 @@ import numpy as np
 
 from icidr.case import CaseError
 from icidr.provenance import versions, write_text_atomic
-from dem import outputs, steady
+from dem import identity, outputs, steady
 from dem.deck import STAGES, deck_text, schedule
 from dem.lammps_env import Launcher, launcher as default_launcher
 from dem.lees_edwards import shear_rate
@@ -161,6 +161,43 @@ def _collect(case, rdir: Path, meta: dict) -> dict:
     return {"problems": problems}
 
 
+STAGE_FILES = {"prepare": ("prepare.restart",),
+               "steady": ("steady.restart", "steady.dump", "series_steady.dat",
+                          "slabs_steady.dat"),
+               "transient": ("transient.restart", "transient.dump", "series_transient.dat",
+                             "slabs_transient.dat")}
+
+
+def _reuse_or_refuse(rdir: Path, meta: dict, ids: dict, stages) -> None:
+    """Keep the finished stages whose identity (:mod:`dem.identity`) is unchanged.
+
+    A transient of another [initial] field or other output times is rerun from the same
+    steady state (its files are replaced); a different preparation or steady state is
+    refused with the keys that differ (never overwritten).
+    """
+    if not meta:
+        return
+    stored = meta.get("identity")
+    if stored is None:
+        raise CaseError(f"{rdir} holds a run of DEM deck protocol 1; this is protocol "
+                        f"{identity.DECK_PROTOCOL} (the transient start and the series "
+                        "changed): use another --out or remove it")
+    for s in STAGES:
+        if not (rdir / f"{s}.restart").exists() or stored.get(s) == ids[s]:
+            continue
+        diff = identity.differences(stored.get(s, {}), ids[s])
+        if s == "transient" and stored.get("steady") == ids["steady"]:
+            if "transient" in stages:
+                print(f"dem: {rdir.name}: new transient ({'; '.join(diff)}) from the same "
+                      "steady state", file=sys.stderr, flush=True)
+                for name in STAGE_FILES["transient"]:
+                    (rdir / name).unlink(missing_ok=True)
+                meta["status"] = "running"
+            continue
+        raise CaseError(f"{rdir} holds a {s} stage of another case ({'; '.join(diff)}); "
+                        "use another --out or remove it")
+
+
 def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | None = None,
                lau: Launcher | None = None, procs: dict | None = None) -> RepeatResult:
     """Run (or resume, or skip) one repeat; never raises for a LAMMPS failure."""
@@ -172,15 +209,17 @@ def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | N
     meta_path = rdir / "run.json"
     meta = _read_json(meta_path)
     toml = case.to_toml()
-    if meta and (meta.get("case") != toml or meta.get("seed") != seed):
-        raise CaseError(f"{rdir} holds a run of a different case or seed; use another --out "
-                        "or remove it")
+    ids = identity.identities(case, seed)
+    _reuse_or_refuse(rdir, meta, ids, stages)
     try:
         start = first_missing_stage(rdir, stages)
         if start is None and meta.get("status") == "finished":
             return RepeatResult(index, seed, rdir, True, None)
         lau = lau or default_launcher()
         sch = schedule(case)
+        stored = meta.get("identity", {})
+        meta["identity"] = {s: (ids[s] if s in stages else stored.get(s, ids[s]))
+                            for s in STAGES if s in stages or s in stored}
         meta.update({"case": toml, "seed": seed, "index": index, "ranks": ranks,
                      "versions": versions(), "dt": sch.dt,
                      "transient_t0_step": sch.transient_t0,

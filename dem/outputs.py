@@ -30,7 +30,7 @@ import numpy as np
 from icidr.provenance import write_text_atomic
 
 SERIES_COLUMNS = ("t", "pressure", "shear_stress", "kinetic_energy", "stage", "step",
-                  "ke_total", "ke_rot", "mu", "I")
+                  "ke_total", "ke_rot", "mu", "I", "pxx", "pyy", "pxy")
 
 
 def dump_steps(path: str | Path) -> list[int]:
@@ -47,21 +47,59 @@ def dump_steps(path: str | Path) -> list[int]:
 
 
 def read_series_dat(path: str | Path) -> np.ndarray:
-    """Rows (step, press, pxy, T_deform, ke_total, ke_rot) of a ``series_<stage>.dat``."""
+    """Rows (step, press, pxy, T_deform, ke_total, ke_rot, pxx, pyy) of a
+    ``series_<stage>.dat``."""
     return np.loadtxt(path, comments="#", ndmin=2)
 
 
 def series_rows(dat: np.ndarray, *, stage: str, t0_step: int, dt: float, n_atoms: int,
                 shear_rate: float, density: float) -> list[dict]:
     rows = []
-    for step, p, pxy, T, ke, ker in dat:
+    for step, p, pxy, T, ke, ker, pxx, pyy in dat:
         tau = -pxy
         rows.append({"t": (step - t0_step) * dt, "pressure": p, "shear_stress": tau,
                      "kinetic_energy": T * (2 * n_atoms - 2) / 2, "stage": stage,
                      "step": int(step), "ke_total": ke, "ke_rot": ker,
                      "mu": tau / p if p > 0 else float("nan"),
-                     "I": shear_rate / np.sqrt(p / density) if p > 0 else float("nan")})
+                     "I": shear_rate / np.sqrt(p / density) if p > 0 else float("nan"),
+                     "pxx": pxx, "pyy": pyy, "pxy": pxy})
     return rows
+
+
+SLAB_FIELDS = ("phi", "u", "w", "sxx", "syy", "sxy")
+
+
+def read_slabs(path: str | Path, *, length: float, height: float,
+               density: float) -> dict[str, np.ndarray]:
+    """A ``slabs_<stage>.dat`` (``fix ave/chunk``, norm all) as slab time averages.
+
+    -> ``step`` (nt,), ``z`` slab centres (nb,), ``count`` and ``phi`` (centre-counted
+    mass density / rho_*), ``u``, ``w`` (number-weighted mean velocities), ``sxx``, ``syy``,
+    ``sxy`` (slab stress, tension positive: sum of per-atom stress x area over the slab's
+    atoms divided by the slab area L h), each (nt, nb). A truncated last block is dropped.
+    """
+    steps, blocks = [], []
+    with open(path) as f:
+        lines = [ln.split() for ln in f if ln.strip() and not ln.startswith("#")]
+    i = 0
+    while i < len(lines):
+        step, nb = int(lines[i][0]), int(lines[i][1])
+        block = lines[i + 1:i + 1 + nb]
+        if len(block) < nb or any(len(r) != 9 for r in block):
+            break
+        steps.append(step)
+        blocks.append(np.array(block, dtype=float))
+        i += 1 + nb
+    a = np.stack(blocks) if blocks else np.zeros((0, 0, 9))
+    nb = a.shape[1]
+    area = length * height / max(nb, 1)
+    count = a[..., 2]
+    out = {"step": np.array(steps, dtype=np.int64),
+           "z": a[0, :, 1] * height if len(a) else np.zeros(0), "count": count,
+           "phi": a[..., 3] / density, "u": a[..., 4], "w": a[..., 5]}
+    for name, col in (("sxx", 6), ("syy", 7), ("sxy", 8)):
+        out[name] = a[..., col] * count / area
+    return out
 
 
 def write_series_csv(path: str | Path, rows: list[dict]) -> None:
@@ -78,7 +116,7 @@ def read_series_csv(path: str | Path) -> dict[str, np.ndarray]:
     with open(path) as f:
         rows = list(csv.DictReader(f))
     out = {}
-    for k in SERIES_COLUMNS:
+    for k in (c for c in SERIES_COLUMNS if not rows or c in rows[0]):  # protocol 1: no pxx..
         vals = [r[k] for r in rows]
         out[k] = np.array(vals) if k == "stage" else np.array(vals, dtype=float)
     return out

@@ -157,6 +157,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "series_interval": Key(0.1, FLOAT, "averaging interval of the series.csv rows "
                                "(pressure, shear stress, kinetic energy)", "", check=_pos,
                                allowed="> 0"),
+        "slab_height": Key(2.0, FLOAT, "approximate height of the slabs of slabs_<stage>.dat "
+                           "(per-slab time averages of density, velocity, stress by LAMMPS "
+                           "fix ave/chunk; H/round(H/slab_height) exactly)", "app. C",
+                           check=_pos, allowed="> 0"),
+        "slab_interval": Key(1.0, FLOAT, "averaging interval of the slabs_<stage>.dat rows "
+                             "(a whole number of series intervals)",
+                             "", check=_pos, allowed="> 0"),
         "replace_bin_height": Key(2.0, FLOAT, "height of the bins of the mean velocity about "
                                   "which fluctuations are kept at the velocity replacement",
                                   "sec. 6, app. C", check=_pos, allowed="> 0"),

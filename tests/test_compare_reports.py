@@ -144,15 +144,3 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     md = (tmp_path / "report.md").read_text()
     assert "Not produced: ZeroDivisionError" in md and "| mu_s | 0.25 |" in md
 
-
-def test_dem_case_ignores_keys_the_dem_does_not_read():
-    from compare.ensemble import dem_case
-
-    a = load_case(None, {"compare.validate_nz": [31], "continuum.nz": 47})
-    b = load_case(None, {"compare.fit_phi0": [0.7, 0.8], "continuum.scheme": "chebyshev"})
-    assert dem_case(a).to_toml() == dem_case(b).to_toml()
-    c = load_case(None, {"continuum.t_end": 5.0, "initial.kind": "steady"})
-    assert dem_case(c).to_toml() != dem_case(a).to_toml()  # the transient depends on them
-    st = ("prepare", "steady")
-    assert dem_case(c, st).to_toml() == dem_case(a, st).to_toml()
-    assert dem_case(c).dem.to_dict() == c.dem.to_dict() and dem_case(c).cell.phi0 == 0.78

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from compare.coarse_grain import bin_fields
+from compare.coarse_grain import _wrap, bin_fields
 from compare.dump_reader import open_dump, read_dump
 from compare.frames import Frame
 from compare.smoke import check_chain, first_frame_mismatch
@@ -113,14 +113,24 @@ def test_first_transient_frame_carries_initial_field(run2):
     H, hb = CASE.cell.H, CASE.dem.replace_bin_height
     worst = first_frame_mismatch(CASE, exact, bin_height=hb, method="centre")
     assert max(worst.values()) < 1e-6  # bin means are the field (the same bins as LAMMPS)
-    # the fluctuations about the bin means are those of the steady state's last step
+    # the replacement is an identity per particle: v - field(y) is the steady state's
+    # fluctuation about the streaming profile (V0 y/H, 0) minus its mass-weighted bin mean
     f = InitialField.from_case(CASE)
-    y = np.mod(old.y, H)
-    mean_old = bin_fields(old, bin_height=hb, method="centre")
-    b = np.minimum((y / mean_old.bin_height).astype(int), len(mean_old.z) - 1)
-    np.testing.assert_allclose(first.vx - f.u(y), old.vx - mean_old.u[0][b], atol=1e-8)
-    np.testing.assert_allclose(first.vy - f.w(y), old.vy - mean_old.w[0][b], atol=1e-8)
+    y, vx = _wrap(old.stacked())
+    y, vx = y[0], vx[0]
+    b = np.minimum((y / hb).astype(int), int(np.ceil(H / hb)) - 1)
+    m = old.mass
+
+    def minus_bin_mean(dv):
+        mean = np.bincount(b, m * dv) / np.bincount(b, m)
+        return dv - mean[b]
+
+    np.testing.assert_allclose(first.vx - f.u(y), minus_bin_mean(vx - y / H), atol=1e-8)
+    np.testing.assert_allclose(first.vy - f.w(y), minus_bin_mean(old.vy), atol=1e-8)
     assert np.std(first.vx - f.u(y)) > 0.01  # fluctuations were kept
+    # no within-bin sawtooth: the fluctuation is uncorrelated with the height in its bin
+    dv = first.vx - f.u(y)
+    assert abs(np.corrcoef(dv, y - (b + 0.5) * hb)[0, 1]) < 0.1
 
 
 def test_dropping_fluctuations_gives_the_field_exactly(run2, tmp_path):
@@ -211,7 +221,7 @@ def test_icidr_dem_command(tmp_path, capsys):
     assert icidr_main(args + ["--stages", "warmup"]) == 2
     assert "allowed are prepare, steady, transient" in capsys.readouterr().err
     assert icidr_main(args + ["--set", "dem.seed=99"]) == 2  # another case in the same --out
-    assert "different case or seed" in capsys.readouterr().err
+    assert "prepare stage of another case (seed: 12345 -> 99)" in capsys.readouterr().err
 
 
 def test_resumed_run_is_identical_to_uninterrupted(tmp_path):
@@ -272,3 +282,27 @@ def test_per_atom_stress_convention(run2):
     assert -(s[0] + s[1]) / (2 * area) == pytest.approx(p, rel=1e-9)
     assert s[2] / area == pytest.approx(-pxy, rel=1e-9)
     assert -pxy > 0  # shear stress tau_xz > 0 for u_z > 0
+
+
+def test_slab_averages_add_up_to_the_cell(run2):
+    """slabs_steady.dat (fix ave/chunk) against series_steady.dat (compute pressure): the
+    slabs hold every atom (phi averages to phi0 exactly), and their stresses, averaged over
+    the same samples, add up to the cell's Pxx, Pyy, Pxy to round-off."""
+    from dem.lees_edwards import cell_length
+
+    sl = outputs.read_slabs(run2 / "slabs_steady.dat", length=cell_length(CASE),
+                            height=CASE.cell.H, density=CASE.dem.density)
+    dat = outputs.read_series_dat(run2 / "series_steady.dat")
+    sch = schedule(CASE)
+    k = sch.slab_every // sch.series_every
+    assert len(sl["step"]) >= 10 and sl["phi"].shape[1] == 5
+    np.testing.assert_allclose(sl["phi"].mean(axis=1), CASE.cell.phi0, rtol=1e-9)
+    for name, col in (("sxx", 6), ("syy", 7), ("sxy", 2)):
+        rows = [np.flatnonzero(dat[:, 0] == s)[0] for s in sl["step"]]
+        cell = np.array([dat[i - k + 1:i + 1, col].mean() for i in rows])
+        np.testing.assert_allclose(sl[name].mean(axis=1), -cell, rtol=1e-5,  # %g: 6 digits
+                                   atol=1e-6 * np.abs(cell).max())
+    # the slab velocities: a mean shear profile with the imposed rate, within noise
+    slope = np.polyfit(sl["z"], sl["u"].mean(axis=0), 1)[0]
+    assert abs(slope * CASE.cell.H - 1.0) < 0.3
+

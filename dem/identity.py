@@ -1,0 +1,63 @@
+"""What a DEM repeat is: the case keys each stage of the deck reads, and the deck protocol.
+
+A finished stage of a repeat is reused exactly when its identity is unchanged:
+``DECK_PROTOCOL`` (bumped whenever the deck's physics or outputs change) and the values of
+the keys the stage reads (cumulatively: the steady stage reads the preparation's keys too).
+``[material]``, ``[compare]``, the other ``[continuum]`` keys, ``dem.repeats``,
+``dem.ranks`` and launch options never count, and the steady identity leaves out
+``[initial]`` and the transient's keys, so ``icidr fit`` and ``icidr validate`` at the same
+phi0 can share one steady state. ``tests/test_dem_identity.py`` checks these key lists
+against the deck text: a key changes a stage's LAMMPS commands exactly when it is listed.
+"""
+
+from __future__ import annotations
+
+DECK_PROTOCOL = 2  # 2: transient fluctuations about the streaming profile; Pxx, Pyy, slabs
+
+STAGE_KEYS = {
+    "prepare": ("cell.H", "cell.phi0", "dem.n_particles", "dem.diameters", "dem.density",
+                "dem.kn", "dem.dt", "dem.prepare_time", "dem.prepare_temperature"),
+    "steady": ("dem.kt_over_kn", "dem.eta_n", "dem.eta_t", "dem.mu_p", "dem.steady_time",
+               "dem.steady_window", "dem.steady_dump_interval", "dem.series_interval",
+               "dem.slab_interval"),
+    "transient": ("initial.kind", "initial.eps", "initial.u_amplitude",
+                  "initial.w_amplitude", "continuum.t_end", "output_times",
+                  "dem.keep_fluctuations", "dem.replace_bin_height"),
+}
+ORDER = ("prepare", "steady", "transient")
+
+
+def _value(case, dotted: str):
+    if dotted == "output_times":
+        return [round(t, 12) for t in case.output_times]
+    section, key = dotted.split(".")
+    return getattr(getattr(case, section), key)
+
+
+def stage_identity(case, stage: str, seed: int) -> dict:
+    """Identity of ``stage`` (and the stages before it) of the repeat with ``seed``."""
+    keys = {"protocol": DECK_PROTOCOL, "seed": seed}
+    for s in ORDER[:ORDER.index(stage) + 1]:
+        keys.update({k: _value(case, k) for k in STAGE_KEYS[s]})
+    if case.initial.kind != "gaussian_w":
+        keys.pop("initial.eps", None)  # read only by the Gaussian bump (3.16)
+    if case.initial.kind != "sine":
+        keys.pop("initial.u_amplitude", None)  # read only by (5.7)
+        keys.pop("initial.w_amplitude", None)
+    if not case.dem.keep_fluctuations:
+        keys.pop("dem.replace_bin_height", None)
+    return keys
+
+
+def identities(case, seed: int) -> dict:
+    return {s: stage_identity(case, s, seed) for s in ORDER}
+
+
+def differences(stored: dict, current: dict) -> list[str]:
+    """'key: stored -> current' for every key that differs (both directions)."""
+    out = []
+    for k in sorted(set(stored) | set(current)):
+        a, b = stored.get(k, "(none)"), current.get(k, "(none)")
+        if a != b:
+            out.append(f"{k}: {a!r} -> {b!r}")
+    return out

@@ -1,0 +1,112 @@
+"""The DEM's identity (dem.identity) is exactly what the deck reads; reuse follows it."""
+
+import json
+
+import pytest
+
+from dem.deck import deck_text
+from dem.ensemble import run_repeat
+from dem.identity import STAGE_KEYS, identities
+from dem.lammps_env import Launcher
+from icidr.case import SCHEMA, CaseError, load_case
+
+STAGES = ("prepare", "steady", "transient")
+
+
+def _commands(case, upto):
+    """LAMMPS commands (comments stripped) of the stages prepare..upto for seed 7."""
+    text = deck_text(case, seed=7, ranks=1, stages=STAGES[:STAGES.index(upto) + 1])
+    return [c for c in (ln.split("#")[0].strip() for ln in text.splitlines()) if c]
+
+
+def _other_value(section, key, value):
+    k = SCHEMA[section][key]
+    if isinstance(value, bool):
+        return not value
+    if k.choices:
+        return next(c for c in k.choices if c != value)
+    if key == "n_particles":
+        return value + 5
+    if key == "output_times":
+        return [0.0, 1.0, 2.0]
+    if isinstance(value, list):
+        return [x + 1 if isinstance(x, int) else x * 1.01 for x in value]
+    if isinstance(value, int):
+        return value + 1
+    return value * 1.01
+
+
+CASES = [load_case(None, {"initial.kind": k, "dem.keep_fluctuations": keep})
+         for k, keep in (("sine", True), ("gaussian_w", False))]
+
+
+@pytest.mark.parametrize("base", CASES, ids=lambda c: f"{c.initial.kind}-"
+                         f"keep{c.dem.keep_fluctuations}")
+def test_identity_changes_exactly_when_the_deck_does(base):
+    """For every key of every section: a stage's identity changes iff its commands do."""
+    for section, keys in SCHEMA.items():
+        for key in keys:
+            if key == "seed":
+                continue
+            v = getattr(getattr(base, section), key)
+            try:
+                case = base.replace({f"{section}.{key}": _other_value(section, key, v)})
+            except CaseError:
+                case = base.replace({f"{section}.{key}": v * 0.99})
+            for stage in STAGES:
+                deck_changed = _commands(case, stage) != _commands(base, stage)
+                id_changed = identities(case, 7)[stage] != identities(base, 7)[stage]
+                assert deck_changed == id_changed, (f"{section}.{key}", stage)
+
+
+def test_material_compare_continuum_keys_are_not_identity():
+    listed = {k for keys in STAGE_KEYS.values() for k in keys}
+    assert not any(k.startswith(("material.", "compare.")) for k in listed)
+    assert {"dem.repeats", "dem.ranks", "continuum.nz", "continuum.rheology"}.isdisjoint(listed)
+    a = identities(load_case(), 3)
+    b = identities(load_case(None, {"initial.kind": "steady", "continuum.t_end": 5.0}), 3)
+    assert a["steady"] == b["steady"] and a["transient"] != b["transient"]
+
+
+def _finished_repeat(tmp_path, case):
+    """A repeat directory as a finished run leaves it (restarts, run.json with identity)."""
+    rdir = tmp_path / "repeat_000"
+    rdir.mkdir()
+    for s in STAGES:
+        (rdir / f"{s}.restart").write_text("x")
+    (rdir / "run.json").write_text(json.dumps({"status": "finished", "seed": case.dem.seed,
+                                               "identity": identities(case, case.dem.seed)}))
+    return rdir
+
+
+NO_LAMMPS = Launcher(("false",), None)  # a run would fail: reuse must not launch it
+
+
+def test_material_compare_continuum_changes_reuse_the_repeat(tmp_path):
+    case = load_case()
+    _finished_repeat(tmp_path, case)
+    for over in ({"material.mu_s": 0.3, "material.a": 0.2}, {"compare.bin_height": 3.0},
+                 {"continuum.nz": 47, "continuum.scheme": "chebyshev"}, {"dem.ranks": 2},
+                 {"dem.repeats": 3}):
+        r = run_repeat(case.replace(over), 0, tmp_path, lau=NO_LAMMPS)
+        assert r.ok, (over, r.error)
+
+
+def test_other_steady_state_is_refused_and_other_transient_reruns(tmp_path):
+    case = load_case()
+    rdir = _finished_repeat(tmp_path, case)
+    with pytest.raises(CaseError, match=r"steady stage of another case \(dem.mu_p: 0.4 -> 0.5"):
+        run_repeat(case.replace({"dem.mu_p": 0.5}), 0, tmp_path, lau=NO_LAMMPS)
+    r = run_repeat(case.replace({"initial.u_amplitude": 0.08}), 0, tmp_path, lau=NO_LAMMPS)
+    assert not r.ok  # the transient was rerun (here with a launcher that fails) ...
+    assert not (rdir / "transient.restart").exists()  # ... after its old files went
+    assert (rdir / "steady.restart").exists()  # and the steady state was kept
+
+
+def test_protocol_1_run_is_refused(tmp_path):
+    rdir = tmp_path / "repeat_000"
+    rdir.mkdir()
+    (rdir / "run.json").write_text(json.dumps({"status": "finished", "seed": 12345,
+                                               "case": "..."}))
+    with pytest.raises(CaseError, match="deck protocol 1"):
+        run_repeat(load_case(), 0, tmp_path, lau=NO_LAMMPS)
