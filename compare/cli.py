@@ -46,8 +46,9 @@ def _fit(args) -> int:
         print(f"icidr fit: error: {e}", file=sys.stderr)
         return 1
     p, e = s["params"], s["errors"]
-    print("icidr fit: " + ", ".join(f"{k} = {p[k]:.4f} +- {e[k]:.4f} (paper {s['paper'][k]})"
-                                    for k in p))
+    print("icidr fit: " + ", ".join(
+        (f"{k} = {p[k]:.4f} +- {e[k]:.4f}" if p[k] is not None else f"{k} not constrained") +
+        f" (paper {s['paper'][k]})" for k in p))
     print(f"icidr fit: Table 1 in {out / 'table1.md'}, [material] in {out / 'material.toml'}")
     return 0
 

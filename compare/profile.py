@@ -99,8 +99,8 @@ def _profile_side(chi2_at, best, chi2_best, bound, step, delta, max_steps):
             v = bound
         d = chi2_at(v) - chi2_best
         if d >= delta:
-            return brentq(lambda x: chi2_at(x) - chi2_best - delta, prev_v, v, xtol=1e-10 *
-                          max(1.0, abs(v)), rtol=1e-8)
+            return brentq(lambda x: chi2_at(x) - chi2_best - delta, prev_v, v,
+                          xtol=1e-6 * abs(v - best), rtol=1e-6)
         if v == bound:
             return float("nan")
         prev_v, prev_d = v, d

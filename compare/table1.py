@@ -1,12 +1,13 @@
 """``icidr fit``: steady DEM at a list of phi0 -> Table 1, Figure 1, a ``[material]`` block.
 
 For each phi0 of ``compare.fit_phi0`` the case's DEM ensemble is run (or reused) with
-``stages=("prepare", "steady")`` in ``out_dir/phi0_<phi0>/``; the ``steady.dump`` frames of
-every repeat are coarse-grained and measured as described in :mod:`compare.fit`.
+``stages=("prepare", "steady")`` in ``out_dir/phi0_<phi0>/``; every repeat's time-averaged
+series are measured by :mod:`compare.rheometry` and fitted by :mod:`compare.fit`.
 
 Files written atomically into ``out_dir``: ``table1.md``, ``table1.csv``, ``points.csv``,
-``fig1.png``, ``material.toml`` (``include = "material.toml"`` in a case runs the continuum
-on the DEM's own rheology), ``report.md``, ``summary.json``.
+``repeat_points.csv``, ``fig1.png``, ``material.toml`` (``include = "material.toml"`` in a
+case runs the continuum on the DEM's own rheology), ``report.md``, ``summary.json``
+(``params``/``errors`` are null for a parameter that is not constrained).
 """
 
 from __future__ import annotations
@@ -16,11 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-from compare.ensemble import repeat_profiles
-from compare.fit import (PAPER_TABLE_1, figure_1, fit_points, points_csv, steady_point,
-                         table_1_csv, table_1_markdown)
+from compare import rheometry
+from compare.fit import (MU_NAMES, PAPER_TABLE_1, SteadyPoint, figure_1, fit_points,
+                         points_csv, repeat_points_csv, table_1_csv, table_1_markdown)
 from icidr.case import CaseError, to_toml
 from icidr.provenance import versions, write_text_atomic
 
@@ -42,30 +41,47 @@ def measure(case, out_dir, *, progress=True, workers=None, repeats=None, run=Tru
     from dem import run_ensemble
 
     out = Path(out_dir)
-    d = float(np.mean(case.dem.diameters))
-    rho = case.dem.density
     points, timings = [], {"DEM (LAMMPS)": 0.0, "analysis": 0.0}
     for phi0 in case.compare.fit_phi0:
         c = phi0_case(case, phi0)
         sub = out / f"phi0_{phi0:.4f}"
         t0 = time.perf_counter()
         _say(f"phi0 = {phi0:g}: steady DEM in {sub}", progress)
-        res = run_ensemble(c, sub,
-                           stages=("prepare", "steady"), workers=workers,
+        res = run_ensemble(c, sub, stages=("prepare", "steady"), workers=workers,
                            progress=progress, repeats=repeats)
         timings["DEM (LAMMPS)"] += time.perf_counter() - t0
         t0 = time.perf_counter()
-        runs = [repeat_profiles(r.dir, c, "steady") for r in res.repeats if r.ok]
-        if not runs:
+        reps = [rheometry.read_repeat(r.dir, c) for r in res.repeats if r.ok]
+        if not reps:
             _say(f"phi0 = {phi0:g}: no repeat finished; left out of the fit", progress)
             continue
-        points.append(steady_point(phi0, runs, n_blocks=case.compare.fit_blocks, d=d,
-                                   rho=rho))
+        points.append(SteadyPoint.from_measurement(rheometry.measure(phi0, reps, c)))
         timings["analysis"] += time.perf_counter() - t0
         p = points[-1]
         _say(f"phi0 = {phi0:g}: I = {p.I:.4f} +- {p.sI:.4f}, mu = {p.mu:.4f} +- "
-             f"{p.smu:.4f}, phi = {p.phi:.4f} ({p.n_samples} samples)", progress)
+             f"{p.smu:.4f}, gamma_dot H/V0 = {p.gamma_dot / p.gamma_dot_nominal:.3f} "
+             f"({p.n_repeats} repeats)", progress)
     return points, timings
+
+
+def steadiness(points, alpha: float) -> tuple[list[str], bool]:
+    """Drift tests of every point at alpha / (number of tests): Markdown rows, all passed."""
+    n_tests = sum(len(p.drift_p) for p in points)
+    a = alpha / max(n_tests, 1)
+    names = sorted({k for p in points for k in p.drift_p})
+    rows = [f"Steadiness: t-tests over the repeats of no drift (the window's halves; the "
+            f"window against the one before it), Bonferroni alpha = {alpha:g}/{n_tests} = "
+            f"{a:.2g}; p-values:", "",
+            "| phi0 | " + " | ".join(names) + " | verdict |",
+            "|---|" + "---|" * (len(names) + 1)]
+    ok_all = True
+    for p in points:
+        ok = all(v > a for v in p.drift_p.values())
+        ok_all &= ok
+        rows.append(f"| {p.phi0:g} | " + " | ".join(f"{p.drift_p.get(k, float('nan')):.3g}"
+                                                     for k in names) +
+                    f" | {'steady' if ok else 'DRIFTS'} |")
+    return rows, ok_all
 
 
 def write_fit(points, out_dir, *, case=None, timings=None) -> dict:
@@ -74,32 +90,62 @@ def write_fit(points, out_dir, *, case=None, timings=None) -> dict:
     if len(points) < 3:
         raise RuntimeError(f"only {len(points)} steady point(s): the mu(I) fit needs >= 3")
     fit = fit_points(points)
-    write_text_atomic(out / "table1.md", table_1_markdown(fit) + "\n")
+    table = table_1_markdown(fit)
+    write_text_atomic(out / "table1.md", table + "\n")
     write_text_atomic(out / "table1.csv", table_1_csv(fit))
     write_text_atomic(out / "points.csv", points_csv(points))
+    write_text_atomic(out / "repeat_points.csv", repeat_points_csv(points))
     figure_1(fit, out / "fig1.png")
-    mat = ("# Fitted by `icidr fit` from steady DEM (Table 1 keys, (2.10), (2.11)).\n"
+    mat_params = fit.material()
+    held = "" if all(fit.mu.constrained(k) for k in MU_NAMES) else (
+        "# mu(I) from the fit with mu_d held at Table 1's 0.588: the free fit does not "
+        "constrain " + ", ".join(k for k in MU_NAMES if not fit.mu.constrained(k)) + ".\n")
+    mat = ("# Fitted by `icidr fit` from steady DEM (Table 1 keys, (2.10), (2.11)).\n" + held +
            "# Use with: include = \"material.toml\" at the top of a case file.\n"
-           + to_toml({"material": fit.material()}))
+           + to_toml({"material": mat_params}))
     write_text_atomic(out / "material.toml", mat)
+    alpha = case.compare.drift_alpha if case is not None else 0.01
+    steady_rows, steady_ok = steadiness(points, alpha)
     report = ["# icidr fit: mu(I), Phi(I) from steady DEM (Table 1, Figure 1)", "",
-              table_1_markdown(fit), "", "![Figure 1](fig1.png)", "",
-              "Steady points (mean +- standard error over repeats x time blocks):", "",
-              "```", points_csv(points).strip(), "```", ""]
-    if fit.dof_mu <= 0:
+              table, "", "![Figure 1](fig1.png)", "", *steady_rows, "",
+              "Steady points: stresses averaged by LAMMPS (fix ave/time), mu = |<tau>|/<p>, "
+              "I = (V0/H) d/sqrt(<p>/rho_*); errors: the larger of the autocorrelation "
+              "(within repeats) and repeat-scatter standard errors (se_from); gamma_dot is the "
+              "measured slope of the slab velocities (shear-banding check; nominal V0/H):", "",
+              "```", points_csv(points).strip(), "```", "",
+              "Each repeat as its own point: `repeat_points.csv`.", ""]
+    if fit.mu.dof <= 0:
         report.insert(2, "**Warning: as many parameters as points: the mu(I) errors are not "
                          "constrained; add phi0 values.**\n")
     if timings:
         report += ["Time: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()), ""]
     write_text_atomic(out / "report.md", "\n".join(report))
-    summary = {"params": fit.params, "errors": fit.errors, "paper": PAPER_TABLE_1,
-               "chi2_mu": fit.chi2_mu, "dof_mu": fit.dof_mu, "chi2_phi": fit.chi2_phi,
-               "dof_phi": fit.dof_phi,
-               "points": [{k: v for k, v in p.__dict__.items() if k != "samples"}
+
+    def block(f):
+        return {"params": {k: (f.params[k] if f.constrained(k) else None) for k in f.params},
+                "errors": {k: (f.errors.get(k) if f.constrained(k) and k not in f.fixed
+                               else None) for k in f.params},
+                "best_fit": f.params, "fixed": f.fixed,
+                "profile_intervals": {k: [iv.lo, iv.hi] for k, iv in f.intervals.items()},
+                "constrained": {k: f.constrained(k) for k in f.params},
+                "chi2": f.chi2, "dof": f.dof, "correlation": f.corr.tolist(),
+                "names": list(f.names)}
+
+    free = {**block(fit.mu)["params"], **block(fit.phi)["params"]}
+    errs = {**block(fit.mu)["errors"], **block(fit.phi)["errors"]}
+    summary = {"params": {k: free[k] for k in PAPER_TABLE_1},
+               "errors": {k: errs[k] for k in PAPER_TABLE_1}, "paper": PAPER_TABLE_1,
+               "chi2_mu": fit.mu.chi2, "dof_mu": fit.mu.dof, "chi2_phi": fit.phi.chi2,
+               "dof_phi": fit.phi.dof, "mu_fit": block(fit.mu),
+               "mu_fit_mu_d_fixed": block(fit.mu_fixed), "phi_fit": block(fit.phi),
+               "phi_linear_phi0": [p.phi0 for p in fit.linear_points],
+               "phi_fit_saturating": block(fit.phi_saturating) if fit.phi_saturating else None,
+               "material": mat_params, "steady": steady_ok,
+               "points": [{k: v for k, v in p.__dict__.items() if k != "repeats"}
                           for p in points],
                "timings_s": timings or {}, "versions": versions(),
                "case": case.to_toml() if case is not None else ""}
-    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float))
     return summary
 
 

@@ -137,10 +137,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        check=lambda n: n >= 1, allowed=">= 1"),
         "ranks": Key(1, int, "MPI ranks per repeat", "", check=lambda n: n >= 1,
                      allowed=">= 1"),
-        "steady_time": Key(50.0, FLOAT, "simulated time of steady shear from u = z/H before "
-                           "the transient (stress and kinetic energy plateau after 5-10 at "
-                           "phi0 = 0.78; see dem/steady.py)", "sec. 6", check=_pos,
-                           allowed="> 0"),
+        "steady_time": Key(70.0, FLOAT, "simulated time of steady shear from u = z/H before "
+                           "the transient (mu settles within a strain of about 1, t ~ 30; "
+                           "at least 2 steady_window + 20 so that the window can be tested "
+                           "against the one before it; see compare/rheometry.py)", "sec. 6",
+                           check=_pos, allowed="> 0"),
         "keep_fluctuations": Key(True, bool, "keep each particle's velocity fluctuation about "
                                  "the mean when the [initial] field is imposed", "sec. 6"),
         "prepare_time": Key(5.0, FLOAT, "duration of the frictionless elastic relaxation from "
@@ -149,7 +150,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "prepare_temperature": Key(0.01, FLOAT, "granular temperature (kinetic energy per "
                                    "degree of freedom) held by rescaling while the random "
                                    "overlaps relax", "app. C", check=_pos, allowed="> 0"),
-        "steady_window": Key(20.0, FLOAT, "final part of the steady stage in which "
+        "steady_window": Key(25.0, FLOAT, "final part of the steady stage in which "
                              "steady.dump frames are written and steadiness is judged", "app. C",
                              check=_pos, allowed="> 0 and <= steady_time"),
         "steady_dump_interval": Key(1.0, FLOAT, "time between steady.dump frames", "app. C",
@@ -182,6 +183,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                         allowed="at least 2 values in (0, 1)"),
         "fit_blocks": Key(5, int, "time blocks per repeat for the error bars of the steady "
                           "measurement", "app. C", check=lambda n: n >= 1, allowed=">= 1"),
+        "drift_alpha": Key(0.01, FLOAT, "significance of the steadiness (no-drift) tests of "
+                           "`icidr fit`, shared (Bonferroni) over quantities, tests and phi0",
+                           "app. C", check=_frac, allowed="0 < drift_alpha < 1"),
         "validate_nz": Key([47, 201], list, "grid sizes of the iCIDR runs of `icidr "
                            "validate` (the last one is compared)", "fig. 7, fig. 8",
                            list_of=int, check=lambda v: len(v) >= 1 and all(n >= 5 for n in v),

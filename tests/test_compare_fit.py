@@ -1,18 +1,23 @@
-"""Fit of (2.10) and (2.11): recovers known parameters; uncertainties cover the truth."""
+"""Steady rheometry (compare.rheometry) and the fits of (2.10), (2.11) (compare.fit), on
+synthetic data with known answers."""
 
 import numpy as np
 import pytest
+from scipy.signal import lfilter
 
-from compare.fit import (PAPER_TABLE_1, SteadyPoint, block_samples, fit_points, mu_of_I,
-                         table_1_markdown)
+from compare.fit import (PAPER_TABLE_1, SteadyPoint, fit_mu, fit_phi, fit_points, linear_range,
+                         mu_of_I, table_1_markdown)
+from compare.rheometry import RepeatSeries, measure
+from continuum.rheology import Material
+from icidr.case import load_case
 
 TRUE = PAPER_TABLE_1
 
 
-def synthetic_points(rng, phi0s, rel_noise=0.02, sI_rel=0.01):
+def synthetic_points(rng, phi0s, rel_noise=0.02, sI_rel=0.01, phi_of=None):
     pts = []
     for phi0 in phi0s:
-        I_true = (TRUE["phi_c"] - phi0) / TRUE["a"]
+        I_true = (TRUE["phi_c"] - phi0) / TRUE["a"] if phi_of is None else phi_of(phi0)
         mu_true = mu_of_I(I_true, TRUE["mu_s"], TRUE["mu_d"], TRUE["I0"])
         sI, smu = sI_rel * I_true, rel_noise * mu_true
         pts.append(SteadyPoint(phi0, I_true + sI * rng.normal(), mu_true + smu * rng.normal(),
@@ -25,60 +30,98 @@ def test_fit_recovers_known_parameters_with_noise():
     phi0s = np.linspace(0.60, 0.80, 11)  # I from 0.05 to 0.7: both branches of (2.10)
     fit = fit_points(synthetic_points(rng, phi0s))
     for k, v in TRUE.items():
+        assert fit.constrained(k), k
         assert abs(fit.params[k] - v) < 3 * fit.errors[k], (k, fit.params[k], fit.errors[k])
         assert fit.errors[k] < 0.2 * abs(v)
-    assert "mu_s" in table_1_markdown(fit)
+    assert len(fit.linear_points) == 11 and fit.phi_saturating is None
+    md = table_1_markdown(fit)
+    assert "mu_s" in md and "not constrained" not in md
 
 
-def test_uncertainties_cover_the_truth_at_the_stated_rate():
-    # over many synthetic data sets, |fit - truth| < 1 sigma about 68 % of the time
+@pytest.mark.slow
+def test_profile_intervals_cover_the_truth_at_the_stated_rate():
     rng = np.random.default_rng(5)
     phi0s = np.linspace(0.60, 0.80, 11)
     hits = {k: 0 for k in TRUE}
     n = 150
     for _ in range(n):
-        fit = fit_points(synthetic_points(rng, phi0s))
+        pts = synthetic_points(rng, phi0s)
+        fits = {"mu": fit_mu(pts), "phi": fit_phi(pts)}
         for k in TRUE:
-            hits[k] += abs(fit.params[k] - TRUE[k]) < fit.errors[k]
+            iv = fits["mu" if k in ("mu_s", "mu_d", "I0") else "phi"].intervals[k]
+            hits[k] += iv.lo <= TRUE[k] <= iv.hi
+    p = 0.6827
     for k, h in hits.items():
-        assert 0.55 < h / n < 0.82, (k, h / n)
+        assert abs(h / n - p) <= 3 * np.sqrt(p * (1 - p) / n), (k, h / n)
 
 
-def test_block_samples_measure_mu_and_I_from_stress_and_shear_rate():
-    from compare.coarse_grain import Profiles
-    nf, nb, H = 20, 15, 30.0
-    z = (np.arange(nb) + 0.5) * 2.0
-    p, tau, g = 0.09, 0.03, 1 / 30
-    sigma = np.zeros((nf, nb, 3))
-    sigma[..., 0] = sigma[..., 1] = -p
-    sigma[..., 2] = tau
-    u = np.broadcast_to(g * z, (nf, nb)).copy()
-    prof = Profiles(z, np.arange(nf) * 1.0, np.full((nf, nb), 0.78), np.full((nf, nb), 0.78),
-                    u, np.zeros((nf, nb)), sigma, sigma, 0 * sigma, "area", 2.0, H)
-    s = block_samples(prof, 4, d=1.0, rho=1.0)
-    np.testing.assert_allclose(s["mu"], tau / p)
-    np.testing.assert_allclose(s["I"], g / np.sqrt(p))
-    np.testing.assert_allclose(s["phi"], 0.78)
-    assert len(s["I"]) == 4
+def test_narrow_range_leaves_mu_d_unconstrained_and_says_so():
+    """Over I = 0.05-0.19 with 5 % errors the saturation of (2.10) is not seen."""
+    rng = np.random.default_rng(6)
+    fit = fit_points(synthetic_points(rng, np.linspace(0.76, 0.80, 5), rel_noise=0.05))
+    assert not fit.mu.constrained("mu_d")
+    assert "not constrained" in table_1_markdown(fit)
+    assert fit.mu_fixed.constrained("I0") and fit.mu_fixed.constrained("mu_s")
 
 
-def test_steady_point_error_is_the_larger_of_block_and_repeat_scatter():
-    from compare.coarse_grain import Profiles
-    from compare.fit import steady_point
+def test_linear_range_stops_where_phi_saturates():
+    """Points from a saturating Phi(I): (2.11) holds near phi_c only; the saturating form
+    fitted to all points recovers its parameters."""
+    m = Material(phi_c=0.817, phi_form="saturating", phi_min=0.55, I_star=0.6)
+    rng = np.random.default_rng(8)
+    phi0s = np.linspace(0.66, 0.81, 9)
+    pts = synthetic_points(rng, phi0s, sI_rel=0.005, phi_of=m.Psi)
+    lin = linear_range(pts)
+    assert 3 <= len(lin) < len(pts) and min(p.phi0 for p in lin) > 0.7
+    fit = fit_points(pts)
+    s = fit.phi_saturating
+    for k, v in (("phi_c", 0.817), ("phi_min", 0.55), ("I_star", 0.6)):
+        assert s.constrained(k) and abs(s.params[k] - v) < 4 * s.errors[k], k
 
-    def prof(p):
-        nf, nb = 10, 5
-        z = (np.arange(nb) + 0.5) * 2.0
-        sig = np.zeros((nf, nb, 3))
-        sig[..., 0] = sig[..., 1] = -p
-        sig[..., 2] = 0.4 * p
-        u = np.broadcast_to(z / 10.0, (nf, nb)).copy()
-        return Profiles(z, np.arange(nf) * 1.0, np.full((nf, nb), 0.78), 0 * u, u,
-                        0 * u, sig, sig, 0 * sig, "area", 2.0, 10.0)
 
-    # each repeat is constant in time (block scatter 0), the repeats differ: I scatters
-    pt = steady_point(0.78, [prof(0.08), prof(0.10)], n_blocks=5, d=1.0, rho=1.0)
-    I = [0.1 / np.sqrt(0.08), 0.1 / np.sqrt(0.10)]
-    assert pt.I == pytest.approx(np.mean(I))
-    assert pt.sI == pytest.approx(np.std(I, ddof=1) / np.sqrt(2), rel=1e-9)
-    assert pt.mu == pytest.approx(0.4) and pt.smu == pytest.approx(0.0, abs=1e-12)
+# ---------------------------------------------------------------- rheometry on synthetic series
+
+CASE = load_case(None, {"dem.steady_time": 100.0, "dem.steady_window": 40.0})
+
+
+def _ar1(rng, n, rho=0.8):
+    return lfilter([1.0], [1.0, -rho], rng.standard_normal(n)) * np.sqrt(1 - rho ** 2)
+
+
+def synthetic_repeat(rng, p=0.1, tau=0.04, noise=0.01, n1=0.0):
+    t = np.arange(1, 1001) * 0.1
+    pp = p + noise * _ar1(rng, len(t))
+    N = n1 * p + noise * _ar1(rng, len(t))  # (pyy - pxx)/2
+    S = tau + noise * _ar1(rng, len(t))
+    ts = np.arange(1, 101) * 1.0
+    z = (np.arange(15) + 0.5) * 2.0
+    return RepeatSeries(t, pxx=pp - N, pyy=pp + N, pxy=-S, kinetic_energy=1 + 0 * t,
+                        slab_t=ts, slab_z=z, slab_u=np.tile(z / 30, (100, 1)),
+                        slab_phi=np.full((100, 15), 0.78))
+
+
+def test_mu_is_the_norm_of_the_averaged_stress_and_I_uses_the_imposed_rate():
+    rng = np.random.default_rng(1)
+    m = measure(0.78, [synthetic_repeat(rng) for _ in range(10)], CASE)
+    assert abs(m.mu - 0.4) < 3 * m.smu and m.smu < 0.004
+    assert m.I == pytest.approx((1 / 30) / np.sqrt(m.p), rel=1e-12)
+    assert m.gamma_dot == pytest.approx(1 / 30) and m.gamma_dot_nominal == pytest.approx(1 / 30)
+    # the mean of per-sample norms, what snapshots gave, is biased upward by the noise
+    r = synthetic_repeat(np.random.default_rng(2), noise=0.02)
+    naive = np.mean(np.hypot(0.5 * (r.pyy - r.pxx), r.pxy) / r.p)
+    assert naive - 0.4 > 0.01
+
+
+def test_rheometry_errors_are_honest():
+    """Over 120 synthetic ensembles the quoted SE of mu and I match the scatter of the
+    estimates within 20 %, and the quoted cov(I, mu) has the right sign and size."""
+    mus, Is, smu, sI, cov = [], [], [], [], []
+    rng = np.random.default_rng(3)
+    for _ in range(120):
+        m = measure(0.78, [synthetic_repeat(rng) for _ in range(5)], CASE)
+        mus.append(m.mu), Is.append(m.I), smu.append(m.smu), sI.append(m.sI)
+        cov.append(m.cov_I_mu)
+    assert abs(np.std(mus, ddof=1) / np.sqrt(np.mean(np.square(smu))) - 1) < 0.2
+    assert abs(np.std(Is, ddof=1) / np.sqrt(np.mean(np.square(sI))) - 1) < 0.2
+    emp = np.cov(Is, mus)[0, 1]
+    assert emp > 0 and abs(np.mean(cov) / emp - 1) < 0.35

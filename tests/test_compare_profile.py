@@ -1,6 +1,7 @@
 """Profile-likelihood fits (compare.profile): known answers on synthetic data."""
 
 import numpy as np
+import pytest
 
 from compare.profile import fit
 
@@ -28,6 +29,7 @@ def test_linear_model_profile_equals_covariance():
     assert r.dof == len(x) - 2
 
 
+@pytest.mark.slow
 def test_coverage_of_profile_intervals():
     """Over 300 synthetic data sets the 68.3 % interval covers the truth 68.3 % +- 3 SE."""
     hits = 0

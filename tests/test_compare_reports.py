@@ -60,8 +60,8 @@ def test_fit_outputs_and_material_block_is_includable(tmp_path):
         pts.append(SteadyPoint(phi0, I * (1 + 0.01 * rng.normal()), mu * (1 + 0.01 *
                                 rng.normal()), phi0, 0.1, 1 / 30, 0.01 * I, 0.01 * mu, 0, 10))
     s = write_fit(pts, tmp_path)
-    for f in ("table1.md", "table1.csv", "points.csv", "fig1.png", "material.toml",
-              "report.md", "summary.json"):
+    for f in ("table1.md", "table1.csv", "points.csv", "repeat_points.csv", "fig1.png",
+              "material.toml", "report.md", "summary.json"):
         assert (tmp_path / f).exists(), f
     (tmp_path / "case.toml").write_text('include = "material.toml"\n[cell]\nphi0 = 0.75\n')
     c = load_case(tmp_path / "case.toml")

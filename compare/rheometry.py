@@ -1,0 +1,203 @@
+"""Steady rheometry of the shear cell from LAMMPS's own time averages (app. C, Table 1).
+
+Each steady repeat writes ``series.csv`` (cell stress Pxx, Pyy, Pxy averaged by
+``fix ave/time`` over ``dem.series_interval``; kinetic parts about u = V0 z/H) and
+``slabs_steady.dat`` (per-slab density, velocity, stress by ``fix ave/chunk``). Over the
+steady window (the last ``dem.steady_window`` of the stage):
+
+* stress components first, ratios after (ERRATA 1: the norm of the *averaged* deviatoric
+  stress): p = <(Pxx + Pyy)/2>, |tau| = sqrt(<(Pxx - Pyy)/2>^2 + <Pxy>^2), mu = |tau|/p;
+* I = gamma_dot d / sqrt(p/rho_*) (1.1) with gamma_dot = V0/H, the rate Lees–Edwards
+  imposes; the slope of the time-averaged slab velocities is reported beside it as a
+  shear-banding check (``gamma_dot``, the column's meaning since protocol 1);
+* errors by the delta method: mu and I are linearised about the means, giving one
+  correlated series each per repeat (g_t = (n.tau_t - mu p_t)/p, h_t = -I (p_t - p)/(2p));
+  their standard errors come from the integrated autocorrelation time within each repeat
+  and from the scatter of the independent repeats (the larger is quoted,
+  :func:`compare.timeseries.ensemble_mean`); cov(I, mu) from the series g + h.
+
+Steadiness (:func:`drift_tests`): for p, mu and the kinetic energy, the window's first half
+against its second half, and the window against the one before it (so the stage must be at
+least twice the window), each a t-test over the repeats (:func:`compare.timeseries.
+drift_p_value`); ``icidr fit`` applies them at ``compare.drift_alpha`` divided by the number
+of tests (Bonferroni over quantities, the two tests and the phi0 values).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from compare.timeseries import drift_p_value, ensemble_mean, standard_error
+from dem.lees_edwards import cell_length, shear_rate
+from dem.outputs import read_series_csv, read_slabs
+
+DRIFT_QUANTITIES = ("p", "mu", "kinetic_energy")
+
+
+@dataclass
+class RepeatSeries:
+    """The steady stage of one repeat: cell stress series and slab averages."""
+
+    t: np.ndarray
+    pxx: np.ndarray
+    pyy: np.ndarray
+    pxy: np.ndarray
+    kinetic_energy: np.ndarray
+    slab_t: np.ndarray
+    slab_z: np.ndarray
+    slab_u: np.ndarray
+    slab_phi: np.ndarray
+
+    @property
+    def p(self):
+        return 0.5 * (self.pxx + self.pyy)
+
+
+def read_repeat(rdir, case) -> RepeatSeries:
+    """``series.csv`` (steady rows) and ``slabs_steady.dat`` of one repeat directory."""
+    rdir = Path(rdir)
+    s = read_series_csv(rdir / "series.csv")
+    if "pxx" not in s:
+        raise RuntimeError(f"{rdir / 'series.csv'} has no pxx/pyy columns (DEM protocol 1): "
+                           "rerun the DEM into a new --out")
+    st = s["stage"] == "steady"
+    sl = read_slabs(rdir / "slabs_steady.dat", length=cell_length(case), height=case.cell.H,
+                    density=case.dem.density)
+    t0 = float(np.min(s["step"][st])) * case.dem.dt - float(s["t"][st][0])
+    return RepeatSeries(s["t"][st], s["pxx"][st], s["pyy"][st], s["pxy"][st],
+                        s["kinetic_energy"][st], sl["step"] * case.dem.dt - t0, sl["z"],
+                        sl["u"], sl["phi"])
+
+
+def _window(t, t_end, w, k=0):
+    """Rows of the k-th window of length w counted back from t_end (k = 0: the last)."""
+    return (t > t_end - (k + 1) * w + 1e-9) & (t <= t_end - k * w + 1e-9)
+
+
+@dataclass
+class Linearised:
+    """Ensemble means of the stress components and the delta-method series of mu and I."""
+
+    p: float
+    mu: float
+    I: float
+    N: float  # <(Pyy - Pxx)/2> = <(sxx - syy)/2>: half the normal-stress difference
+    S: float  # <-Pxy> = shear stress tau_xz
+    g: list  # per repeat: mu series (linearised)
+    h: list  # per repeat: I series (linearised)
+
+
+def linearise(reps: list[RepeatSeries], sel: list, *, gamma_dot: float, d: float,
+              rho: float) -> Linearised:
+    """Means over the selected rows of all repeats, and per-repeat series g (mu), h (I)."""
+    cat = {k: np.concatenate([getattr(r, k)[m] for r, m in zip(reps, sel)])
+           for k in ("pxx", "pyy", "pxy")}
+    p = float(np.mean(0.5 * (cat["pxx"] + cat["pyy"])))
+    N = float(np.mean(0.5 * (cat["pyy"] - cat["pxx"])))
+    S = float(np.mean(-cat["pxy"]))
+    tau = float(np.hypot(N, S))
+    mu, I = tau / p, gamma_dot * d / np.sqrt(p / rho)
+    nN, nS = N / tau, S / tau
+    g, h = [], []
+    for r, m in zip(reps, sel):
+        pt = r.p[m]
+        tau_t = nN * 0.5 * (r.pyy[m] - r.pxx[m]) + nS * (-r.pxy[m])
+        g.append(mu + (tau_t - mu * pt) / p)
+        h.append(I - 0.5 * I * (pt - p) / p)
+    return Linearised(p, mu, float(I), N, S, g, h)
+
+
+@dataclass
+class Measurement:
+    """One steady run (phi0): the point, per-repeat points and steadiness figures."""
+
+    phi0: float
+    I: float
+    mu: float
+    p: float
+    sI: float
+    smu: float
+    sp: float
+    cov_I_mu: float
+    N1_over_p: float  # (sxx - syy)/p: the normal-stress difference, for the record
+    gamma_dot: float  # measured slope of the slab velocities (shear-banding check)
+    s_gamma_dot: float
+    gamma_dot_nominal: float
+    phi: float
+    sphi: float
+    phi_nonuniformity: float  # rms over slabs of the time-averaged phi - phi0
+    n_samples: int
+    n_repeats: int
+    tau_int: float  # median integrated autocorrelation time of the mu series (time units)
+    se_from: str  # 'within' (autocorrelation) or 'between' (repeat scatter)
+    drift_p: dict = field(default_factory=dict)  # test -> p-value
+    repeats: list = field(default_factory=list)  # per repeat: dict(I, sI, mu, smu, p, ...)
+
+
+def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
+    """The steady point of one phi0 from its repeats (module doc)."""
+    d = float(np.mean(case.dem.diameters))
+    rho = case.dem.density
+    gd = shear_rate(case)
+    T, w = case.dem.steady_time, case.dem.steady_window
+    sel = [_window(r.t, T, w) for r in reps]
+    lin = linearise(reps, sel, gamma_dot=gd, d=d, rho=rho)
+    em_mu, em_I = ensemble_mean(lin.g), ensemble_mean(lin.h)
+    em_sum = ensemble_mean([a + b for a, b in zip(lin.g, lin.h)])
+    em_p = ensemble_mean([r.p[m] for r, m in zip(reps, sel)])
+    cov = 0.5 * (em_sum.se ** 2 - em_mu.se ** 2 - em_I.se ** 2)
+    # shear-banding check and phi uniformity from the slab averages over the window
+    slopes, phis, nonu = [], [], []
+    for r in reps:
+        m = _window(r.slab_t, T, w)
+        u = r.slab_u[m].mean(axis=0)
+        slopes.append(np.polyfit(r.slab_z, u, 1)[0])
+        ph = r.slab_phi[m].mean(axis=0)
+        phis.append(ph.mean())
+        nonu.append(np.sqrt(np.mean((ph - phi0) ** 2)))
+    slopes = np.array(slopes)
+    n = len(reps)
+    sg = float(np.std(slopes, ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
+    dt_row = float(np.median(np.diff(reps[0].t))) if len(reps[0].t) > 1 else 0.0
+    per = []
+    for k, (r, m) in enumerate(zip(reps, sel)):
+        one = linearise([r], [m], gamma_dot=gd, d=d, rho=rho)
+        per.append({"repeat": k, "I": one.I, "sI": standard_error(one.h[0]), "mu": one.mu,
+                    "smu": standard_error(one.g[0]), "p": one.p,
+                    "gamma_dot": float(slopes[k])})
+    return Measurement(
+        phi0=phi0, I=lin.I, mu=lin.mu, p=lin.p, sI=em_I.se, smu=em_mu.se, sp=em_p.se,
+        cov_I_mu=float(cov), N1_over_p=2 * lin.N / lin.p, gamma_dot=float(slopes.mean()),
+        s_gamma_dot=sg, gamma_dot_nominal=gd, phi=float(np.mean(phis)),
+        sphi=float(np.std(phis, ddof=1) / np.sqrt(n)) if n > 1 else 0.0,
+        phi_nonuniformity=float(np.mean(nonu)), n_samples=int(sum(m.sum() for m in sel)),
+        n_repeats=n, tau_int=float(np.median(em_mu.tau) * dt_row),
+        se_from="between" if em_mu.se > em_mu.se_within else "within",
+        drift_p=drift_tests(reps, case), repeats=per)
+
+
+def drift_tests(reps: list[RepeatSeries], case) -> dict:
+    """p-values of 'no drift' (module doc): '<q>: halves' and '<q>: previous window'."""
+    d = float(np.mean(case.dem.diameters))
+    T, w = case.dem.steady_time, case.dem.steady_window
+    out = {}
+    cur = [_window(r.t, T, w) for r in reps]
+    prev = [_window(r.t, T, w, k=1) for r in reps]
+    two = [a | b for a, b in zip(cur, prev)]
+    have_prev = all(b.sum() > 0.9 * a.sum() for a, b in zip(cur, prev))
+    for q in DRIFT_QUANTITIES:
+        def series(sel):
+            if q == "p":
+                return [r.p[m] for r, m in zip(reps, sel)]
+            if q == "kinetic_energy":
+                return [r.kinetic_energy[m] for r, m in zip(reps, sel)]
+            lin = linearise(reps, sel, gamma_dot=shear_rate(case), d=d,
+                            rho=case.dem.density)
+            return lin.g
+        out[f"{q}: halves"] = drift_p_value(series(cur))
+        if have_prev:
+            out[f"{q}: previous window"] = drift_p_value(series(two))
+    return out
