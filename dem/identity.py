@@ -19,7 +19,7 @@ STAGE_KEYS = {
                 "dem.kn", "dem.dt", "dem.prepare_time", "dem.prepare_temperature"),
     "steady": ("dem.kt_over_kn", "dem.eta_n", "dem.eta_t", "dem.mu_p", "dem.steady_time",
                "dem.steady_window", "dem.steady_dump_interval", "dem.series_interval",
-               "dem.slab_interval"),
+               "dem.slab_height", "dem.slab_interval"),
     "transient": ("initial.kind", "initial.eps", "initial.u_amplitude",
                   "initial.w_amplitude", "continuum.t_end", "output_times",
                   "dem.keep_fluctuations", "dem.replace_bin_height"),

@@ -3,9 +3,11 @@
 The steady stage starts from u = z/H, w = 0 with zero granular temperature; the
 temperature, pressure and shear stress then rise to a plateau (at phi0 = 0.78, N = 900,
 H = 30 the 2-unit running mean of the kinetic energy is within 10 % of its window mean by
-t = 5.5-9.1 in 10 repeats, a strain of 0.2-0.3; ``bench/dem_transient_case.py`` prints it),
-so the default ``dem.steady_time`` = 50 with the verdict over its last 20 leaves a wide
-margin. The verdict is taken over the last ``dem.steady_window`` of the stage:
+t = 5.5-9.1 in 10 repeats, a strain of 0.2-0.3; mu settles within a strain of about 1), so
+the default ``dem.steady_time`` = 70 with the verdict over its last 25 leaves a margin. This
+per-repeat verdict is a first check; the ensemble's drift tests (the window's halves and the
+window against the one before it, t-tests over the repeats) are in
+:mod:`compare.rheometry`. The verdict is taken over the last ``dem.steady_window``:
 
 * the window is cut into two halves, each into ``blocks`` blocks of block-averaged rows;
 * for the pressure, the shear stress and the fluctuation kinetic energy, Welch's t-test of

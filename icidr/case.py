@@ -181,8 +181,6 @@ SCHEMA: dict[str, dict[str, Key]] = {
                         "that `icidr fit` fits (2.10), (2.11) to", "app. C, fig. 1, Table 1",
                         list_of=FLOAT, check=lambda v: len(v) >= 2 and all(0 < x < 1 for x in v),
                         allowed="at least 2 values in (0, 1)"),
-        "fit_blocks": Key(5, int, "time blocks per repeat for the error bars of the steady "
-                          "measurement", "app. C", check=lambda n: n >= 1, allowed=">= 1"),
         "drift_alpha": Key(0.01, FLOAT, "significance of the steadiness (no-drift) tests of "
                            "`icidr fit`, shared (Bonferroni) over quantities, tests and phi0",
                            "app. C", check=_frac, allowed="0 < drift_alpha < 1"),
@@ -191,6 +189,14 @@ SCHEMA: dict[str, dict[str, Key]] = {
                            list_of=int, check=lambda v: len(v) >= 1 and all(n >= 5 for n in v),
                            allowed="a non-empty list of integers >= 5"),
     },
+}
+
+
+DEPRECATED = {  # old keys: a clear error instead of silently ignoring them
+    "compare.fit_blocks": "compare.fit_blocks is no longer used: the steady errors come from "
+                          "the integrated autocorrelation time of LAMMPS's time-averaged "
+                          "series and the scatter of the repeats (compare/rheometry.py); "
+                          "remove the key",
 }
 
 
@@ -258,6 +264,8 @@ def _split_key(dotted: str) -> tuple[str, str]:
     if section not in SCHEMA:
         raise CaseError(f"unknown section [{section}] in {dotted!r}; allowed sections: "
                         f"{', '.join(SCHEMA)}")
+    if dotted in DEPRECATED:
+        raise CaseError(DEPRECATED[dotted])
     if key not in SCHEMA[section]:
         raise CaseError(f"unknown key {dotted!r}; allowed keys of [{section}]: "
                         f"{', '.join(SCHEMA[section])}")
@@ -310,6 +318,8 @@ def validate(raw: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
         body = raw.get(section, {})
         vals = {}
         for k in body:
+            if f"{section}.{k}" in DEPRECATED:
+                raise CaseError(DEPRECATED[f"{section}.{k}"])
             if k not in keys:
                 raise CaseError(f"unknown key {section}.{k}; allowed keys of [{section}]: "
                                 f"{', '.join(keys)}")

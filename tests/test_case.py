@@ -93,3 +93,11 @@ def test_readme_documents_every_key_with_its_default():
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     table = readme.split("<!-- keys:begin -->\n", 1)[1].split("<!-- keys:end -->", 1)[0]
     assert table.strip() == keys_markdown().strip()
+
+
+def test_retired_key_gives_a_clear_error(tmp_path):
+    (tmp_path / "c.toml").write_text("[compare]\nfit_blocks = 5\n")
+    with pytest.raises(CaseError, match="fit_blocks is no longer used.*autocorrelation"):
+        load_case(tmp_path / "c.toml")
+    with pytest.raises(CaseError, match="fit_blocks is no longer used"):
+        load_case(None, ["compare.fit_blocks=3"])

@@ -14,7 +14,7 @@ def test_series_check_finds_non_finite_values_and_negative_shear_stress(tmp_path
     def rows(tau, p=1.0):
         return [{"t": 0.1 * k, "pressure": p, "shear_stress": tau, "kinetic_energy": 0.5,
                  "stage": "steady", "step": k, "ke_total": 1.0, "ke_rot": 0.1, "mu": tau / p,
-                 "I": 0.1} for k in range(10)]
+                 "I": 0.1, "pxx": p, "pyy": p, "pxy": -tau} for k in range(10)]
 
     outputs.write_series_csv(tmp_path / "series.csv", rows(0.3))
     assert series_problems(tmp_path) == []

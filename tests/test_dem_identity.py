@@ -33,7 +33,7 @@ def _other_value(section, key, value):
         return [x + 1 if isinstance(x, int) else x * 1.01 for x in value]
     if isinstance(value, int):
         return value + 1
-    return value * 1.01
+    return value * 1.5
 
 
 CASES = [load_case(None, {"initial.kind": k, "dem.keep_fluctuations": keep})
@@ -49,10 +49,14 @@ def test_identity_changes_exactly_when_the_deck_does(base):
             if key == "seed":
                 continue
             v = getattr(getattr(base, section), key)
-            try:
-                case = base.replace({f"{section}.{key}": _other_value(section, key, v)})
-            except CaseError:
-                case = base.replace({f"{section}.{key}": v * 0.99})
+            tries = [_other_value(section, key, v)] + [v * f for f in (0.7, 1.05, 0.95)
+                                                       if isinstance(v, float)]
+            for x in tries:
+                try:
+                    case = base.replace({f"{section}.{key}": x})
+                    break
+                except CaseError:
+                    continue
             for stage in STAGES:
                 deck_changed = _commands(case, stage) != _commands(base, stage)
                 id_changed = identities(case, 7)[stage] != identities(base, 7)[stage]
