@@ -109,11 +109,12 @@ def _profile_side(chi2_at, best, chi2_best, bound, step, delta, max_steps):
 
 
 def fit(residuals, x0, names, lower, upper, *, fixed: dict | None = None, delta: float = 1.0,
-        max_steps: int = 40) -> FitResult:
+        max_steps: int = 40, profiles: bool = True) -> FitResult:
     """Bounded least squares of ``residuals(x_all)`` over the parameters not in ``fixed``.
 
     ``residuals`` takes the full vector in the order of ``names``; ``fixed`` maps names to
-    held values. Returns the best fit with covariance and profile intervals (module doc).
+    held values. Returns the best fit with covariance and profile intervals (module doc);
+    ``profiles=False`` (e.g. inside a bootstrap) gives best +- sqrt(cov) intervals instead.
     """
     names = tuple(names)
     fixed = dict(fixed or {})
@@ -165,6 +166,10 @@ def fit(residuals, x0, names, lower, upper, *, fixed: dict | None = None, delta:
             s = _solve(r, best[others], lower[others], upper[others])
             return float(np.sum(s.fun ** 2))
 
+        if not profiles:
+            intervals[names[i]] = Interval(float(best[i]), float(best[i] - sd[k]),
+                                           float(best[i] + sd[k]), bool(at_bound[k]))
+            continue
         step = sd[k] if np.isfinite(sd[k]) and sd[k] > 0 else 0.1 * max(abs(best[i]), 1e-3)
         step = min(step, 0.5 * max(abs(best[i]), 1e-3)) if np.isfinite(step) else step
         lo = _profile_side(chi2_at, best[i], chi2, lower[i], -step, delta, max_steps)

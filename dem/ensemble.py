@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import threading
@@ -198,18 +199,43 @@ def _reuse_or_refuse(rdir: Path, meta: dict, ids: dict, stages) -> None:
                         "use another --out or remove it")
 
 
+def adopt_steady(rdir: Path, src: Path, ids: dict) -> bool:
+    """Start the empty repeat ``rdir`` from the prepare and steady stages of ``src`` (the
+    repeat with the same seed of another ensemble) if their identity is this case's; the
+    files are copied, so the two ensembles share their steady states (their transients are
+    then correlated with each other, each ensemble's repeats still independent)."""
+    if (rdir / "steady.restart").exists() or (rdir / "run.json").exists():
+        return False
+    sm = _read_json(src / "run.json")
+    if not (src / "steady.restart").exists() or \
+            sm.get("identity", {}).get("steady") != ids["steady"]:
+        return False
+    for name in STAGE_FILES["prepare"] + STAGE_FILES["steady"]:
+        if (src / name).exists():
+            shutil.copy2(src / name, rdir / name)
+    meta = {"identity": {s: sm["identity"][s] for s in ("prepare", "steady")},
+            "steady_from": str(src), "status": "running",
+            "stage_ranks": {s: sm.get("stage_ranks", {}).get(s) for s in ("prepare", "steady")}}
+    write_text_atomic(rdir / "run.json", json.dumps(meta, indent=1))
+    return True
+
+
 def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | None = None,
-               lau: Launcher | None = None, procs: dict | None = None) -> RepeatResult:
-    """Run (or resume, or skip) one repeat; never raises for a LAMMPS failure."""
+               lau: Launcher | None = None, procs: dict | None = None,
+               steady_from: Path | None = None) -> RepeatResult:
+    """Run (or resume, or skip) one repeat; never raises for a LAMMPS failure.
+    ``steady_from``: an ensemble directory whose steady states to reuse (:func:`adopt_steady`)."""
     stages = _normalise_stages(stages)
     seed = case.dem.seed + index
     ranks = ranks or case.dem.ranks
     rdir = repeat_dir(out_dir, index)
     rdir.mkdir(parents=True, exist_ok=True)
+    ids = identity.identities(case, seed)
+    if steady_from is not None:
+        adopt_steady(rdir, repeat_dir(steady_from, index), ids)
     meta_path = rdir / "run.json"
     meta = _read_json(meta_path)
     toml = case.to_toml()
-    ids = identity.identities(case, seed)
     _reuse_or_refuse(rdir, meta, ids, stages)
     try:
         start = first_missing_stage(rdir, stages)
@@ -307,8 +333,10 @@ class _Progress(threading.Thread):
 
 def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
                  ranks: int | None = None, lmp: str | None = None,
-                 mpiexec: str | None = None, repeats: int | None = None) -> EnsembleResult:
-    """Run the ensemble of ``dem.repeats`` repeats (contracts.md: dem -> compare)."""
+                 mpiexec: str | None = None, repeats: int | None = None,
+                 steady_from=None) -> EnsembleResult:
+    """Run the ensemble of ``dem.repeats`` repeats (read by compare.ensemble);
+    ``steady_from``: an ensemble directory whose steady states the repeats start from."""
     stages = _normalise_stages(stages)
     ranks = ranks or case.dem.ranks
     n = repeats or case.dem.repeats
@@ -320,6 +348,10 @@ def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
     done: list = []
     steps_of = {}
     for k in range(n):
+        if steady_from is not None:
+            repeat_dir(out_dir, k).mkdir(parents=True, exist_ok=True)
+            adopt_steady(repeat_dir(out_dir, k), repeat_dir(steady_from, k),
+                         identity.identities(case, case.dem.seed + k))
         start = first_missing_stage(repeat_dir(out_dir, k), stages)
         steps_of[k] = 0 if start is None else sch.stage_end[stages[-1]] - sch.stage_start(start)
     todo_steps = sum(steps_of.values())
@@ -332,7 +364,8 @@ def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
     stopping = threading.Event()
 
     def one(k):
-        r = run_repeat(case, k, out_dir, stages=stages, ranks=ranks, lau=lau, procs=procs)
+        r = run_repeat(case, k, out_dir, stages=stages, ranks=ranks, lau=lau, procs=procs,
+                       steady_from=steady_from)
         if stopping.is_set():
             return r
         done.append(r)

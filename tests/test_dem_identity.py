@@ -16,7 +16,8 @@ STAGES = ("prepare", "steady", "transient")
 def _commands(case, upto):
     """LAMMPS commands (comments stripped) of the stages prepare..upto for seed 7."""
     text = deck_text(case, seed=7, ranks=1, stages=STAGES[:STAGES.index(upto) + 1])
-    return [c for c in (ln.split("#")[0].strip() for ln in text.splitlines()) if c]
+    return [c for c in (ln.split("#")[0].strip() for ln in text.splitlines())
+            if c and not c.startswith("print")]
 
 
 def _other_value(section, key, value):
@@ -44,6 +45,8 @@ CASES = [load_case(None, {"initial.kind": k, "dem.keep_fluctuations": keep})
                          f"keep{c.dem.keep_fluctuations}")
 def test_identity_changes_exactly_when_the_deck_does(base):
     """For every key of every section: a stage's identity changes iff its commands do."""
+    base_cmds = {s: _commands(base, s) for s in STAGES}
+    base_ids = identities(base, 7)
     for section, keys in SCHEMA.items():
         for key in keys:
             if key == "seed":
@@ -57,9 +60,13 @@ def test_identity_changes_exactly_when_the_deck_does(base):
                     break
                 except CaseError:
                     continue
+            cmds, ids = _commands(case, "transient"), identities(case, 7)
             for stage in STAGES:
-                deck_changed = _commands(case, stage) != _commands(base, stage)
-                id_changed = identities(case, 7)[stage] != identities(base, 7)[stage]
+                n = len(base_cmds[stage])
+                # the commands of prepare..stage are a prefix of the whole deck's
+                deck_changed = (cmds[:n] != base_cmds[stage] or
+                                (stage == "transient" and cmds != base_cmds[stage]))
+                id_changed = ids[stage] != base_ids[stage]
                 assert deck_changed == id_changed, (f"{section}.{key}", stage)
 
 
@@ -73,6 +80,7 @@ def test_material_compare_continuum_keys_are_not_identity():
 
 
 def _finished_repeat(tmp_path, case):
+    tmp_path.mkdir(parents=True, exist_ok=True)
     """A repeat directory as a finished run leaves it (restarts, run.json with identity)."""
     rdir = tmp_path / "repeat_000"
     rdir.mkdir()
@@ -114,3 +122,24 @@ def test_protocol_1_run_is_refused(tmp_path):
                                                "case": "..."}))
     with pytest.raises(CaseError, match="deck protocol 1"):
         run_repeat(load_case(), 0, tmp_path, lau=NO_LAMMPS)
+
+
+def test_a_transient_starts_from_another_ensembles_steady_state(tmp_path):
+    """adopt_steady: the same seed and steady identity -> files copied, only the transient
+    left to run; another steady identity -> nothing adopted."""
+    from dem.ensemble import adopt_steady
+
+    case = load_case()
+    src = _finished_repeat(tmp_path / "fit", case)
+    ids = identities(case.replace({"initial.u_amplitude": 0.08}), case.dem.seed)
+    dst = tmp_path / "map" / "repeat_000"
+    dst.mkdir(parents=True)
+    assert adopt_steady(dst, src, ids)
+    assert (dst / "steady.restart").exists() and not (dst / "transient.restart").exists()
+    stored = json.loads((dst / "run.json").read_text())["identity"]
+    assert stored["steady"] == ids["steady"] and "transient" not in stored
+    other = tmp_path / "other" / "repeat_000"
+    other.mkdir(parents=True)
+    assert not adopt_steady(other, src, identities(case.replace({"dem.mu_p": 0.5}),
+                                                   case.dem.seed))
+    assert not (other / "steady.restart").exists()
