@@ -62,6 +62,23 @@ def _paper(args) -> int:
     return 0
 
 
+def _beyond(args) -> int:
+    from compare.beyond import PARTS, run_beyond
+
+    parts = [x.strip() for x in args.parts.split(",") if x.strip()]
+    bad = [x for x in parts if x not in PARTS]
+    if bad or not parts:
+        raise CaseError(f"--parts {args.parts!r}: allowed are {', '.join(PARTS)}")
+    out = Path(args.out or "icidr_beyond")
+    try:
+        run_beyond(out, parts=parts, progress=not args.quiet, workers=args.workers)
+    except RuntimeError as e:
+        print(f"icidr beyond: error: {e}", file=sys.stderr)
+        return 1
+    print(f"icidr beyond: report in {out / 'report.md'}")
+    return 0
+
+
 def _smoke(args) -> int:
     from compare.smoke import run_smoke
 
@@ -95,6 +112,13 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_paper)
+    b = sub.add_parser("beyond", help="results beyond the paper: precision Figure 8 (phi, "
+                       "stresses), the slow phi mode to t = 150")
+    b.add_argument("--out", default=None, help="output directory (default icidr_beyond)")
+    b.add_argument("--parts", default="precision,slow", help="comma-separated: precision, slow")
+    b.add_argument("--workers", type=int, default=None)
+    b.add_argument("--quiet", action="store_true")
+    b.set_defaults(func=_beyond)
     s = sub.add_parser("smoke", help="small-N DEM run on 2 MPI ranks; non-zero exit if "
                        "anything is off")
     s.add_argument("--out", default=None, help="keep the run in this directory")

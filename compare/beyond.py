@@ -1,0 +1,309 @@
+"""Beyond the paper: a Figure 8 precise enough to see phi, the stresses, the slow phi mode.
+
+``icidr beyond --out DIR`` (parts ``precision``, ``slow``; each resumable, DEM reused):
+
+* **precision** (case ``fig8_precision``: N = 3600 at H = 30, 10 repeats): the DEM phi
+  bin means with each repeat's own phi(z, 0) as a control variate
+  (:func:`phi_control_variate`), their residuals against iCIDR in units of their standard
+  error and relative to max over t, z of |phi_iCIDR - phi0|; u, w residuals; the slab
+  pressure and shear stress against iCIDR's (4.12)/(5.2) (:func:`icidr_bin_stresses`), a
+  direct test of the dilatancy (w_z) dependence; uniformity in x (four strips).
+* **slow** (case ``fig8_slow``: the fig. 8 transient to t = 150): the phi perturbation
+  projected on iCIDR's late-time shape against time, the fitted DEM and iCIDR decay rates
+  (:mod:`compare.slow_mode`) and the quasi-static rate of the linear analysis
+  (:func:`continuum.stability.quasi_static_rate`).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from compare import slow_mode
+from compare.coarse_grain import Profiles, bin_fields
+from compare.ensemble import repeat_frames, repeat_profiles
+from compare.errors import bin_average
+from icidr.provenance import atomic_path, versions, write_text_atomic
+
+
+def _say(msg, progress=True):
+    if progress:
+        print(f"beyond: {msg}", file=sys.stderr, flush=True)
+
+
+def phi_control_variate(runs: list[Profiles], phi0: float) -> dict:
+    """DEM phi bin means with phi(z, 0) of each repeat as control variate.
+
+    Per output time: X_rb = phi_rb(t), C_rb = phi_rb(0) - phi0, whose expectation is 0 in
+    every bin (the steady state is statistically uniform in z; mass conservation fixes its
+    mean over bins). beta(t) is the least-squares slope of X on C pooled over bins (both
+    centred over repeats); the estimator X_bar - beta C_bar is unbiased and its standard
+    error is the repeat scatter of X - beta C over sqrt(R). -> arrays (nt, nb): ``mean``,
+    ``se``, ``mean_plain``, ``se_plain``; ``beta`` (nt,).
+    """
+    X = np.stack([r.phi for r in runs])  # (R, nt, nb)
+    R = X.shape[0]
+    C = X[:, :1, :] - phi0
+    Xc = X - X.mean(axis=0)
+    Cc = C - C.mean(axis=0)
+    beta = np.sum(Xc * Cc, axis=(0, 2)) / np.sum(Cc * Cc, axis=(0, 2))
+    Y = X - beta[None, :, None] * C
+    return {"mean": Y.mean(axis=0), "se": Y.std(axis=0, ddof=1) / np.sqrt(R),
+            "mean_plain": X.mean(axis=0), "se_plain": X.std(axis=0, ddof=1) / np.sqrt(R),
+            "beta": beta}
+
+
+def _at(sol_t, t):
+    return np.array([int(np.argmin(np.abs(np.asarray(sol_t) - x))) for x in t])
+
+
+def icidr_bin_stresses(sol, case, edges, t) -> dict:
+    """iCIDR pressure (4.12, corrected (5.6)) and tau_xz (5.2) of ``sol`` at times ``t``,
+    averaged over the bins ``edges`` (u_z, w_z by second-order differences)."""
+    from continuum.rheology import Material, RHEOLOGIES
+
+    rheo = RHEOLOGIES[case.continuum.rheology](Material.from_case(case))
+    i = _at(sol.t, t)
+    phi, u, w = (np.asarray(getattr(sol, k))[i] for k in ("phi", "u", "w"))
+    uz, wz = np.gradient(u, sol.z, axis=1), np.gradient(w, sol.z, axis=1)
+    tau, _ = rheo.stresses(phi, uz, wz)
+    p = rheo.pressure(phi, uz, wz)
+    return {"p": bin_average(sol.z, p, edges), "shear_stress": bin_average(sol.z, tau, edges)}
+
+
+def strip_uniformity(rdirs, case, n_strips: int = 4) -> dict:
+    """Largest difference between x-strips of the mean u, w and phi (centre-counted), in
+    units of its standard error over repeats, per field (all output times t > 0)."""
+    per = []
+    for rd in rdirs:
+        f = repeat_frames(rd, "transient").stacked()
+        lx = np.asarray(f.lx, float)[:, None]
+        xs = np.mod(f.x, lx) / lx
+        strips = []
+        for k in range(n_strips):
+            m = ((xs >= k / n_strips) & (xs < (k + 1) / n_strips)).astype(float)
+            g = replace(f, mass=f.mass * m, radius=f.radius * m,
+                        stress=None if f.stress is None else f.stress * m[..., None],
+                        lx=np.asarray(f.lx, float) / n_strips)
+            p = bin_fields(g, bin_height=case.compare.bin_height, method="centre")
+            strips.append(np.stack([p.phi, p.u, p.w]))
+        per.append(np.stack(strips))  # (n_strips, 3, nt, nb)
+    a = np.stack(per)[:, :, :, 1:, :]  # repeats, strips, field, t > 0, bins
+    d = a - a.mean(axis=1, keepdims=True)
+    z = d.mean(axis=0) / (d.std(axis=0, ddof=1) / np.sqrt(len(per)))
+    return {k: float(np.nanmax(np.abs(z[:, j]))) for j, k in enumerate(("phi", "u", "w"))}
+
+
+def _dem(case, out: Path, progress, workers):
+    from dem import run_ensemble
+
+    res = run_ensemble(case, out / "dem", workers=workers, progress=progress)
+    ok = [r for r in res.repeats if r.ok]
+    if not ok:
+        raise RuntimeError(f"no DEM repeat of {out / 'dem'} finished")
+    runs = [repeat_profiles(r.dir, case, "transient") for r in ok]
+    nt = min(len(r.t) for r in runs)
+    return ok, [replace(r, **{k: getattr(r, k)[:nt] for k in
+                              ("t", "phi", "rho", "u", "w", "sigma", "sigma_contact",
+                               "sigma_kinetic")}) for r in runs]
+
+
+def _icidr(case, out: Path, progress):
+    from compare.validate import run_continuum
+
+    return run_continuum(case, out, case.compare.validate_nz[-1], progress=progress)
+
+
+def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, list[str]]:
+    """The precision Figure 8 (module doc) -> (summary, Markdown lines)."""
+    ok, runs = _dem(case, out, progress, workers)
+    sol = _icidr(case, out, progress)
+    z, t, R = runs[0].z, runs[0].t, len(runs)
+    h = runs[0].bin_height
+    edges = np.concatenate([z - h / 2, [z[-1] + h / 2]])
+    i = _at(sol.t, t)
+    phi0 = case.cell.phi0
+    cv = phi_control_variate(runs, phi0)
+    model = {k: bin_average(sol.z, np.asarray(getattr(sol, k))[i], edges) for k in
+             ("phi", "u", "w")}
+    model.update(icidr_bin_stresses(sol, case, edges, t))
+    dem = {"phi": (cv["mean"], cv["se"])}
+    for k in ("u", "w", "p", "shear_stress"):
+        a = np.stack([getattr(r, k) for r in runs])
+        dem[k] = (a.mean(axis=0), a.std(axis=0, ddof=1) / np.sqrt(R))
+    late = t >= 1.0 - 1e-9
+    amp = float(np.max(np.abs(np.asarray(sol.phi) - phi0)))
+    rows = ["| t | max SE phi (plain) | max SE phi (control variate) | beta | "
+            "max abs(phi resid)/SE | max abs(phi resid)/amp | max abs(u resid)/SE | "
+            "max abs(w resid)/SE | max abs(p resid)/SE | p resid/p | "
+            "max abs(tau resid)/SE | tau resid/tau |", "|---" * 12 + "|"]
+    stats = {}
+    for j, tj in enumerate(t):
+        if tj <= 0:
+            continue
+        res = {k: (dem[k][0][j] - model[k][j], dem[k][1][j]) for k in dem}
+        zs = {k: float(np.max(np.abs(r / s))) for k, (r, s) in res.items()}
+        rel_p = float(np.max(np.abs(res["p"][0]) / np.abs(model["p"][j])))
+        rel_t = float(np.max(np.abs(res["shear_stress"][0]) / np.abs(model["shear_stress"][j])))
+        stats[f"{tj:g}"] = {"z_max": zs, "phi_resid_over_amp":
+                            float(np.max(np.abs(res["phi"][0])) / amp),
+                            "se_phi_cv": float(cv["se"][j].max()),
+                            "se_phi_plain": float(cv["se_plain"][j].max()),
+                            "beta": float(cv["beta"][j]), "p_rel": rel_p, "tau_rel": rel_t}
+        rows.append(f"| {tj:g} | {cv['se_plain'][j].max():.4f} | {cv['se'][j].max():.4f} | "
+                    f"{cv['beta'][j]:.2f} | {zs['phi']:.1f} | "
+                    f"{stats[f'{tj:g}']['phi_resid_over_amp']:.2f} | {zs['u']:.1f} | "
+                    f"{zs['w']:.1f} | {zs['p']:.1f} | {rel_p:.2f} | {zs['shear_stress']:.1f} | "
+                    f"{rel_t:.2f} |")
+    chi2 = {k: float(np.mean(((dem[k][0][late] - model[k][late]) / dem[k][1][late]) ** 2))
+            for k in dem}
+    uni = strip_uniformity([r.dir for r in ok], case)
+    se_cv_max = float(cv["se"][late].max())
+    summary = {"repeats": R, "n_particles": case.dem.n_particles, "per_time": stats,
+               "mean_sq_residual_se_t_ge_1": chi2, "se_phi_cv_max_t_ge_1": se_cv_max,
+               "se_phi_plain_max_t_ge_1": float(cv["se_plain"][late].max()),
+               "phi_perturbation_amplitude": amp, "x_strip_max_z": uni}
+    _figure(out / "precision.png", z, t, dem, model, phi0)
+    lines = [f"DEM: {R} repeats of N = {case.dem.n_particles} (H = {case.cell.H:g}); iCIDR FD "
+             f"nz = {case.compare.validate_nz[-1]}. phi with each repeat's phi(z, 0) as control "
+             f"variate: largest SE of a phi bin mean for t >= 1: {se_cv_max:.4f} (plain mean "
+             f"{summary['se_phi_plain_max_t_ge_1']:.4f}); the iCIDR phi perturbation "
+             f"max |phi - phi0| = {amp:.4f}.", "",
+             "Residuals DEM - iCIDR (bin averages): largest over bins of |residual|/SE, and "
+             "relative to the iCIDR amplitude (phi) or to the iCIDR value (p, tau):", "", *rows,
+             "", "Mean squared residual in SE units over t >= 1 (1 if the DEM mean scatters "
+             "about iCIDR by its noise; bins and times are correlated, so this is a "
+             "descriptive number, not a test): " +
+             ", ".join(f"{k} {v:.1f}" for k, v in chi2.items()), "",
+             "Uniformity in x (4 strips of the cell): largest |strip mean - cell mean|/SE: " +
+             ", ".join(f"{k} {v:.1f}" for k, v in uni.items()), "",
+             "![precision Figure 8](precision.png)", ""]
+    return summary, lines
+
+
+def _figure(path, z, t, dem, model, phi0):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = ("phi", "u", "w", "p", "shear_stress")
+    fig, ax = plt.subplots(1, 5, figsize=(18, 4))
+    show = [j for j, x in enumerate(t) if x in (1.0, 3.0, 10.0, 20.0) or
+            abs(x - 1) < 1e-3 or abs(x - 3) < 1e-3 or abs(x - 10) < 1e-3 or abs(x - 20) < 1e-3]
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for c, j in zip(colors, show[:4]):
+        for a, k in zip(ax, names):
+            m, s = dem[k][0][j], dem[k][1][j]
+            a.errorbar(m, z, xerr=s, fmt="o", ms=3, color=c, mfc="none",
+                       label=f"DEM t = {t[j]:.3g}")
+            a.plot(model[k][j], z, "-", color=c)
+    for a, k in zip(ax, (r"$\phi$", r"$u$", r"$w$", r"$p$", r"$\tau_{xz}$")):
+        a.set(xlabel=k, ylabel="z")
+    ax[0].axvline(phi0, color="0.7", lw=0.5)
+    ax[0].legend(fontsize=6)
+    fig.suptitle("DEM (mean ± SE; phi with control variate) vs iCIDR bin averages (lines)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+def slow(case, out: Path, *, progress=True, workers=None, t_min: float | None = None):
+    """The slow phi mode (module doc) -> (summary, Markdown lines). ``t_min``: start of the
+    rate fit (default min(20, t_end/4): after w has died out in fig. 7)."""
+    from continuum.rheology import Material, RHEOLOGIES
+    from continuum.stability import quasi_static_rate
+
+    if t_min is None:
+        t_min = min(20.0, 0.25 * case.continuum.t_end)
+    ok, runs = _dem(case, out, progress, workers)
+    sol = _icidr(case, out, progress)
+    z, t, h = runs[0].z, runs[0].t, runs[0].bin_height
+    if np.sum(t >= t_min - 1e-9) < 3:
+        raise RuntimeError(f"the slow-mode fit needs >= 3 output times t >= {t_min:g}; the "
+                           f"DEM has {t.tolist()}")
+    edges = np.concatenate([z - h / 2, [z[-1] + h / 2]])
+    phi0 = case.cell.phi0
+    phi_m = bin_average(sol.z, np.asarray(sol.phi)[_at(sol.t, t)], edges)
+    e = slow_mode.mode_shape(phi_m[np.argmin(np.abs(t - t_min))], phi0)
+    a_dem = np.stack([slow_mode.amplitudes(r.phi, phi0, e) for r in runs])
+    a_icidr = slow_mode.amplitudes(phi_m, phi0, e)
+    r_dem = slow_mode.fit_rate(t, a_dem, t_min)
+    r_icidr = slow_mode.fit_rate(t, a_icidr, t_min)
+    lam_qs = quasi_static_rate(RHEOLOGIES[case.continuum.rheology](Material.from_case(case)),
+                               phi0, 1.0 / case.cell.H)
+    rows = ["| t | DEM amplitude (mean ± SE) | iCIDR amplitude |", "|---|---|---|"]
+    for j, tj in enumerate(t):
+        rows.append(f"| {tj:g} | {a_dem[:, j].mean():+.4f} ± "
+                    f"{a_dem[:, j].std(ddof=1) / np.sqrt(len(runs)):.4f} | {a_icidr[j]:+.4f} |")
+    summary = {"repeats": len(runs), "t_min": t_min,
+               "rate_dem": r_dem.rate, "rate_dem_se": r_dem.se,
+               "rate_dem_se_fit": r_dem.se_fit, "chi2_dem": r_dem.chi2, "dof_dem": r_dem.dof,
+               "rate_icidr_run": r_icidr.rate, "rate_quasi_static": lam_qs,
+               "amplitude_dem": a_dem.mean(axis=0).tolist(),
+               "amplitude_icidr": a_icidr.tolist(), "t": t.tolist()}
+    _slow_figure(out / "slow_mode.png", t, a_dem, a_icidr, r_dem, r_icidr, t_min)
+    z_diff = (r_dem.rate - r_icidr.rate) / r_dem.se
+    lines = [f"phi perturbation projected on iCIDR's shape at t = {t_min:g} (DEM: {len(runs)} "
+             f"repeats), fitted a(t) = A exp(lambda (t - {t_min:g})) for t >= {t_min:g}:", "",
+             "| rate lambda | value |", "|---|---|",
+             f"| DEM | {r_dem.rate:+.4f} ± {r_dem.se:.4f} (bootstrap over repeats; fit-only "
+             f"{r_dem.se_fit:.4f}; chi^2/dof {r_dem.chi2:.1f}/{r_dem.dof}) |",
+             f"| iCIDR run (same projection, same times) | {r_icidr.rate:+.4f} |",
+             f"| linear analysis about (3.10), quasi-static (`icidr stability`) | "
+             f"{lam_qs:+.4f} |", "",
+             f"DEM - iCIDR run: {r_dem.rate - r_icidr.rate:+.4f} = {z_diff:+.1f} SE.", "",
+             *rows, "", "![slow mode](slow_mode.png)", ""]
+    return summary, lines
+
+
+def _slow_figure(path, t, a_dem, a_icidr, r_dem, r_icidr, t_min):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    R = a_dem.shape[0]
+    ax.errorbar(t, a_dem.mean(0), yerr=a_dem.std(0, ddof=1) / np.sqrt(R), fmt="o", color="k",
+                mfc="none", label=f"DEM ({R} repeats)")
+    ax.plot(t, a_icidr, "b-", label="iCIDR")
+    tt = np.linspace(t_min, t[-1], 100)
+    for r, c, lab in ((r_dem, "k", "DEM fit"), (r_icidr, "b", "iCIDR fit")):
+        ax.plot(tt, r.A * np.exp(r.rate * (tt - t_min)), "--", color=c,
+                label=f"{lab}: lambda = {r.rate:+.4f}")
+    ax.axhline(0, color="0.7", lw=0.5)
+    ax.set(xlabel="t", ylabel="phi perturbation along the iCIDR mode")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
+PARTS = {"precision": ("fig8_precision", precision), "slow": ("fig8_slow", slow)}
+
+
+def run_beyond(out_dir, *, parts=("precision", "slow"), progress=True, workers=None,
+               cases=None) -> dict:
+    """Run the parts (module doc) into ``out_dir/<part>/``; report.md, summary.json."""
+    from icidr.case import load_case, packaged_case
+
+    out = Path(out_dir)
+    summary, lines = {}, ["# icidr beyond: results beyond the paper", ""]
+    for name in parts:
+        case_name, fn = PARTS[name]
+        case = (cases or {}).get(name) or load_case(packaged_case(case_name))
+        _say(f"{name}: case {case_name} -> {out / name}", progress)
+        summary[name], body = fn(case, out / name, progress=progress, workers=workers)
+        write_text_atomic(out / name / "summary.json", json.dumps(summary[name], indent=1))
+        lines += [f"## {name} (case `{case_name}`)", "", *body]
+    lines += ["Versions: " + ", ".join(f"{k} {v}" for k, v in versions().items()), ""]
+    write_text_atomic(out / "report.md", "\n".join(lines))
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
+    return summary

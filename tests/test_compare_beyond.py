@@ -1,0 +1,58 @@
+"""The beyond-the-paper jobs at tiny size (real LAMMPS, N = 250): the chain runs and what it
+computes is finite and consistent; the control variate on synthetic data."""
+
+import json
+
+import numpy as np
+import pytest
+
+from compare.beyond import phi_control_variate, run_beyond
+from compare.coarse_grain import Profiles
+from icidr.case import load_case
+
+TINY = {"dem.n_particles": 250, "cell.H": 10.0, "dem.steady_time": 10.0,
+        "dem.steady_window": 5.0, "dem.prepare_time": 3.0, "continuum.t_end": 2.0,
+        "continuum.output_times": [0.0, 0.5, 1.0, 1.5, 2.0], "dem.repeats": 3,
+        "compare.validate_nz": [41], "initial.kind": "sine"}
+
+
+def test_control_variate_removes_frozen_packing_noise():
+    """phi_r(z, t) = phi0 + signal(t) + c_r(z) (frozen, from t = 0) + fresh noise: the
+    control variate keeps the signal unbiased and cuts the SE to the fresh noise."""
+    rng = np.random.default_rng(0)
+    R, nt, nb = 10, 6, 15
+    sig = 0.01 * np.sin(np.linspace(0, 2 * np.pi, nb))[None, :] * np.linspace(0, 1, nt)[:, None]
+    frozen = 0.005 * rng.standard_normal((R, 1, nb))
+    runs = []
+    for r in range(R):
+        phi = 0.78 + sig + frozen[r] + 0.001 * rng.standard_normal((nt, nb)) * (np.arange(nt)
+                                                                                 > 0)[:, None]
+        z = np.arange(nb) + 0.5
+        zero = np.zeros((nt, nb))
+        runs.append(Profiles(z, np.arange(nt) * 1.0, phi, phi, zero, zero,
+                             np.zeros((nt, nb, 3)), np.zeros((nt, nb, 3)),
+                             np.zeros((nt, nb, 3)), "area", 1.0, 15.0))
+    cv = phi_control_variate(runs, 0.78)
+    late = slice(1, None)
+    assert np.all(cv["se"][late].max(axis=1) < 0.4 * cv["se_plain"][late].max(axis=1))
+    z = (cv["mean"][late] - 0.78 - sig[late]) / cv["se"][late]
+    assert np.sqrt(np.mean(z ** 2)) < 2.0  # unbiased within its (smaller) error
+    np.testing.assert_allclose(cv["beta"][late], 1.0, atol=0.15)
+
+
+@pytest.mark.slow
+def test_beyond_chain_on_a_tiny_case(tmp_path):
+    case = load_case(None, TINY)
+    s = run_beyond(tmp_path, parts=("precision", "slow"), progress=False, workers=2,
+                   cases={"precision": case, "slow": case})
+    pr = s["precision"]
+    assert pr["repeats"] == 3 and np.isfinite(pr["se_phi_cv_max_t_ge_1"])
+    assert set(pr["x_strip_max_z"]) == {"phi", "u", "w"}
+    assert all(np.isfinite(v) for v in pr["mean_sq_residual_se_t_ge_1"].values())
+    sl = run_beyond(tmp_path, parts=("slow",), progress=False,
+                    cases={"slow": case})["slow"]
+    assert np.isfinite(sl["rate_dem"]) and sl["rate_quasi_static"] < 0
+    assert (tmp_path / "precision" / "precision.png").exists()
+    assert (tmp_path / "slow" / "slow_mode.png").exists()
+    assert "rate lambda" in (tmp_path / "report.md").read_text()
+    assert json.loads((tmp_path / "slow" / "summary.json").read_text())["repeats"] == 3
