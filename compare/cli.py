@@ -79,6 +79,26 @@ def _beyond(args) -> int:
     return 0
 
 
+def _map(args) -> int:
+    from compare.validation_map import run_map, states
+
+    case = case_from_args(args)
+    names = list(states(case))
+    only = [x.strip() for x in args.states.split(",") if x.strip()] if args.states else None
+    bad = [x for x in only or [] if x not in names]
+    if bad:
+        raise CaseError(f"--states {args.states!r}: allowed are {', '.join(names)}")
+    out = Path(args.out or "icidr_map")
+    try:
+        run_map(case, out, only=only, steady_from=args.steady_from, progress=not args.quiet,
+                workers=args.workers)
+    except RuntimeError as e:
+        print(f"icidr map: error: {e}", file=sys.stderr)
+        return 1
+    print(f"icidr map: table in {out / 'map.md'}")
+    return 0
+
+
 def _smoke(args) -> int:
     from compare.smoke import run_smoke
 
@@ -119,6 +139,14 @@ def register(sub) -> None:
     b.add_argument("--workers", type=int, default=None)
     b.add_argument("--quiet", action="store_true")
     b.set_defaults(func=_beyond)
+    m = sub.add_parser("map", help="validation map: the transient comparison at phi0 0.76, "
+                       "0.78, 0.80 x two amplitudes and a cell with H = 60")
+    add_case_args(m, optional=True, default="fig8_validate")
+    m.add_argument("--states", default=None, help="comma-separated subset of the states")
+    m.add_argument("--steady-from", default=None, help="an icidr fit directory whose "
+                   "phi0_<phi0>/ steady states the H = 30 states start from")
+    _common(m)
+    m.set_defaults(func=_map)
     s = sub.add_parser("smoke", help="small-N DEM run on 2 MPI ranks; non-zero exit if "
                        "anything is off")
     s.add_argument("--out", default=None, help="keep the run in this directory")

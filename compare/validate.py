@@ -249,8 +249,11 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
     return "\n".join(lines)
 
 
-def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dict:
-    """Run (or resume) the whole comparison; return the summary (also in summary.json)."""
+def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
+             steady_from=None) -> dict:
+    """Run (or resume) the whole comparison; return the summary (also in summary.json).
+    ``steady_from``: an ensemble directory whose steady states the repeats start from
+    (e.g. ``icidr fit``'s ``phi0_<phi0>/``; :func:`dem.ensemble.adopt_steady`)."""
     from dem import run_ensemble
 
     out = Path(out_dir)
@@ -258,7 +261,8 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dic
     timings = {}
     t0 = time.perf_counter()
     res = run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
-                       workers=workers, progress=progress, repeats=repeats)
+                       workers=workers, progress=progress, repeats=repeats,
+                       steady_from=steady_from)
     timings["DEM (LAMMPS)"] = time.perf_counter() - t0
     failed = [r for r in res.repeats if not r.ok]
     sols = {}

@@ -56,3 +56,23 @@ def test_beyond_chain_on_a_tiny_case(tmp_path):
     assert (tmp_path / "slow" / "slow_mode.png").exists()
     assert "rate lambda" in (tmp_path / "report.md").read_text()
     assert json.loads((tmp_path / "slow" / "summary.json").read_text())["repeats"] == 3
+
+
+@pytest.mark.slow
+def test_validation_map_on_a_tiny_case_reuses_steady_states(tmp_path):
+    from compare.table1 import measure
+    from compare.validation_map import run_map
+
+    base = load_case(None, TINY | {"compare.fit_phi0": [0.78, 0.8]})
+    measure(base, tmp_path / "fit", progress=False, workers=2)  # the steady runs of a fit
+    s = run_map(base, tmp_path / "map", only={"phi0_0.78_half", "phi0_0.80_paper"},
+                steady_from=tmp_path / "fit", progress=False, workers=2)
+    assert [r["state"] for r in s["states"]] == ["phi0_0.78_half", "phi0_0.80_paper"]
+    for r in s["states"]:
+        assert np.isfinite(r["worst_relative_error"]) and r["repeats"] == 3
+    run = json.loads((tmp_path / "map" / "phi0_0.78_half" / "dem" / "repeat_000" /
+                      "run.json").read_text())
+    assert run["steady_from"].endswith("fit/phi0_0.7800/repeat_000")
+    assert list(run["wall_seconds"]) == ["transient"]  # LAMMPS ran the transient only
+    assert (tmp_path / "map" / "map.png").exists() and "phi0_0.78_half" in \
+        (tmp_path / "map" / "map.md").read_text()
