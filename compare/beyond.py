@@ -57,6 +57,39 @@ def phi_control_variate(runs: list[Profiles], phi0: float) -> dict:
             "beta": beta}
 
 
+def residual_modes(per_repeat: dict, model: dict, z, H: float, t) -> dict:
+    """Amplitude of the k = 1 Fourier mode (sin and cos of 2 pi z/H) of the residual DEM -
+    iCIDR per field and time, mean ± SE over repeats: the coherent part of the departure.
+    ``per_repeat[field]`` (R, nt, nb), ``model[field]`` (nt, nb) -> field -> list of rows."""
+    basis = {"sin": np.sin(2 * np.pi * z / H), "cos": np.cos(2 * np.pi * z / H)}
+    basis = {k: v / np.sum(v * v) for k, v in basis.items()}  # amplitude of v in r = A v
+    out = {}
+    for f, a in per_repeat.items():
+        res = a - model[f][None]
+        R = a.shape[0]
+        rows = []
+        for j, tj in enumerate(t):
+            row = {"t": float(tj)}
+            for k, v in basis.items():
+                amp = res[:, j, :] @ v
+                row[k] = float(amp.mean())
+                row[f"{k}_se"] = float(amp.std(ddof=1) / np.sqrt(R))
+            rows.append(row)
+        out[f] = rows
+    return out
+
+
+def residual_mode_rows(modes: dict, times) -> list[str]:
+    rows = ["| field | t | sin(2 pi z/H) amplitude | cos(2 pi z/H) amplitude |",
+            "|---|---|---|---|"]
+    for f, rs in modes.items():
+        for r in rs:
+            if any(abs(r["t"] - x) < 1e-3 for x in times):
+                rows.append(f"| {f} | {r['t']:g} | {r['sin']:+.4f} ± {r['sin_se']:.4f} | "
+                            f"{r['cos']:+.4f} ± {r['cos_se']:.4f} |")
+    return rows
+
+
 def _at(sol_t, t):
     return np.array([int(np.argmin(np.abs(np.asarray(sol_t) - x))) for x in t])
 
@@ -161,12 +194,17 @@ def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, li
                     f"{rel_t:.2f} |")
     chi2 = {k: float(np.mean(((dem[k][0][late] - model[k][late]) / dem[k][1][late]) ** 2))
             for k in dem}
+    per = {k: np.stack([getattr(r, k) for r in runs]) for k in ("u", "w")}
+    per["phi"] = np.stack([r.phi for r in runs]) - cv["beta"][None, :, None] * (
+        np.stack([r.phi for r in runs])[:, :1, :] - phi0)
+    modes = residual_modes(per, model, z, case.cell.H, t)
     uni = strip_uniformity([r.dir for r in ok], case)
     se_cv_max = float(cv["se"][late].max())
     summary = {"repeats": R, "n_particles": case.dem.n_particles, "per_time": stats,
                "mean_sq_residual_se_t_ge_1": chi2, "se_phi_cv_max_t_ge_1": se_cv_max,
                "se_phi_plain_max_t_ge_1": float(cv["se_plain"][late].max()),
-               "phi_perturbation_amplitude": amp, "x_strip_max_z": uni}
+               "phi_perturbation_amplitude": amp, "x_strip_max_z": uni,
+               "residual_modes": modes}
     _figure(out / "precision.png", z, t, dem, model, phi0)
     lines = [f"DEM: {R} repeats of N = {case.dem.n_particles} (H = {case.cell.H:g}); iCIDR FD "
              f"nz = {case.compare.validate_nz[-1]}. phi with each repeat's phi(z, 0) as control "
@@ -179,6 +217,9 @@ def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, li
              "about iCIDR by its noise; bins and times are correlated, so this is a "
              "descriptive number, not a test): " +
              ", ".join(f"{k} {v:.1f}" for k, v in chi2.items()), "",
+             "The coherent part of the residual: its k = 1 Fourier amplitudes (mean ± SE "
+             "over repeats; phi with the control variate):", "",
+             *residual_mode_rows(modes, (1.0, 3.0, 10.0, 20.0)), "",
              "Uniformity in x (4 strips of the cell): largest |strip mean - cell mean|/SE: " +
              ", ".join(f"{k} {v:.1f}" for k, v in uni.items()), "",
              "![precision Figure 8](precision.png)", ""]

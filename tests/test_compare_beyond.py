@@ -76,3 +76,18 @@ def test_validation_map_on_a_tiny_case_reuses_steady_states(tmp_path):
     assert list(run["wall_seconds"]) == ["transient"]  # LAMMPS ran the transient only
     assert (tmp_path / "map" / "map.png").exists() and "phi0_0.78_half" in \
         (tmp_path / "map" / "map.md").read_text()
+
+
+def test_residual_modes_recover_a_known_coherent_departure():
+    from compare.beyond import residual_modes
+
+    rng = np.random.default_rng(2)
+    H, nb, R = 30.0, 15, 10
+    z = (np.arange(nb) + 0.5) * 2.0
+    model = {"u": np.tile(z / H, (3, 1))}
+    dem = model["u"][None] + 0.01 * np.sin(2 * np.pi * z / H) + 0.003 * rng.standard_normal(
+        (R, 3, nb))
+    m = residual_modes({"u": dem}, model, z, H, [1.0, 2.0, 3.0])["u"]
+    for row in m:
+        assert abs(row["sin"] - 0.01) < 3 * row["sin_se"] and abs(row["cos"]) < 3 * row["cos_se"]
+        assert row["sin_se"] < 0.003
