@@ -8,7 +8,8 @@
    ratio is the fit's cost ratio at the same number of repeats and phi0.
 2. From finished `icidr fit` directories: the largest standard error of mu over the points,
    and the relative standard errors of mu_s, mu_d, I0 (free fit; "not constrained" where
-   the profile interval is open).
+   the profile interval is open), and the LAMMPS CPU time of all their repeats (from the
+   logs: loop time x % CPU use).
 """
 
 import argparse
@@ -37,6 +38,22 @@ def cpu_of(case, out: Path) -> float:
     return child_cpu() - t
 
 
+def lammps_cpu_seconds(root: Path) -> float:
+    """CPU seconds LAMMPS reports in the log.lammps files under ``root``: each run's
+    'Loop time of T on P procs' times its '% CPU use' times P."""
+    total = 0.0
+    for log in Path(root).rglob("log.lammps"):
+        loop = None
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith("Loop time of"):
+                w = line.split()
+                loop = float(w[3]) * int(w[5])
+            elif loop is not None and "% CPU use" in line:
+                total += loop * float(line.split("%")[0]) / 100
+                loop = None
+    return total
+
+
 def precision(fit_dir: Path) -> None:
     s = json.loads((fit_dir / "summary.json").read_text())
     smu = max(p["smu"] for p in s["points"])
@@ -46,7 +63,10 @@ def precision(fit_dir: Path) -> None:
         v, e = f["params"][k], f["errors"][k]
         parts.append(f"{k} not constrained" if v is None else
                      f"{k} = {v:.4f} ± {e:.4f} ({100 * e / abs(v):.1f} %)")
-    print(f"{fit_dir}: {len(s['points'])} phi0, max SE(mu) = {smu:.4f}; " + ", ".join(parts))
+    cpu = sum(lammps_cpu_seconds((fit_dir / f"phi0_{p['phi0']:.4f}").resolve())
+              for p in s["points"])
+    print(f"{fit_dir}: {len(s['points'])} phi0, max SE(mu) = {smu:.4f}; " + ", ".join(parts) +
+          f"; LAMMPS CPU time of all its repeats {cpu / 60:.1f} CPU-minutes")
 
 
 def main():
@@ -54,7 +74,13 @@ def main():
     ap.add_argument("--fit", default=None)
     ap.add_argument("--extended", default=None)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--skip-repeats", action="store_true", help="only the fit directories")
     a = ap.parse_args()
+    if a.skip_repeats:
+        for d in (a.fit, a.extended):
+            if d:
+                precision(Path(d))
+        return
     out = Path(a.out or tempfile.mkdtemp(prefix="bench_fit_"))
     base = load_case(packaged_case("fig8_validate"))
     old = base.replace({"dem.steady_time": 50.0, "dem.steady_window": 20.0})
