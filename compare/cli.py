@@ -24,7 +24,7 @@ def _validate(args) -> int:
     out = Path(args.out or "icidr_validate")
     try:
         s = validate(case, out, progress=not args.quiet, workers=args.workers,
-                     repeats=args.repeats)
+                     repeats=args.repeats, steady_from=args.steady_from)
     except RuntimeError as e:  # e.g. no DEM repeat finished: one line, not a traceback
         print(f"icidr validate: error: {e}", file=sys.stderr)
         return 1
@@ -116,6 +116,8 @@ def register(sub) -> None:
     v = sub.add_parser("validate", help="transient DEM ensemble vs iCIDR (Figure 8): report, "
                        "errors, verdict vs the paper's 2.5 %%")
     add_case_args(v, optional=True, default="fig8_validate")
+    v.add_argument("--steady-from", default=None, help="an ensemble directory (e.g. an icidr "
+                   "fit's phi0_<phi0>/) whose steady states the repeats start from")
     _common(v)
     v.set_defaults(func=_validate)
     f = sub.add_parser("fit", help="steady DEM at several phi0 -> fit of mu(I), Phi(I) "
