@@ -68,10 +68,21 @@ class ChebyshevGrid:
         self.A, self.G, self.Div = eye, self.D, self.D
 
     def at_stress_points(self, phi, u, w):
-        return phi, self.D @ u, self.D @ w
+        u_z, w_z = self.gradient(np.stack((u, w)))
+        return phi, u_z, w_z
+
+    def to_stress_points(self, phi):
+        return phi
+
+    def gradient(self, f):
+        """D f along the last axis (fields stacked in front)."""
+        return f @ self.D.T
 
     def div(self, F):
-        return self.D @ F
+        return F @ self.D.T
+
+    def nodal_from_gradient(self, w, Z):
+        return Z
 
     def mass_flux(self, phi, w):
         return phi * w

@@ -50,14 +50,24 @@ class FDGrid:
 
     # -- operators applied to arrays (right-hand side) --------------------------------------
     def at_stress_points(self, phi, u, w):
-        h = self.h
-        return 0.5 * (phi[1:] + phi[:-1]), (u[1:] - u[:-1]) / h, (w[1:] - w[:-1]) / h
+        """(phi, u_z, w_z) at the faces."""
+        u_z, w_z = self.gradient(np.stack((u, w)))
+        return self.to_stress_points(phi), u_z, w_z
+
+    def to_stress_points(self, phi):
+        """phi at the faces, (phi_i + phi_{i+1})/2."""
+        return 0.5 * (phi[1:] + phi[:-1])
+
+    def gradient(self, f):
+        """Face gradients (f_{i+1} - f_i)/h along the last axis (fields stacked in front)."""
+        return (f[..., 1:] - f[..., :-1]) * (1 / self.h)
 
     def div(self, F):
-        out = np.empty(self.n, dtype=F.dtype)
-        out[1:-1] = (F[1:] - F[:-1]) / self.h
-        out[0] = F[0] / (self.h / 2)
-        out[-1] = -F[-1] / (self.h / 2)
+        """Face fluxes -> node rates over the control volumes (last axis), F = 0 outside."""
+        out = np.empty(F.shape[:-1] + (self.n,), dtype=F.dtype)
+        out[..., 1:-1] = (F[..., 1:] - F[..., :-1]) * (1 / self.h)
+        out[..., 0] = F[..., 0] * (2 / self.h)
+        out[..., -1] = F[..., -1] * (-2 / self.h)
         return out
 
     def mass_flux(self, phi, w):
@@ -87,16 +97,22 @@ class FDGrid:
         main[-1], lower[-1] = 1 / h, -1 / h
         return lower, main, upper
 
+    def nodal_from_gradient(self, w, Z):
+        """Nodal f_z from the face gradients Z (fields stacked in front), stencil of
+        :meth:`node_gradient`: the face behind the flow where w > 0, ahead otherwise
+        ('upwind'), or their mean ('centred'); one-sided at the walls."""
+        out = np.empty(Z.shape[:-1] + (self.n,), dtype=Z.dtype)
+        if self.transport == "upwind":
+            out[..., 1:-1] = np.where(np.real(w[1:-1]) > 0, Z[..., :-1], Z[..., 1:])
+        else:
+            out[..., 1:-1] = 0.5 * (Z[..., :-1] + Z[..., 1:])
+        out[..., 0] = Z[..., 0]
+        out[..., -1] = Z[..., -1]
+        return out
+
     def nodal_gradient(self, w, *fields):
         """f_z at nodes for each field f, stencil of :meth:`node_gradient` (side set by w)."""
-        lo, mi, up = self.node_gradient(w)
-        out = []
-        for f in fields:
-            g = mi * f
-            g[1:] += lo[1:] * f[:-1]
-            g[:-1] += up[:-1] * f[1:]
-            out.append(g)
-        return out
+        return list(self.nodal_from_gradient(w, self.gradient(np.stack(fields))))
 
     def advect(self, w, *fields):
         """w f_z at nodes for each field f."""

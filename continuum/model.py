@@ -48,6 +48,8 @@ class ShearCellModel:
         # indices of the unknowns in the full (phi, u, w) vector of length 3n
         self.unknown = np.concatenate([np.arange(n), n + np.arange(1, n - 1),
                                        2 * n + np.arange(1, n - 1)])
+        self._full = np.zeros((3, n))                    # (phi, u, w) on all nodes; walls (3.9)
+        self._full[1, -1] = self.u_top
         if not grid.dense:
             self._build_fd_pattern()
 
@@ -75,16 +77,31 @@ class ShearCellModel:
         return self.pack(field.phi(z), field.u(z), field.w(z))
 
     # -- right-hand side --------------------------------------------------------------------
-    def rhs(self, t, y):
+    def rhs(self, t, y, out=None, index=None):
+        """dy/dt of (3.13)-(3.15) / (5.3)-(5.5).
+
+        ``index`` places the entries of ``y`` (and of the result) in the flat
+        (phi, u, w) x node array; default :attr:`unknown`, the block order of :meth:`pack`
+        (the CVODE backend passes the node-major order). All fields are processed
+        stacked, so a call costs a few dozen array operations whatever the grid."""
+        idx = self.unknown if index is None else index
+        Y = self._full
+        Y.reshape(-1)[idx] = y
+        return np.take(self._rates(Y).reshape(-1), idx, out=out)
+
+    def _rates(self, Y):
+        """(phi_t, u_t, w_t) at all nodes from the full fields Y = (phi, u, w) (3, N)."""
         g = self.grid
-        phi, u, w = self.unpack(y)
-        phis, uz, wz = g.at_stress_points(phi, u, w)
-        T, S = self.rheo.stresses(phis, uz, wz)
-        dphi = -g.div(g.mass_flux(phi, w))
-        adv_u, adv_w = g.advect(w, u, w)
-        du = g.div(T) / phi - adv_u
-        dw = g.div(S) / phi - adv_w
-        return np.concatenate([dphi, du[1:-1], dw[1:-1]])
+        phi, w = Y[0], Y[2]
+        Z = g.gradient(Y[1:])                                   # (u_z, w_z) at stress points
+        F = np.empty((3, Z.shape[1]))
+        F[0] = g.mass_flux(phi, w)
+        F[1], F[2] = self.rheo.stresses(g.to_stress_points(phi), Z[0], Z[1])
+        R = g.div(F)                                            # (F_z, T_z, S_z) at nodes
+        R[0] *= -1.0
+        R[1:] /= phi
+        R[1:] -= w * g.nodal_from_gradient(w, Z)                # advection w u_z, w w_z
+        return R
 
     # -- Jacobian ---------------------------------------------------------------------------
     def _build_fd_pattern(self):

@@ -147,17 +147,18 @@ class Rheology:
         raise NotImplementedError
 
     def flux_derivatives(self, phi, u_z, w_z):
-        """(T, S, dT, dS): dT[k], dS[k] = derivative w.r.t. (phi, u_z, w_z)[k], exact."""
-        args = [np.asarray(x, dtype=float) for x in (phi, u_z, w_z)]
-        T, S = self.stresses(*args)
-        dT, dS = [], []
-        for k in range(3):
-            pert = [x.astype(complex) for x in args]
-            pert[k] = pert[k] + 1j * _CSTEP
-            Tc, Sc = self.stresses(*pert)
-            dT.append(Tc.imag / _CSTEP)
-            dS.append(Sc.imag / _CSTEP)
-        return T, S, np.array(dT), np.array(dS)
+        """(T, S, dT, dS): dT[k], dS[k] = derivative w.r.t. (phi, u_z, w_z)[k], exact.
+
+        One complex-step evaluation on the three perturbed copies stacked: row k carries
+        the step i h in argument k, so its imaginary part / h is the k-th derivative and
+        its real part (exact to O(h^2) = 1e-60) is the value."""
+        args = np.broadcast_arrays(*[np.asarray(x, dtype=float) for x in (phi, u_z, w_z)])
+        shape = args[0].shape
+        x = np.empty((3, 3) + shape, dtype=complex)
+        x[:] = np.stack(args)
+        x[np.arange(3), np.arange(3)] += 1j * _CSTEP
+        Tc, Sc = self.stresses(x[:, 0], x[:, 1], x[:, 2])
+        return (Tc[0].real.copy(), Sc[0].real.copy(), Tc.imag / _CSTEP, Sc.imag / _CSTEP)
 
 
 class MuIPhiI(Rheology):
