@@ -1,11 +1,12 @@
-"""Time integration: scipy's BDF (the analogue of the paper's ode15s) with the exact Jacobian.
+"""Time integration of the method-of-lines system (the analogue of the paper's ode15s).
 
-:func:`solve` steps ``scipy.integrate.BDF`` itself so that **blow-up is a result**: when
-the integrator cannot meet its tolerances (step size underflow, the paper's "integration
-tolerances can no longer be met", sec. 3.2), or the state goes non-finite or leaves the
-model's domain 0 < phi < phi_c, the run stops with ``status = "blew_up"``, ``t_end = t*``
-(the last time reached with a good state) and that last good state. Profiles at the case's
-output times are taken from BDF's dense output.
+:func:`solve` steps an integrator (:mod:`continuum.integrators`: SUNDIALS CVODE or scipy's
+BDF, ``continuum.integrator``) itself so that **blow-up is a result**: when the integrator
+cannot meet its tolerances (the paper's "integration tolerances can no longer be met",
+sec. 3.2), or the state goes non-finite or leaves the model's domain 0 < phi < phi_c, the
+run stops with ``status = "blew_up"``, ``t_end = t*`` (the last time reached with a good
+state) and that last good state. Profiles at the case's output times are interpolated from
+the integrator's dense output within each step.
 """
 
 from __future__ import annotations
@@ -14,9 +15,8 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import BDF
-from scipy.linalg.lapack import dgbtrf, dgbtrs
 
+from continuum.integrators import STEPPERS, resolve
 from continuum.model import ShearCellModel
 from icidr.initial import InitialField
 
@@ -39,50 +39,7 @@ class Solution:
     message: str = ""
     last_state: dict = field(default_factory=dict)  # phi, u, w at t_end (last good state)
     stats: dict = field(default_factory=dict)       # steps, rhs and Jacobian calls, wall time
-
-
-class BandedBDF(BDF):
-    """scipy's BDF with the Newton matrices I - c J in LAPACK band storage (gbtrf/gbtrs).
-
-    ``model.jacobian_band`` gives J with half-bandwidth k in the node-major order
-    ``model.band_order`` (k = 5 for FD), already in the (3k+1, n) layout of gbtrf, so
-    ``I - c J`` is an array operation and each factorisation costs O(N k^2). Error control,
-    order selection and Jacobian reuse are scipy's; only ``J``, ``I``, ``lu`` and
-    ``solve_lu`` (attributes set by ``BDF.__init__``) are replaced.
-    """
-
-    def __init__(self, fun, t0, y0, t_bound, *, model, **kw):
-        super().__init__(fun, t0, y0, t_bound, jac=model.jacobian, **kw)
-        n, k = self.n, model.bandwidth
-        order = model.band_order
-
-        def jac(t, y):
-            self.njev += 1
-            return model.jacobian_band(t, y)
-
-        self.jac = jac
-        self.J = model.jacobian_band(t0, self.y)
-        eye = np.zeros((3 * k + 1, n))
-        eye[2 * k] = 1.0
-        self.I = eye
-
-        def lu(A):
-            self.nlu += 1
-            lub, piv, info = dgbtrf(A, k, k, overwrite_ab=True)
-            if info < 0:
-                raise ValueError(f"dgbtrf: illegal argument {-info}")
-            return lub, piv, info
-
-        def solve_lu(LU, b):
-            lub, piv, info = LU
-            if info > 0:                      # exactly singular: let Newton fail and retry
-                return np.full_like(b, np.nan)
-            x, _ = dgbtrs(lub, k, k, b[order], piv)
-            out = np.empty_like(x)
-            out[order] = x
-            return out
-
-        self.lu, self.solve_lu = lu, solve_lu
+    integrator: str = ""                            # the backend that ran ("cvode", "scipy")
 
 
 def print_progress(t: float, t_end: float, elapsed: float) -> None:
@@ -93,34 +50,26 @@ def print_progress(t: float, t_end: float, elapsed: float) -> None:
           end="", flush=True)
 
 
-def solve(case, *, progress=None, jacobian: str = "exact", model=None) -> Solution:
+def solve(case, *, progress=None, jacobian: str | None = None, model=None,
+          integrator: str | None = None) -> Solution:
     """Integrate ``case`` from its initial field to ``case.continuum.t_end``.
 
+    ``integrator``: overrides ``case.continuum.integrator`` ("cvode" | "scipy"; "cvode"
+    runs scipy when scikit-sundae is absent, see :func:`continuum.integrators.resolve`).
     ``progress``: None, True (print a progress line) or ``callable(t, t_end, elapsed)``.
-    ``jacobian``: ``"exact"`` (default), ``"sparsity"`` (finite differences on the known
-    band structure) or ``"none"`` (scipy's dense finite-difference Jacobian; benchmark
-    baseline only).
+    ``jacobian``: None (the backend's fastest), for scipy ``"exact"`` (default),
+    ``"sparsity"`` (finite differences on the known band structure) or ``"none"`` (dense
+    finite differences; benchmark baseline only); for cvode ``"dq"`` (CVODE's own banded
+    difference quotients, FD default) or ``"exact"`` (Chebyshev default).
     """
     c = case.continuum
     model = model or ShearCellModel.from_case(case)
     y0 = model.initial_state(InitialField.from_case(case))
     t_out = np.asarray(case.output_times, dtype=float)
     mat = model.rheo.mat
+    name = resolve(integrator or c.integrator)
     if progress is True:
         progress = print_progress
-
-    kw = {}
-    if jacobian == "exact":
-        kw["jac"] = model.jacobian
-    elif jacobian == "sparsity":
-        kw["jac_sparsity"] = model.sparsity()
-    elif jacobian != "none":
-        raise ValueError(f"jacobian = {jacobian!r}: allowed 'exact', 'sparsity', 'none'")
-    counts = {"rhs": 0}
-
-    def fun(t, y):
-        counts["rhs"] += 1
-        return model.rhs(t, y)
 
     def good(y):
         phi = y[:model.n]
@@ -128,10 +77,7 @@ def solve(case, *, progress=None, jacobian: str = "exact", model=None) -> Soluti
 
     start = time.perf_counter()
     with np.errstate(all="ignore"):
-        if jacobian == "exact" and not model.grid.dense:
-            bdf = BandedBDF(fun, 0.0, y0, c.t_end, rtol=c.rtol, atol=c.atol, model=model)
-        else:
-            bdf = BDF(fun, 0.0, y0, c.t_end, rtol=c.rtol, atol=c.atol, **kw)
+        stepper = STEPPERS[name](model, y0, c.t_end, c.rtol, c.atol, jacobian=jacobian)
     states, times = [], []
     k = 0
     while k < len(t_out) and t_out[k] <= 0.0:
@@ -140,27 +86,25 @@ def solve(case, *, progress=None, jacobian: str = "exact", model=None) -> Soluti
         k += 1
     status, message = FINISHED, ""
     t_last, y_last = 0.0, y0.copy()
-    steps, last_print = 0, start
-    while True:
-        if bdf.status != "running":
-            break
+    last_print = start
+    while not stepper.done:
         with np.errstate(all="ignore"):
-            msg = bdf.step()
-        steps += 1
-        if bdf.status == "failed":
-            status, message = BLEW_UP, f"integrator failed at t = {bdf.t:.6g}: {msg}"
+            failure = stepper.step()
+        if failure is not None:
+            status, message = BLEW_UP, f"integrator failed after t = {t_last:.6g}: {failure}"
             break
-        if not good(bdf.y):
+        y = stepper.y
+        if not good(y):
             status, message = BLEW_UP, (f"state non-finite or outside 0 < phi < phi_c after "
                                         f"t = {t_last:.6g}")
             break
-        if k < len(t_out) and t_out[k] <= bdf.t:
-            dense = bdf.dense_output()
-            while k < len(t_out) and t_out[k] <= bdf.t:
-                states.append(dense(t_out[k]))
-                times.append(t_out[k])
-                k += 1
-        t_last, y_last = bdf.t, bdf.y.copy()
+        if k < len(t_out) and t_out[k] <= stepper.t:
+            j = k + int(np.searchsorted(t_out[k:], stepper.t, side="right"))
+            with np.errstate(all="ignore"):
+                states.extend(stepper.at(t_out[k:j]))
+            times.extend(t_out[k:j])
+            k = j
+        t_last, y_last = stepper.t, y.copy()
         now = time.perf_counter()
         if progress is not None and now - last_print > 0.5:
             progress(t_last, c.t_end, now - start)
@@ -170,9 +114,10 @@ def solve(case, *, progress=None, jacobian: str = "exact", model=None) -> Soluti
         progress(t_last, c.t_end, elapsed)
         if progress is print_progress:
             print()
-    return _assemble(case, model, np.array(times), states, status, t_last, y_last, message,
-                     {"steps": steps, "rhs_calls": counts["rhs"], "jac_calls": bdf.njev,
-                      "lu_calls": bdf.nlu, "wall_time": elapsed})
+    sol = _assemble(case, model, np.array(times), states, status, t_last, y_last, message,
+                    {**stepper.stats(), "wall_time": elapsed})
+    sol.integrator = name
+    return sol
 
 
 def _assemble(case, model, t, states, status, t_end, y_last, message, stats) -> Solution:
