@@ -1,85 +1,123 @@
-"""Speed of the continuum solver (issue 2): prints times and ratios measured in ONE run.
+"""Speed of the continuum solver (issues 2, 9): CPU times and ratios measured in ONE run.
 
-iCIDR, IC (5.7), t in [0, 20]:
-  1. FD Nz = 201 with the exact sparse Jacobian vs scipy BDF with no Jacobian information
-     (dense finite-difference Jacobian) -- goal >= 20x;
-  2. FD Nz = 1601 vs FD Nz = 201 (exact Jacobian)              -- goal <= 10x;
-  3. Chebyshev Nz = 201 (exact dense Jacobian)                   -- goal < 3 s.
-Also: FD Nz = 201 with a finite-difference Jacobian on the known sparsity pattern, and the
-Nz = 1601 / 201 ratio for the smooth IC (3.16).
+For each problem -- FD Nz = 201 and 1601, Chebyshev Nz = 201; iCIDR from IC (5.7),
+t in [0, 20] (fig. 7) and mu(I),Phi(I) from IC (3.16) until it blows up (fig. 3, t_end =
+0.5) -- three solvers on the same case:
 
-    OMP_NUM_THREADS=1 .venv/bin/python bench/continuum_speed.py [--repeat N] [--cpu]
+* ``new``:      ``continuum.solve`` with the default integrator (CVODE if installed);
+* ``baseline``: today's solver frozen (``bench/baseline.py``: the package at commit
+  a3782a1, scipy BDF + LAPACK band LU through private attributes, unfused right-hand side);
+* ``scipy``:    ``continuum.solve`` with ``integrator = "scipy"``: scipy's BDF with the same
+  (exact) Jacobian and the new right-hand side.
+
+Goals (issue 9): FD iCIDR Nz = 201 >= 4x faster than the baseline, Chebyshev Nz = 201
+>= 3x and under 1 s. CPU time (time.process_time), best of ``--repeat`` interleaved rounds.
+Also the right-hand side's cost per call, new vs baseline.
+
+    OMP_NUM_THREADS=1 .venv/bin/python bench/continuum_speed.py [--repeat N] [--quick]
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
-from continuum import solve
-from icidr.case import load_case
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from baseline import BASELINE, load  # noqa: E402
+
+from continuum import solve  # noqa: E402
+from continuum.integrators import resolve  # noqa: E402
+from continuum.model import ShearCellModel  # noqa: E402
+from icidr.case import load_case  # noqa: E402
+from icidr.initial import InitialField  # noqa: E402
+
+RHEOLOGY = {"icidr": ["initial.kind=sine", "continuum.rheology=icidr", "continuum.t_end=20.0"],
+            "muI": ["initial.kind=gaussian_w", "continuum.rheology=muI", "continuum.t_end=0.5",
+                    "continuum.n_outputs=101"]}
+GRIDS = {"FD 201": ["continuum.scheme=fd", "continuum.nz=201"],
+         "FD 1601": ["continuum.scheme=fd", "continuum.nz=1601"],
+         "Cheb 201": ["continuum.scheme=chebyshev", "continuum.nz=201"]}
 
 
-CLOCK = time.perf_counter
+def timed(fn):
+    t0 = time.process_time()
+    sol = fn()
+    return time.process_time() - t0, sol
 
 
-def timed(overrides, jacobian="exact", repeat=1, kind="sine"):
-    case = load_case(None, [f"initial.kind={kind}", "continuum.rheology=icidr",
-                            "continuum.t_end=20.0", *overrides])
-    best, sol = float("inf"), None
-    for _ in range(repeat):
-        t0 = CLOCK()
-        sol = solve(case, jacobian=jacobian)
-        best = min(best, CLOCK() - t0)
-    assert sol.status == "finished", sol.message
-    return best, sol
+def rhs_cost(case, old_model_cls, calls=3000):
+    """CPU microseconds per right-hand-side call, new model vs the baseline's."""
+    out = []
+    for cls in (ShearCellModel, old_model_cls):
+        m = cls.from_case(case)
+        y = m.initial_state(InitialField.from_case(case))
+        t0 = time.process_time()
+        for _ in range(calls):
+            m.rhs(0.0, y)
+        out.append((time.process_time() - t0) / calls * 1e6)
+    return out
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=1, help="best of N for the fast runs")
-    ap.add_argument("--cpu", action="store_true", help="time by process CPU time (steadier "
-                    "than wall time on a shared machine)")
+    ap.add_argument("--repeat", type=int, default=1, help="best of N interleaved rounds")
+    ap.add_argument("--quick", action="store_true", help="skip FD Nz = 1601")
     args = ap.parse_args()
-    global CLOCK
-    CLOCK = time.process_time if args.cpu else time.perf_counter
-    print(f"clock: {'process CPU time' if args.cpu else 'wall time'}")
-    fast = {"fd201": ["continuum.scheme=fd", "continuum.nz=201"],
-            "fd1601": ["continuum.scheme=fd", "continuum.nz=1601"],
-            "cheb201": ["continuum.scheme=chebyshev", "continuum.nz=201"]}
-    best, sols = {k: float("inf") for k in fast}, {}
-    base = sparse = float("inf")
-    for rnd in range(args.repeat):   # interleaved rounds, best of each: robust to load swings
-        for k, ov in fast.items():
-            t, sols[k] = timed(ov)
-            best[k] = min(best[k], t)
-        sparse = min(sparse, timed(fast["fd201"], "sparsity")[0])
-        for k in ("fd201", "fd1601"):   # smooth IC (3.16): cost vs Nz without the front
-            t, sols[k + "_g"] = timed(fast[k], kind="gaussian_w")
-            best[k + "_g"] = min(best.get(k + "_g", float("inf")), t)
-        if rnd == 0:
-            base, sols["base"] = timed(fast["fd201"], "none")
+    old = load()
+    from continuum_baseline.model import ShearCellModel as OldModel
+
+    new_name = resolve(load_case().continuum.integrator)
+    print(f"CPU time (process_time), best of {args.repeat}; new = continuum.solve with "
+          f"integrator '{new_name}'; baseline = solver at {BASELINE}")
+    problems = [(g, r) for r in RHEOLOGY for g in GRIDS
+                if not (args.quick and g == "FD 1601")]
+    best, sols = {}, {}
+    for rnd in range(args.repeat):
+        for g, r in problems:
+            case = load_case(None, RHEOLOGY[r] + GRIDS[g])
+            for who, fn in (("new", lambda: solve(case)),
+                            ("baseline", lambda: old.solve(case)),
+                            ("scipy", lambda: solve(case, integrator="scipy"))):
+                t, sol = timed(fn)
+                key = (g, r, who)
+                if t < best.get(key, np.inf):
+                    best[key], sols[key] = t, sol
         print(f"round {rnd + 1}/{args.repeat} done", flush=True)
-    fd201, fd1601, cheb = best["fd201"], best["fd1601"], best["cheb201"]
-    for k, label in (("fd201", "FD   Nz=201  exact Jacobian  "),
-                     ("fd1601", "FD   Nz=1601 exact Jacobian  "),
-                     ("cheb201", "Cheb Nz=201  exact Jacobian  ")):
-        st = sols[k].stats
-        print(f"{label}{best[k]:8.3f} s  ({st['steps']} steps, {st['jac_calls']} Jacobians, "
-              f"{st['lu_calls']} LUs)")
-    print(f"FD   Nz=201  sparsity pattern  {sparse:8.3f} s")
-    print(f"FD   Nz=201  no Jacobian info  {base:8.3f} s  ({sols['base'].stats['steps']} steps)")
+
     print()
-    print(f"speed-up vs no Jacobian info (goal >= 20): {base / fd201:8.1f}x")
-    print(f"speed-up vs sparsity-pattern FD Jacobian:  {sparse / fd201:8.1f}x")
-    print(f"Nz 1601 / Nz 201 time (goal <= 10):       {fd1601 / fd201:8.1f}x  (steps "
-          f"{sols['fd1601'].stats['steps'] / sols['fd201'].stats['steps']:.1f}x: the edge of "
-          "the dilating core sharpens with Nz)")
-    print(f"  same for the smooth IC (3.16):           "
-          f"{best['fd1601_g'] / best['fd201_g']:8.1f}x  (steps "
-          f"{sols['fd1601_g'].stats['steps'] / sols['fd201_g'].stats['steps']:.1f}x)")
-    print(f"Chebyshev Nz=201 (goal < 3 s):             {cheb:8.2f} s  "
-          f"({cheb / fd201:.1f}x FD Nz=201)")
+    print(f"{'problem':18s} {'new s':>8s} {'baseline s':>10s} {'scipy s':>8s} "
+          f"{'base/new':>8s} {'scipy/new':>9s}   steps new/base/scipy   t_end new/base/scipy")
+    for g, r in problems:
+        tn, tb, ts = (best[(g, r, w)] for w in ("new", "baseline", "scipy"))
+        sn, sb, ss = (sols[(g, r, w)] for w in ("new", "baseline", "scipy"))
+        steps = "/".join(str(int(s.stats["steps"])) for s in (sn, sb, ss))
+        ends = "/".join(f"{s.t_end:.6g}" for s in (sn, sb, ss))
+        print(f"{g + ' ' + r:18s} {tn:8.3f} {tb:10.3f} {ts:8.3f} {tb / tn:7.1f}x {ts / tn:8.1f}x"
+              f"   {steps:20s}   {ends}")
+    print()
+    for g in ("FD 201", "Cheb 201"):
+        case = load_case(None, RHEOLOGY["icidr"] + GRIDS[g])
+        n, o = rhs_cost(case, OldModel)
+        print(f"right-hand side {g} iCIDR: {n:.1f} us per call (baseline {o:.1f} us, "
+              f"{o / n:.2f}x)")
+    fd, ch = ("FD 201", "icidr"), ("Cheb 201", "icidr")
+    print()
+    print(f"FD   Nz=201  iCIDR: new {best[fd + ('new',)]:.3f} s, "
+          f"{best[fd + ('baseline',)] / best[fd + ('new',)]:.1f}x the baseline (goal >= 4x)")
+    print(f"Cheb Nz=201  iCIDR: new {best[ch + ('new',)]:.3f} s, "
+          f"{best[ch + ('baseline',)] / best[ch + ('new',)]:.1f}x the baseline (goal >= 3x, "
+          "< 1 s)")
+    if not args.quick:
+        f1 = ("FD 1601", "icidr")
+        print(f"FD   Nz=1601 iCIDR: new {best[f1 + ('new',)]:.2f} s = "
+              f"{best[f1 + ('new',)] / best[fd + ('new',)]:.1f}x Nz=201 "
+              f"({sols[f1 + ('new',)].stats['steps']:.0f} vs {sols[fd + ('new',)].stats['steps']:.0f}"
+              " steps)")
 
 
 if __name__ == "__main__":

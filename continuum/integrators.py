@@ -1,11 +1,11 @@
 """The two time integrators behind :func:`continuum.solver.solve` (``continuum.integrator``).
 
-Both are variable-order BDF methods (the analogue of the paper's ode15s, sec. 3.2) driven one
-step at a time through the same interface, so the blow-up semantics live in one loop:
-
-* ``step()`` advances one internal step and returns ``None`` or the integrator's failure
-  message; ``t``, ``y`` are the state after the step; ``at(times)`` interpolates the
-  integrator's own dense output inside the last step; ``stats()`` counts the work.
+Both are variable-order BDF methods (the analogue of the paper's ode15s, sec. 3.2) with one
+interface: ``advance(t)`` integrates to the output time ``t`` and returns ``(y(t), None)``,
+or on blow-up ``(None, reason)`` with ``t_good``, ``y_good`` the last time and state reached
+inside the model's domain (finite, 0 < phi < phi_c, :meth:`ShearCellModel.in_domain`);
+``stats()`` counts the work. Failure is the integrator's own (it cannot meet the tolerances)
+or the step size falling below 10 ulp of t (scipy's floor; CVODE's ``min_step`` at t_end).
 
 ``"scipy"``: :class:`scipy.integrate.BDF` (public interface only) with the model's exact
 Jacobian, sparse CSC for FD (SuperLU factorisations) and dense for Chebyshev -- the
@@ -55,7 +55,9 @@ def resolve(name: str) -> str:
 
 class ScipyStepper:
     """scipy's BDF with the exact Jacobian (``jacobian="exact"``), finite differences on the
-    known sparsity (``"sparsity"``) or scipy's dense finite differences (``"none"``)."""
+    known sparsity (``"sparsity"``) or scipy's dense finite differences (``"none"``), stepped
+    one step at a time; the state is checked after every step and the outputs are taken
+    from the step's dense output."""
 
     name = "scipy"
 
@@ -76,28 +78,23 @@ class ScipyStepper:
             raise ValueError(f"jacobian = {jacobian!r} for the scipy integrator: allowed "
                              "'exact', 'sparsity', 'none'")
         self._bdf = BDF(fun, 0.0, y0, t_end, rtol=rtol, atol=atol, **kw)
+        self._in_domain = model.in_domain
+        self.t_good, self.y_good = 0.0, np.array(y0, dtype=float)
         self.steps = 0
 
-    @property
-    def t(self):
-        return self._bdf.t
-
-    @property
-    def y(self):
-        return self._bdf.y
-
-    @property
-    def done(self):
-        return self._bdf.status == "finished"
-
-    def step(self):
-        msg = self._bdf.step()
-        self.steps += 1
-        return (msg or "step failed") if self._bdf.status == "failed" else None
-
-    def at(self, times):
-        dense = self._bdf.dense_output()
-        return [dense(t) for t in times]
+    def advance(self, t):
+        bdf = self._bdf
+        while bdf.t < t:
+            msg = bdf.step()
+            self.steps += 1
+            if bdf.status == "failed":
+                return None, f"integrator failed: {msg}"
+            if not self._in_domain(bdf.y):
+                return None, "state non-finite or outside 0 < phi < phi_c"
+            self.t_good, self.y_good = bdf.t, bdf.y.copy()
+        if bdf.t == t:
+            return bdf.y.copy(), None
+        return bdf.dense_output()(t), None
 
     def stats(self):
         return {"steps": self.steps, "rhs_calls": self.nrhs, "jac_calls": self._bdf.njev,
@@ -105,9 +102,12 @@ class ScipyStepper:
 
 
 class CvodeStepper:
-    """SUNDIALS CVODE (BDF, modified Newton, direct linear solver) in one-step mode, stopping
-    exactly at ``t_end``. ``jacobian``: ``"dq"`` (CVODE's difference quotients; FD default)
-    or ``"exact"`` (the model's; Chebyshev default)."""
+    """SUNDIALS CVODE (BDF, modified Newton, direct linear solver) in its normal mode from
+    output time to output time, never past ``t_end``. Leaving the domain is found by
+    CVODE's root finding on min(phi) and phi_c - max(phi) (terminal events; the events
+    function runs once per step, which is how the steps are counted). ``jacobian``:
+    ``"dq"`` (CVODE's banded difference quotients; the FD default) or ``"exact"`` (the
+    model's dense one; the Chebyshev default)."""
 
     name = "cvode"
 
@@ -119,92 +119,79 @@ class CvodeStepper:
         if jacobian not in ("exact", "dq"):
             raise ValueError(f"jacobian = {jacobian!r} for the cvode integrator: allowed "
                              "'exact', 'dq'")
-        self.nrhs = 0
+        if jacobian == "exact" and not dense:
+            raise ValueError("jacobian = 'exact' with the cvode integrator is for the "
+                             "Chebyshev scheme; FD uses CVODE's banded difference quotients "
+                             "('dq')")
+        self.nrhs = self.nevents = 0
         self.t_end = float(t_end)
         if dense:
-            self._perm = None
+            self._perm = self._inv = None
             index = model.unknown
             opts = {"linsolver": "lapackdense"}
         else:                                   # node-major unknowns: banded Jacobian
             self._perm = model.band_order
+            self._inv = np.empty_like(self._perm)
+            self._inv[self._perm] = np.arange(self._perm.size)
             index = model.unknown[self._perm]
             k = model.bandwidth
             opts = {"linsolver": "band", "lband": k, "uband": k}
         rhs = model.rhs
+        phi_pos = np.flatnonzero(index < model.n)
+        phi_c = model.rheo.mat.phi_c
 
         def fun(t, y, yp):
             self.nrhs += 1
             rhs(t, y, yp, index)
 
-        if jacobian == "exact":
-            if not dense:
-                raise ValueError("jacobian = 'exact' with the cvode integrator is for the "
-                                 "Chebyshev scheme; FD uses CVODE's banded difference "
-                                 "quotients ('dq')")
+        def events(t, y, g):
+            self.nevents += 1
+            phi = y[phi_pos]
+            g[0] = phi.min()
+            g[1] = phi_c - phi.max()
 
+        events.terminal, events.direction = [True, True], [-1, -1]
+        if jacobian == "exact":
             def jac(t, y, yp, JJ):
                 JJ[:, :] = model.jacobian(t, y)
 
             opts["jacfn"] = jac
-        self._solver = CVODE(fun, rtol=rtol, atol=atol, max_num_steps=10 ** 7, **opts)
-        y0 = np.asarray(y0, dtype=float)
-        self._inv = None
-        if self._perm is not None:
-            self._inv = np.empty_like(self._perm)
-            self._inv[self._perm] = np.arange(self._perm.size)
-            y0 = y0[self._perm]
-        self._last = self._quiet(self._solver.init_step, 0.0, y0)
-        self.steps = 0
-        self.message = ""
+        self._solver = CVODE(fun, rtol=rtol, atol=atol, max_num_steps=10 ** 7,
+                             min_step=10 * np.spacing(self.t_end), max_step=self.t_end,
+                             eventsfn=events,
+                             num_events=2, **opts)
+        self._in_domain = model.in_domain
+        y0 = np.array(y0, dtype=float)
+        self._call(self._solver.init_step, 0.0, y0 if self._perm is None else y0[self._perm])
+        self._events0, self.njev = self.nevents, 0
+        self.t_good, self.y_good = 0.0, y0
 
-    def _quiet(self, f, *args, **kw):
+    def _call(self, f, *args, **kw):
         """Call into CVODE with its printed error lines captured (kept for the message)."""
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
             res = f(*args, **kw)
-        text = " ".join(buf.getvalue().split())
-        if text:
-            self.message = text
+        self.printed = " ".join(buf.getvalue().split())
         return res
 
-    @property
-    def t(self):
-        return float(self._last.t)
-
-    @property
-    def y(self):
-        y = self._last.y
-        return y if self._inv is None else y[self._inv]
-
-    @property
-    def done(self):
-        return self.t >= self.t_end
-
-    def step(self):
-        res = self._quiet(self._solver.step, self.t_end, "onestep", tstop=self.t_end)
-        if res.status >= 0 and res.t <= self.t:
-            # after an interpolation (:meth:`at`) CVODE first hands back the step it had
-            # already taken; the next call takes a new one
-            res = self._quiet(self._solver.step, self.t_end, "onestep", tstop=self.t_end)
-        self.steps += 1
+    def advance(self, t):
+        res = self._call(self._solver.step, float(t), "normal", tstop=self.t_end)
+        self.njev = int(res.njev)
+        y = res.y if self._inv is None else res.y[self._inv]
         if res.status < 0:
-            return f"{res.message} {self.message}".strip()
-        t_prev, self._last = self.t, res
-        if self.t - t_prev < 10 * np.spacing(t_prev):     # scipy BDF's step-size floor
-            return (f"step size {self.t - t_prev:.3g} below the spacing of floating-point "
-                    f"numbers at t = {t_prev:.6g}")
-        return None
-
-    def at(self, times):
-        out = []
-        for t in times:
-            res = self._solver.step(float(t), "normal")     # CVodeGetDky inside the last step
-            y = res.y
-            out.append(y if self._inv is None else y[self._inv])
-        return out
+            self.t_good, self.y_good = float(res.t), y      # CVODE returns y(t_n) reached
+            return None, f"integrator failed: {res.message} {self.printed}".strip()
+        if res.status == 2:                                 # CV_ROOT_RETURN
+            self.t_good, self.y_good = float(res.t), y
+            return None, "phi reached 0 or phi_c"
+        if not self._in_domain(y):
+            return None, "state non-finite or outside 0 < phi < phi_c"
+        self.t_good, self.y_good = float(res.t), y
+        return y, None
 
     def stats(self):
-        return {"steps": self.steps, "rhs_calls": self.nrhs, "jac_calls": int(self._last.njev)}
+        return {"steps": self.nevents - self._events0, "rhs_calls": self.nrhs,
+                "jac_calls": self.njev}
 
 
 STEPPERS = {"scipy": ScipyStepper, "cvode": CvodeStepper}

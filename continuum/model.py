@@ -72,6 +72,12 @@ class ShearCellModel:
         w[1:-1] = y[2 * n - 2:]
         return phi, u, w
 
+    def in_domain(self, y) -> bool:
+        """The state is finite and 0 < phi < phi_c everywhere (else the run has blown up)."""
+        phi = y[:self.n]
+        return bool(np.all(np.isfinite(y)) and phi.min() > 0
+                    and phi.max() < self.rheo.mat.phi_c)
+
     def initial_state(self, field):
         z = self.grid.z
         return self.pack(field.phi(z), field.u(z), field.w(z))

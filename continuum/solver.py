@@ -66,55 +66,37 @@ def solve(case, *, progress=None, jacobian: str | None = None, model=None,
     model = model or ShearCellModel.from_case(case)
     y0 = model.initial_state(InitialField.from_case(case))
     t_out = np.asarray(case.output_times, dtype=float)
-    mat = model.rheo.mat
     name = resolve(integrator or c.integrator)
     if progress is True:
         progress = print_progress
 
-    def good(y):
-        phi = y[:model.n]
-        return bool(np.all(np.isfinite(y)) and np.all(phi > 0) and np.all(phi < mat.phi_c))
-
     start = time.perf_counter()
     with np.errstate(all="ignore"):
         stepper = STEPPERS[name](model, y0, c.t_end, c.rtol, c.atol, jacobian=jacobian)
-    states, times = [], []
-    k = 0
-    while k < len(t_out) and t_out[k] <= 0.0:
-        states.append(y0.copy())
-        times.append(t_out[k])
-        k += 1
+    targets = np.unique(np.append(t_out[t_out > 0.0], c.t_end))
+    states = {t: y0.copy() for t in t_out[t_out <= 0.0]}
     status, message = FINISHED, ""
-    t_last, y_last = 0.0, y0.copy()
     last_print = start
-    while not stepper.done:
+    for t in targets:
         with np.errstate(all="ignore"):
-            failure = stepper.step()
+            y, failure = stepper.advance(t)
         if failure is not None:
-            status, message = BLEW_UP, f"integrator failed after t = {t_last:.6g}: {failure}"
+            status = BLEW_UP
+            message = f"{failure} (last good state at t = {stepper.t_good:.6g})"
             break
-        y = stepper.y
-        if not good(y):
-            status, message = BLEW_UP, (f"state non-finite or outside 0 < phi < phi_c after "
-                                        f"t = {t_last:.6g}")
-            break
-        if k < len(t_out) and t_out[k] <= stepper.t:
-            j = k + int(np.searchsorted(t_out[k:], stepper.t, side="right"))
-            with np.errstate(all="ignore"):
-                states.extend(stepper.at(t_out[k:j]))
-            times.extend(t_out[k:j])
-            k = j
-        t_last, y_last = stepper.t, y.copy()
+        states[t] = y
         now = time.perf_counter()
         if progress is not None and now - last_print > 0.5:
-            progress(t_last, c.t_end, now - start)
+            progress(stepper.t_good, c.t_end, now - start)
             last_print = now
     elapsed = time.perf_counter() - start
     if progress is not None:
-        progress(t_last, c.t_end, elapsed)
+        progress(stepper.t_good, c.t_end, elapsed)
         if progress is print_progress:
             print()
-    sol = _assemble(case, model, np.array(times), states, status, t_last, y_last, message,
+    times = [t for t in t_out if t in states]
+    sol = _assemble(case, model, np.array(times), [states[t] for t in times], status,
+                    stepper.t_good, stepper.y_good, message,
                     {**stepper.stats(), "wall_time": elapsed})
     sol.integrator = name
     return sol
