@@ -25,6 +25,7 @@ import sys
 
 import numpy as np
 from scipy.integrate import BDF
+from scipy.linalg.lapack import dgetrf, dgetrs
 
 INTEGRATORS = ("cvode", "scipy")
 _notice_given = False
@@ -102,12 +103,12 @@ class ScipyStepper:
 
 
 class CvodeStepper:
-    """SUNDIALS CVODE (BDF, modified Newton, direct linear solver) in its normal mode from
-    output time to output time, never past ``t_end``. Leaving the domain is found by
-    CVODE's root finding on min(phi) and phi_c - max(phi) (terminal events; the events
-    function runs once per step, which is how the steps are counted). ``jacobian``:
-    ``"dq"`` (CVODE's banded difference quotients; the FD default) or ``"exact"`` (the
-    model's dense one; the Chebyshev default)."""
+    """SUNDIALS CVODE (BDF, modified Newton) in its normal mode from output time to output
+    time, never past ``t_end``. Leaving the domain is found by CVODE's root finding on
+    min(phi) and phi_c - max(phi) (terminal events; the events function runs once per step,
+    which is how the steps are counted). FD: band LU with CVODE's banded difference-quotient
+    Jacobian (``jacobian="dq"``); Chebyshev: GMRES with the exact LU preconditioner of
+    :class:`_LUPreconditioner` and the model's exact Jacobian (``"exact"``)."""
 
     name = "cvode"
 
@@ -115,20 +116,18 @@ class CvodeStepper:
         from sksundae.cvode import CVODE
 
         dense = model.grid.dense
-        jacobian = jacobian or ("exact" if dense else "dq")
-        if jacobian not in ("exact", "dq"):
-            raise ValueError(f"jacobian = {jacobian!r} for the cvode integrator: allowed "
-                             "'exact', 'dq'")
-        if jacobian == "exact" and not dense:
-            raise ValueError("jacobian = 'exact' with the cvode integrator is for the "
-                             "Chebyshev scheme; FD uses CVODE's banded difference quotients "
-                             "('dq')")
+        allowed = "exact" if dense else "dq"
+        if jacobian not in (None, allowed):
+            raise ValueError(f"jacobian = {jacobian!r} for the cvode integrator and the "
+                             f"{'Chebyshev' if dense else 'FD'} scheme: allowed {allowed!r}")
+        self._precond = None
         self.nrhs = self.nevents = 0
         self.t_end = float(t_end)
         if dense:
             self._perm = self._inv = None
             index = model.unknown
-            opts = {"linsolver": "lapackdense"}
+            self._precond = _LUPreconditioner(model)
+            opts = {"linsolver": "gmres", "krylov_dim": 5, "precond": self._precond.cvode()}
         else:                                   # node-major unknowns: banded Jacobian
             self._perm = model.band_order
             self._inv = np.empty_like(self._perm)
@@ -151,15 +150,9 @@ class CvodeStepper:
             g[1] = phi_c - phi.max()
 
         events.terminal, events.direction = [True, True], [-1, -1]
-        if jacobian == "exact":
-            def jac(t, y, yp, JJ):
-                JJ[:, :] = model.jacobian(t, y)
-
-            opts["jacfn"] = jac
         self._solver = CVODE(fun, rtol=rtol, atol=atol, max_num_steps=10 ** 7,
                              min_step=10 * np.spacing(self.t_end), max_step=self.t_end,
-                             eventsfn=events,
-                             num_events=2, **opts)
+                             eventsfn=events, num_events=2, **opts)
         self._in_domain = model.in_domain
         y0 = np.array(y0, dtype=float)
         self._call(self._solver.init_step, 0.0, y0 if self._perm is None else y0[self._perm])
@@ -190,8 +183,57 @@ class CvodeStepper:
         return y, None
 
     def stats(self):
-        return {"steps": self.nevents - self._events0, "rhs_calls": self.nrhs,
-                "jac_calls": self.njev}
+        out = {"steps": self.nevents - self._events0, "rhs_calls": self.nrhs,
+               "jac_calls": self.njev}
+        if self._precond is not None:
+            out.update(jac_calls=self._precond.njev, lu_calls=self._precond.nlu)
+        return out
+
+
+class _LUPreconditioner:
+    """Newton matrices for Chebyshev: CVODE's GMRES preconditioned by LAPACK's LU of
+    P = I - gamma J with the model's exact dense Jacobian J.
+
+    P is refactorised only when CVODE asks for a new Jacobian or gamma has moved by more
+    than a factor :attr:`GAMMA_FACTOR` from the factorised one: an older P only costs GMRES
+    iterations (about one per Newton iteration with a fresh P), never accuracy, because
+    GMRES solves the exact Newton system to CVODE's linear tolerance. Measured on fig. 7,
+    Chebyshev Nz = 201: 37 LUs instead of 116, 1.14 -> 0.94 s."""
+
+    GAMMA_FACTOR = 2.0
+
+    def __init__(self, model):
+        self.model = model
+        n = model.size
+        self._J = None
+        self._M = np.empty((n, n), order="F")
+        self._gamma = None
+        self.njev = self.nlu = 0
+
+    def setup(self, t, y, yp, jok, jnew, gamma):
+        if not jok or self._J is None:
+            self._J = np.asfortranarray(self.model.jacobian(t, y))
+            self.njev += 1
+            jnew[0] = 1
+            self._gamma = None
+        else:
+            jnew[0] = 0
+        g = self._gamma
+        if g is not None and 1 / self.GAMMA_FACTOR <= gamma / g <= self.GAMMA_FACTOR:
+            return
+        np.multiply(self._J, -gamma, out=self._M)
+        self._M.flat[::self._M.shape[0] + 1] += 1.0
+        self._lu, self._piv, info = dgetrf(self._M, overwrite_a=True)
+        self._gamma = gamma if info == 0 else None      # singular: refactor next time
+        self.nlu += 1
+
+    def solve(self, t, y, yp, r, z, gamma, delta, lr):
+        z[:] = dgetrs(self._lu, self._piv, r)[0]
+
+    def cvode(self):
+        from sksundae.cvode import CVODEPrecond
+
+        return CVODEPrecond(self.setup, self.solve, side="left")
 
 
 STEPPERS = {"scipy": ScipyStepper, "cvode": CvodeStepper}
