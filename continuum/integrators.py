@@ -10,11 +10,14 @@ or the step size falling below 10 ulp of t (scipy's floor; CVODE's ``min_step`` 
 ``"scipy"``: :class:`scipy.integrate.BDF` (public interface only) with the model's exact
 Jacobian, sparse CSC for FD (SuperLU factorisations) and dense for Chebyshev -- the
 reference backend. ``"cvode"``: SUNDIALS CVODE (PyPI ``scikit-sundae``, optional), BDF
-orders 1-5 with its modified Newton iteration. FD runs in the node-major order of the
-unknowns, where the Jacobian is banded (half-bandwidth 5, :attr:`ShearCellModel.bandwidth`),
-with CVODE's band LU and its own banded difference-quotient Jacobian (11 right-hand sides
-per Jacobian, measured faster than the exact one, whose scikit-sundae template is a full
-N x N array); Chebyshev uses LAPACK dense LU with the model's exact dense Jacobian.
+orders 1-5 with its modified Newton iteration, also with the exact Jacobian. FD runs in the
+node-major order of the unknowns, where the Jacobian is banded (half-bandwidth 5,
+:attr:`ShearCellModel.bandwidth`), with CVODE's band LU. CVODE's own banded
+difference-quotient Jacobian was measured 6 % slower at Nz = 201 and 25 % faster at
+Nz = 1601, but it breaks the exact mass conservation: q^T J_dq != 0 at the 1e-8 level, and
+the mass drifted by 1e-12 over fig. 7 against 2e-14 with the exact Jacobian. Chebyshev uses
+GMRES preconditioned by the exact LU of I - gamma J (:class:`_LUPreconditioner`), which lets
+the LU be reused over larger changes of gamma than CVODE's dense solver does.
 """
 
 from __future__ import annotations
@@ -106,9 +109,9 @@ class CvodeStepper:
     """SUNDIALS CVODE (BDF, modified Newton) in its normal mode from output time to output
     time, never past ``t_end``. Leaving the domain is found by CVODE's root finding on
     min(phi) and phi_c - max(phi) (terminal events; the events function runs once per step,
-    which is how the steps are counted). FD: band LU with CVODE's banded difference-quotient
-    Jacobian (``jacobian="dq"``); Chebyshev: GMRES with the exact LU preconditioner of
-    :class:`_LUPreconditioner` and the model's exact Jacobian (``"exact"``)."""
+    which is how the steps are counted). The model's exact Jacobian always (``jacobian =
+    "exact"``): FD with CVODE's band LU in the node-major order, Chebyshev with GMRES and
+    the exact LU preconditioner of :class:`_LUPreconditioner`."""
 
     name = "cvode"
 
@@ -116,10 +119,9 @@ class CvodeStepper:
         from sksundae.cvode import CVODE
 
         dense = model.grid.dense
-        allowed = "exact" if dense else "dq"
-        if jacobian not in (None, allowed):
-            raise ValueError(f"jacobian = {jacobian!r} for the cvode integrator and the "
-                             f"{'Chebyshev' if dense else 'FD'} scheme: allowed {allowed!r}")
+        if jacobian not in (None, "exact"):
+            raise ValueError(f"jacobian = {jacobian!r} for the cvode integrator: allowed "
+                             "'exact' (the model's Jacobian)")
         self._precond = None
         self.nrhs = self.nevents = 0
         self.t_end = float(t_end)
@@ -134,7 +136,12 @@ class CvodeStepper:
             self._inv[self._perm] = np.arange(self._perm.size)
             index = model.unknown[self._perm]
             k = model.bandwidth
-            opts = {"linsolver": "band", "lband": k, "uband": k}
+            inv = self._inv
+
+            def jac(t, y, yp, JJ):      # JJ: CVODE's N x N template; only the band is read
+                model.jacobian_node_major(t, y[inv], JJ)
+
+            opts = {"linsolver": "band", "lband": k, "uband": k, "jacfn": jac}
         rhs = model.rhs
         phi_pos = np.flatnonzero(index < model.n)
         phi_c = model.rheo.mat.phi_c

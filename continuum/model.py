@@ -140,6 +140,7 @@ class ShearCellModel:
         pr, pc = pos[rows], pos[cols]
         self._band_dst = (2 * k + pr - pc) * self.size + pc
         self._band_src = src
+        self._node_major_dst = pr * self.size + pc
 
     def _fd_diagonals(self, y):
         """The 27 diagonals Jd[equation, variable, offset + 1, row node] of the FD Jacobian
@@ -175,6 +176,11 @@ class ShearCellModel:
         band = np.zeros((3 * k + 1) * self.size)
         band[self._band_dst] = self._fd_diagonals(y).ravel()[self._band_src]
         return band.reshape(3 * k + 1, self.size)
+
+    def jacobian_node_major(self, t, y, out):
+        """Write the FD Jacobian, rows and columns in the node-major order ``band_order``,
+        into the band of the dense array ``out`` (entries outside the pattern untouched)."""
+        out.reshape(-1)[self._node_major_dst] = self._fd_diagonals(y).ravel()[self._band_src]
 
     def jacobian(self, t, y):
         """Exact Jacobian: CSC (FD, assembled from its 27 diagonals) or dense (Chebyshev)."""

@@ -57,10 +57,9 @@ def solve(case, *, progress=None, jacobian: str | None = None, model=None,
     ``integrator``: overrides ``case.continuum.integrator`` ("cvode" | "scipy"; "cvode"
     runs scipy when scikit-sundae is absent, see :func:`continuum.integrators.resolve`).
     ``progress``: None, True (print a progress line) or ``callable(t, t_end, elapsed)``.
-    ``jacobian``: None (the backend's fastest), for scipy ``"exact"`` (default),
+    ``jacobian``: None (the backend's default) or, for scipy, ``"exact"`` (default),
     ``"sparsity"`` (finite differences on the known band structure) or ``"none"`` (dense
-    finite differences; benchmark baseline only); for cvode ``"dq"`` (CVODE's own banded
-    difference quotients, FD default) or ``"exact"`` (Chebyshev default).
+    finite differences; benchmark baseline only); cvode always uses the exact Jacobian.
     """
     c = case.continuum
     model = model or ShearCellModel.from_case(case)
