@@ -3,7 +3,8 @@
 Variables ``t(t)``, ``z(z)``, ``phi(t, z)``, ``u(t, z)``, ``w(t, z)``, one ``(t)`` variable
 per diagnostic, and the last good state ``phi_last(z)``, ``u_last(z)``, ``w_last(z)`` at
 ``t_end``. Global attributes: ``status`` ("finished" | "blew_up"), ``t_end`` (time reached,
-t* on blow-up), ``message``, ``case`` (the case as run, TOML), ``versions`` (JSON).
+t* on blow-up), ``message``, ``integrator`` (the backend that ran: "cvode" | "scipy"),
+``case`` (the case as run, TOML), ``versions`` (JSON), ``stats``.
 Readable by ``xarray.open_dataset``.
 """
 
@@ -31,6 +32,7 @@ def write_profiles(solution: Solution, path) -> None:
             f.status = s.status
             f.t_end = np.array([float(s.t_end)])  # a 1-element array keeps double precision
             f.message = s.message or ""
+            f.integrator = s.integrator or ""
             f.case = s.case.to_toml() if s.case is not None else ""
             f.versions = json.dumps(versions())
             f.stats = json.dumps({k: float(v) for k, v in s.stats.items()})
@@ -77,29 +79,35 @@ def read_profiles(path) -> Solution:
                         phi=f.variables["phi"][:].copy(), u=f.variables["u"][:].copy(),
                         w=f.variables["w"][:].copy(), status=attr("status"),
                         t_end=float(attr("t_end")), diagnostics=diags, case=case,
-                        message=attr("message"), last_state=last, stats=stats)
+                        message=attr("message"), last_state=last, stats=stats,
+                        integrator=attr("integrator"))
     finally:
         f.close()
 
 
 def solve_cached(case, path, *, progress=None, force=False, log=print) -> Solution:
     """Solve ``case`` into ``path`` unless ``path`` already holds a run of the same case
-    (then it is read back): reruns resume a sweep or a figure set where it stopped."""
+    with the same integrator (then it is read back): reruns resume a sweep or a figure set
+    where it stopped. The integrator is the one that runs now (``continuum.integrator``
+    resolved by :func:`continuum.integrators.resolve`), so a 'cvode' case computed with
+    the scipy fallback is recomputed once scikit-sundae is installed."""
     from pathlib import Path
 
+    from continuum.integrators import resolve
     from continuum.solver import solve
 
     path = Path(path)
+    integrator = resolve(case.continuum.integrator)
     if path.exists() and not force:
         try:
             old = read_profiles(path)
         except Exception:  # unreadable or foreign file: recompute
             old = None
-        if old is not None and old.case is not None and old.case.to_dict() == case.to_dict():
+        if (old is not None and old.case is not None and old.case.to_dict() == case.to_dict()
+                and old.integrator == integrator):
             if log:
                 log(f"  {path}: already computed (status {old.status}, t_end {old.t_end:.6g})")
             return old
-    sol = solve(case, progress=progress)
+    sol = solve(case, progress=progress, integrator=integrator)
     write_profiles(sol, path)
     return sol
-

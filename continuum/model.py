@@ -13,8 +13,9 @@ advection. The state is ``y = [phi (N), u (N-2 interior), w (N-2 interior)]``.
 The Jacobian is assembled by the chain rule from those operators and the exact
 (complex-step) derivatives of T and S, e.g. d(T_z/phi)/du = diag(1/phi) Div diag(dT/du_z) G.
 FD: every equation at node i depends on nodes i-1, i, i+1 only, so J is 27 diagonals,
-scattered into a fixed CSC pattern (:meth:`jacobian`) or into LAPACK band storage in the
-node-major order (:meth:`jacobian_band`, half-bandwidth 5). Chebyshev: dense and exact
+scattered into a fixed CSC pattern (:meth:`jacobian`) or into the band of a dense array in
+the node-major order (:meth:`jacobian_node_major`, half-bandwidth 5, for CVODE's band LU).
+Chebyshev: dense and exact
 (column scalings of D and one matrix product). :meth:`jacobian_operators` is the generic
 operator-algebra version both are tested against. The upwind choice is frozen at the
 current state (the exact derivative away from w = 0).
@@ -135,12 +136,9 @@ class ShearCellModel:
         self.band_order = np.lexsort((var, node))
         pos = np.empty(self.size, dtype=int)
         pos[self.band_order] = np.arange(self.size)
-        self.bandwidth = k = int(np.max(np.abs(pos[rows] - pos[cols])))
-        # LAPACK gbtrf layout (3k+1, size): entry (r, c) of the permuted matrix at [2k+r-c, c]
-        pr, pc = pos[rows], pos[cols]
-        self._band_dst = (2 * k + pr - pc) * self.size + pc
+        self.bandwidth = int(np.max(np.abs(pos[rows] - pos[cols])))
         self._band_src = src
-        self._node_major_dst = pr * self.size + pc
+        self._node_major_rc = pos[rows], pos[cols]       # entries of the node-major matrix
 
     def _fd_diagonals(self, y):
         """The 27 diagonals Jd[equation, variable, offset + 1, row node] of the FD Jacobian
@@ -170,17 +168,10 @@ class ShearCellModel:
         Jd[2, 2, 1] -= w_z
         return Jd
 
-    def jacobian_band(self, t, y):
-        """FD Jacobian in LAPACK band storage of the node-major order ``band_order``."""
-        k = self.bandwidth
-        band = np.zeros((3 * k + 1) * self.size)
-        band[self._band_dst] = self._fd_diagonals(y).ravel()[self._band_src]
-        return band.reshape(3 * k + 1, self.size)
-
     def jacobian_node_major(self, t, y, out):
         """Write the FD Jacobian, rows and columns in the node-major order ``band_order``,
         into the band of the dense array ``out`` (entries outside the pattern untouched)."""
-        out.reshape(-1)[self._node_major_dst] = self._fd_diagonals(y).ravel()[self._band_src]
+        out[self._node_major_rc] = self._fd_diagonals(y).ravel()[self._band_src]
 
     def jacobian(self, t, y):
         """Exact Jacobian: CSC (FD, assembled from its 27 diagonals) or dense (Chebyshev)."""

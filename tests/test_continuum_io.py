@@ -1,12 +1,19 @@
 """profiles.nc round trip, xarray readability, the command line."""
 
 import numpy as np
+import pytest
 import xarray as xr
 
+import continuum.integrators as integrators
 from continuum import solve
-from continuum.io import read_profiles, write_profiles
+from continuum.integrators import INTEGRATORS, cvode_available
+from continuum.io import read_profiles, solve_cached, write_profiles
 from icidr.case import load_case
 from icidr.cli import main
+
+BACKENDS = [pytest.param(name, marks=pytest.mark.skipif(
+    name == "cvode" and not cvode_available(), reason="scikit-sundae not installed"))
+    for name in INTEGRATORS]
 
 
 
@@ -15,12 +22,13 @@ def small(*extra):
                             *extra])
 
 
-def test_roundtrip_and_xarray(tmp_path):
-    s = solve(small())
+@pytest.mark.parametrize("integrator", BACKENDS)
+def test_roundtrip_and_xarray(tmp_path, integrator):
+    s = solve(small(f"continuum.integrator={integrator}"))
     p = tmp_path / "profiles.nc"
     write_profiles(s, p)
     r = read_profiles(p)
-    assert r.status == "finished" and r.t_end == 1.0
+    assert r.status == "finished" and r.t_end == 1.0 and r.integrator == integrator
     for f in ("t", "z", "phi", "u", "w"):
         assert np.array_equal(getattr(r, f), getattr(s, f))
     assert set(s.diagnostics) <= set(r.diagnostics)
@@ -29,13 +37,15 @@ def test_roundtrip_and_xarray(tmp_path):
     assert ds["phi"].dims == ("t", "z") and ds.attrs["status"] == "finished"
     assert float(ds.attrs["t_end"]) == 1.0 and "numpy" in ds.attrs["versions"]
     assert "w_max" in ds and "[continuum]" in ds.attrs["case"]
+    assert ds.attrs["integrator"] == integrator
     ds.close()
 
 
-def test_blow_up_is_written_with_t_star(tmp_path):
+@pytest.mark.parametrize("integrator", BACKENDS)
+def test_blow_up_is_written_with_t_star(tmp_path, integrator):
     s = solve(load_case(None, ["continuum.rheology=muI", "initial.kind=gaussian_w",
                                "continuum.scheme=chebyshev", "continuum.nz=101",
-                               "continuum.t_end=0.5"]))
+                               "continuum.t_end=0.5", f"continuum.integrator={integrator}"]))
     write_profiles(s, tmp_path / "p.nc")
     r = read_profiles(tmp_path / "p.nc")
     assert r.status == "blew_up" and r.t_end == s.t_end and r.t[-1] <= r.t_end
@@ -74,3 +84,23 @@ def test_cli_converge_prints_orders(tmp_path, capsys):
     assert "errors vs Nz = 81" in out and (tmp_path / "converge.csv").exists()
     rows = (tmp_path / "converge.csv").read_text().splitlines()
     assert rows[0].startswith("nz,h,status,phi,u,w") and len(rows) == 3
+
+
+@pytest.mark.skipif(not cvode_available(), reason="scikit-sundae not installed")
+def test_cache_key_is_the_integrator_that_runs(tmp_path, monkeypatch, capsys):
+    """Without scikit-sundae a 'cvode' case runs scipy (one notice) and is stored as such;
+    once CVODE is available again that file is recomputed, not reused."""
+    case, path = small(), tmp_path / "p.nc"
+    monkeypatch.setattr(integrators, "cvode_available", lambda: False)
+    monkeypatch.setattr(integrators, "_notice_given", False)
+    a = solve_cached(case, path, log=None)
+    solve(case)
+    err = capsys.readouterr().err
+    assert a.integrator == "scipy" and err.count("scikit-sundae not installed") == 1
+    assert read_profiles(path).integrator == "scipy"
+    assert solve_cached(case, path, log=print).integrator == "scipy"   # reused
+    assert "already computed" in capsys.readouterr().out
+    monkeypatch.setattr(integrators, "cvode_available", lambda: True)
+    b = solve_cached(case, path, log=print)
+    assert b.integrator == "cvode" and "already computed" not in capsys.readouterr().out
+    assert read_profiles(path).integrator == "cvode"

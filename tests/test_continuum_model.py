@@ -82,7 +82,7 @@ def test_fd_jacobian_is_block_tridiagonal():
 
 @pytest.mark.parametrize("rheology, scheme, transport", COMBOS)
 def test_fast_jacobian_equals_operator_algebra(rheology, scheme, transport):
-    """The assembled fast paths (FD diagonals, band storage; Chebyshev blocks) equal the
+    """The assembled fast paths (FD diagonals, node-major band; Chebyshev blocks) equal the
     generic operator-algebra Jacobian."""
     m, y = model(rheology, scheme, transport, 31, "sine")
     y = y + 1e-3 * np.random.default_rng(2).standard_normal(y.size) * (np.arange(y.size) >= m.n)
@@ -93,11 +93,12 @@ def test_fast_jacobian_equals_operator_algebra(rheology, scheme, transport):
     assert np.max(np.abs(J - R)) < 1e-13 * np.max(np.abs(R))
     if not m.grid.dense:
         k, order = m.bandwidth, m.band_order
-        band = m.jacobian_band(0.0, y)
+        node_major = np.zeros_like(J)
+        m.jacobian_node_major(0.0, y, node_major)
         P = J[np.ix_(order, order)]
         r, c = np.nonzero(np.abs(P) > 0)
         assert np.max(np.abs(r - c)) <= k
-        assert np.allclose(band[2 * k + r - c, c], P[r, c], rtol=0, atol=0)
+        assert np.array_equal(node_major, P)
 
 
 @pytest.mark.parametrize("rheology", ["muI", "icidr"])

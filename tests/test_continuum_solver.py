@@ -1,22 +1,34 @@
-"""Physics of the runs (sections 3.2, 5; figures 3, 4, 6, 7) with the paper's numbers."""
+"""Physics of the runs (sections 3.2, 5; figures 3, 4, 6, 7) with the paper's numbers, on
+both integrators (``continuum.integrator``)."""
 
 import numpy as np
 import pytest
 
 from continuum import solve
 from continuum.convergence import sample
+from continuum.integrators import INTEGRATORS, cvode_available
 from icidr.case import load_case
 
 MU_I = ["continuum.rheology=muI", "initial.kind=gaussian_w", "continuum.t_end=0.5"]
 T_STAR_PAPER = 0.01052  # fig. 4a
+BACKENDS = [pytest.param(name, marks=pytest.mark.skipif(
+    name == "cvode" and not cvode_available(), reason="scikit-sundae not installed"))
+    for name in INTEGRATORS]
 
 
-def run(*overrides):
-    return solve(load_case(None, list(overrides)))
+@pytest.fixture(params=BACKENDS)
+def integrator(request):
+    return request.param
 
 
-def test_mu_i_chebyshev_201_blows_up_at_the_papers_t_star():
-    s = run(*MU_I, "continuum.scheme=chebyshev", "continuum.nz=201")
+def run(integrator, *overrides):
+    s = solve(load_case(None, [f"continuum.integrator={integrator}", *overrides]))
+    assert s.integrator == integrator
+    return s
+
+
+def test_mu_i_chebyshev_201_blows_up_at_the_papers_t_star(integrator):
+    s = run(integrator, *MU_I, "continuum.scheme=chebyshev", "continuum.nz=201")
     assert s.status == "blew_up"
     assert abs(s.t_end - T_STAR_PAPER) < 0.1 * T_STAR_PAPER
     # blow-up is a result: the last good state is finite and at t*
@@ -24,15 +36,16 @@ def test_mu_i_chebyshev_201_blows_up_at_the_papers_t_star():
     assert s.t[-1] <= s.t_end and np.ptp(s.diagnostics["mass"]) < 1e-12
 
 
-def test_mu_i_chebyshev_t_star_falls_as_nz_grows():
-    t = [run(*MU_I, "continuum.scheme=chebyshev", f"continuum.nz={n}") for n in (81, 121, 201)]
+def test_mu_i_chebyshev_t_star_falls_as_nz_grows(integrator):
+    t = [run(integrator, *MU_I, "continuum.scheme=chebyshev", f"continuum.nz={n}")
+         for n in (81, 121, 201)]
     assert all(s.status == "blew_up" for s in t)
     assert t[0].t_end > t[1].t_end > t[2].t_end
 
 
-def test_mu_i_fd_47_decays_to_steady_state():
-    s = run("continuum.rheology=muI", "initial.kind=gaussian_w", "continuum.scheme=fd",
-            "continuum.nz=47", "continuum.t_end=10.0")
+def test_mu_i_fd_47_decays_to_steady_state(integrator):
+    s = run(integrator, "continuum.rheology=muI", "initial.kind=gaussian_w",
+            "continuum.scheme=fd", "continuum.nz=47", "continuum.t_end=10.0")
     assert s.status == "finished"
     wmax = s.diagnostics["w_max"]
     assert np.all(wmax[1:] < wmax[0])                # no growth (fig. 4a) ...
@@ -40,16 +53,16 @@ def test_mu_i_fd_47_decays_to_steady_state():
     assert np.ptp(s.diagnostics["mass"]) < 1e-12
 
 
-def test_mu_i_fd_201_blows_up():
-    s = run(*MU_I, "continuum.scheme=fd", "continuum.nz=201")
+def test_mu_i_fd_201_blows_up(integrator):
+    s = run(integrator, *MU_I, "continuum.scheme=fd", "continuum.nz=201")
     assert s.status == "blew_up" and s.t_end < 0.1
 
 
-@pytest.fixture(scope="module")
-def fig7_fd():
+@pytest.fixture(scope="module", params=BACKENDS)
+def fig7_fd(request):
     opts = ["initial.kind=sine", "continuum.scheme=fd", "continuum.t_end=20.0",
             "continuum.n_outputs=201"]
-    return {n: run(*opts, f"continuum.nz={n}") for n in (47, 201)}
+    return {n: run(request.param, *opts, f"continuum.nz={n}") for n in (47, 201)}
 
 
 def _agree(coarse, fine, times):
@@ -84,35 +97,37 @@ def test_icidr_fd_w_max_has_a_local_maximum_near_t_3_and_decays(fig7_fd):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("transport", ["upwind", "centred"])
-def test_icidr_fd_agreement_both_transports(transport):
+def test_icidr_fd_agreement_both_transports(integrator, transport):
     opts = ["initial.kind=sine", "continuum.scheme=fd", f"continuum.transport={transport}",
             "continuum.t_end=10.0", "continuum.output_times=[1.0, 3.0, 10.0]"]
-    _agree(run(*opts, "continuum.nz=47"), run(*opts, "continuum.nz=201"), (1.0, 3.0, 10.0))
+    _agree(run(integrator, *opts, "continuum.nz=47"), run(integrator, *opts, "continuum.nz=201"),
+           (1.0, 3.0, 10.0))
 
 
 @pytest.mark.slow
-def test_icidr_chebyshev_47_and_201_agree():
+def test_icidr_chebyshev_47_and_201_agree(integrator):
     opts = ["initial.kind=sine", "continuum.scheme=chebyshev", "continuum.t_end=10.0",
             "continuum.output_times=[1.0, 3.0, 10.0]"]
-    _agree(run(*opts, "continuum.nz=47"), run(*opts, "continuum.nz=201"), (1.0, 3.0, 10.0))
+    _agree(run(integrator, *opts, "continuum.nz=47"), run(integrator, *opts, "continuum.nz=201"),
+           (1.0, 3.0, 10.0))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["sine", "gaussian_w"])
-def test_icidr_chebyshev_201_reaches_t_20(kind):
+def test_icidr_chebyshev_201_reaches_t_20(integrator, kind):
     """Chebyshev runs are as robust as FD: both ICs reach t = 20 (figs 6, 7)."""
-    s = run(f"initial.kind={kind}", "continuum.scheme=chebyshev", "continuum.nz=201",
-            "continuum.t_end=20.0")
+    s = run(integrator, f"initial.kind={kind}", "continuum.scheme=chebyshev",
+            "continuum.nz=201", "continuum.t_end=20.0")
     assert s.status == "finished" and s.t_end == 20.0
     assert s.diagnostics["w_max"][-1] < 5e-3 * s.diagnostics["w_max"][0]
     assert np.ptp(s.diagnostics["mass"]) < 1e-11
 
 
 @pytest.mark.slow
-def test_icidr_fig6_converges_to_steady_state():
+def test_icidr_fig6_converges_to_steady_state(integrator):
     """Fig. 6: from IC 3.16 iCIDR decays to the linear steady state; Nz 47 and 201 agree."""
     opts = ["initial.kind=gaussian_w", "continuum.scheme=fd", "continuum.t_end=20.0"]
-    a, b = run(*opts, "continuum.nz=47"), run(*opts, "continuum.nz=201")
+    a, b = run(integrator, *opts, "continuum.nz=47"), run(integrator, *opts, "continuum.nz=201")
     for s in (a, b):
         assert s.status == "finished"
         w = s.diagnostics["w_max"]
@@ -121,34 +136,23 @@ def test_icidr_fig6_converges_to_steady_state():
         assert np.max(np.abs(getattr(a, f) - sample(b, a.z, f))) < tol
 
 
-def test_mu_i_blows_up_from_ic_5_7_even_at_nz_47():
+def test_mu_i_blows_up_from_ic_5_7_even_at_nz_47(integrator):
     """Sec. 5: for (5.7) mu(I),Phi(I) is strongly ill-posed; even the coarse FD grid fails."""
-    s = run("continuum.rheology=muI", "initial.kind=sine", "continuum.scheme=fd",
-            "continuum.nz=47", "continuum.t_end=20.0")
+    s = run(integrator, "continuum.rheology=muI", "initial.kind=sine",
+            "continuum.scheme=fd", "continuum.nz=47", "continuum.t_end=20.0")
     assert s.status == "blew_up" and s.t_end < 20.0
     assert all(np.all(np.isfinite(v)) for v in s.last_state.values())
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["gaussian_w", "sine"])
-def test_fd_and_chebyshev_converge_to_the_same_icidr_solution(kind):
+def test_fd_and_chebyshev_converge_to_the_same_icidr_solution(integrator, kind):
     """Cross-scheme check: FD Nz = 801 and Chebyshev Nz = 201 agree to < 1e-3 (measured:
     ~1e-4 in phi, <= 5e-5 in u, <= 5e-4 in w)."""
     opts = [f"initial.kind={kind}", "continuum.t_end=10.0",
             "continuum.output_times=[1.0, 3.0, 10.0]"]
-    a = run(*opts, "continuum.scheme=fd", "continuum.nz=801")
-    b = run(*opts, "continuum.scheme=chebyshev", "continuum.nz=201")
+    a = run(integrator, *opts, "continuum.scheme=fd", "continuum.nz=801")
+    b = run(integrator, *opts, "continuum.scheme=chebyshev", "continuum.nz=201")
     for f in ("phi", "u", "w"):
         assert np.max(np.abs(sample(b, a.z, f) - getattr(a, f))) < 1e-3
 
-
-def test_banded_lu_bdf_matches_scipys_own_bdf():
-    """BandedBDF swaps only the linear algebra inside scipy's BDF (a private interface):
-    it must give the same solution as scipy's BDF on the same problem, to the tolerance."""
-    case = load_case(None, ["initial.kind=sine", "continuum.scheme=fd", "continuum.nz=31",
-                            "continuum.t_end=2.0", "continuum.n_outputs=5"])
-    banded = solve(case)                           # exact Jacobian, LAPACK band LU
-    plain = solve(case, jacobian="sparsity")       # scipy's BDF, sparse FD Jacobian, splu
-    assert banded.status == plain.status == "finished"
-    for f in ("phi", "u", "w"):
-        np.testing.assert_allclose(getattr(banded, f), getattr(plain, f), atol=2e-5)

@@ -1,0 +1,103 @@
+"""The two integrators (``continuum.integrator``, issue 9) solve the same problem: profiles,
+blow-up times and blow-up semantics agree between CVODE and scipy's BDF."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from continuum import solve
+from continuum.integrators import STEPPERS, cvode_available
+from continuum.model import ShearCellModel
+from icidr.case import load_case
+
+pytestmark = pytest.mark.skipif(not cvode_available(), reason="scikit-sundae not installed")
+
+
+def both(name, *overrides):
+    case = load_case(name, list(overrides))
+    return solve(case, integrator="cvode"), solve(case, integrator="scipy")
+
+
+@pytest.mark.parametrize("name", ["fig6_icidr", "fig7_icidr"])
+def test_backends_agree_on_the_icidr_figures(name):
+    """Figs 6, 7 (FD Nz = 201, t in [0, 20]): max over output times and nodes of the
+    difference <= 1e-4 in phi, u and w (measured: 2e-8 for fig. 6, 2e-6 for fig. 7)."""
+    a, b = both(f"inputs/{name}.toml")
+    assert a.status == b.status == "finished" and a.integrator == "cvode"
+    assert np.array_equal(a.t, b.t) and len(a.t) == 201
+    for f in ("phi", "u", "w"):
+        assert np.max(np.abs(getattr(a, f) - getattr(b, f))) <= 1e-4, f
+    for s in (a, b):
+        assert np.ptp(s.diagnostics["mass"]) < 1e-12      # round-off: the BDF step conserves
+
+
+def test_backends_agree_on_the_mu_i_chebyshev_t_star():
+    """Fig. 3/4a: mu(I),Phi(I), Chebyshev Nz = 201 blows up at the same t* within 1 %."""
+    a, b = both("inputs/fig3_muI.toml")
+    assert a.status == b.status == "blew_up"
+    assert abs(a.t_end - b.t_end) <= 0.01 * b.t_end
+    for s in (a, b):
+        assert s.t[-1] <= s.t_end and all(np.all(np.isfinite(v)) for v in s.last_state.values())
+        assert np.ptp(s.diagnostics["mass"]) < 1e-12
+
+
+@pytest.mark.slow
+def test_sweep_t_star_falls_with_nz_and_agrees_within_2_percent():
+    """Fig. 4b sweep (Chebyshev mu(I),Phi(I), Nz = 31..301): t* decreases with Nz on the
+    CVODE backend and each t* is within 2 % of the scipy backend's."""
+    case = load_case("inputs/fig4b_sweep.toml")
+    rows = []
+    for nz in case.continuum.nz_list:
+        a, b = both("inputs/fig4b_sweep.toml", f"continuum.nz={nz}")
+        assert a.status == b.status, nz
+        assert abs(a.t_end - b.t_end) <= 0.02 * b.t_end, (nz, a.t_end, b.t_end)
+        rows.append((a.status, a.t_end))
+    blew = [t for st, t in rows if st == "blew_up"]
+    assert len(blew) >= 8 and all(x > y for x, y in zip(blew, blew[1:]))
+    assert [st for st, _ in rows] == sorted(st for st, _ in rows)[::-1]  # finished first
+
+
+class _Drift:
+    """Three nodes of phi moving at the constant rate ``rate``: phi = 0.5 + rate t leaves
+    (0, phi_c = 0.8) at a known time. Just the interface the integrators use."""
+
+    n = size = 3
+    unknown = np.arange(3)
+    grid = SimpleNamespace(dense=True)
+    rheo = SimpleNamespace(mat=SimpleNamespace(phi_c=0.8))
+    in_domain = ShearCellModel.in_domain
+
+    def __init__(self, rate):
+        self.rate = rate
+
+    def rhs(self, t, y, out=None, index=None):
+        out = np.empty_like(y) if out is None else out
+        out[:] = self.rate
+        return out
+
+    def jacobian(self, t, y):
+        return np.zeros((3, 3))
+
+
+@pytest.mark.parametrize("name", ["cvode", "scipy"])
+@pytest.mark.parametrize("rate, t_exit", [(-1.0, 0.5), (1.0, 0.3)])
+def test_leaving_0_phi_c_is_a_blow_up_with_the_last_good_state(name, rate, t_exit):
+    model = _Drift(rate)
+    stepper = STEPPERS[name](model, np.full(3, 0.5), 1.0, 1e-6, 1e-9)
+    y, failure = stepper.advance(1.0)
+    assert y is None and failure
+    assert stepper.t_good <= t_exit + 1e-9
+    phi = stepper.y_good
+    assert phi == pytest.approx(np.full(3, 0.5 + rate * stepper.t_good), abs=1e-9)
+    if name == "cvode":                           # root finding: t* is the exit time
+        assert stepper.t_good == pytest.approx(t_exit, abs=1e-8)
+        assert np.all(phi >= -1e-9) and np.all(phi <= 0.8 + 1e-9)
+    else:                                         # the last step inside the domain
+        assert stepper.t_good < t_exit and model.in_domain(phi)
+
+
+def test_cvode_rejects_an_unknown_jacobian_option():
+    case = load_case("inputs/fig7_icidr.toml", ["continuum.nz=21", "continuum.t_end=0.1"])
+    with pytest.raises(ValueError, match="jacobian = 'dq'.*'exact'"):
+        solve(case, integrator="cvode", jacobian="dq")
