@@ -67,6 +67,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=1, help="best of N interleaved rounds")
     ap.add_argument("--quick", action="store_true", help="skip FD Nz = 1601")
+    ap.add_argument("--cpu", action="store_true", help="accepted for compatibility: the "
+                    "clock is always process CPU time")
     args = ap.parse_args()
     old = load()
     from continuum_baseline.model import ShearCellModel as OldModel

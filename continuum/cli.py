@@ -53,7 +53,7 @@ def cmd_continuum(args) -> int:
     c = case.continuum
     print(f"icidr continuum: {c.rheology}, {c.scheme}, Nz = {c.nz}, t in [0, {c.t_end:g}]")
     sol = run_or_resume(case, out / "profiles.nc", force=args.force)
-    print(f"status {sol.status}, t_end = {sol.t_end:.6g}"
+    print(f"status {sol.status}, t_end = {sol.t_end:.6g}, integrator {sol.integrator}"
           + (f" ({sol.message})" if sol.message else ""))
     d = sol.diagnostics
     if len(d.get("mass", [])):

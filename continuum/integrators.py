@@ -13,7 +13,7 @@ reference backend. ``"cvode"``: SUNDIALS CVODE (PyPI ``scikit-sundae``, optional
 orders 1-5 with its modified Newton iteration, also with the exact Jacobian. FD runs in the
 node-major order of the unknowns, where the Jacobian is banded (half-bandwidth 5,
 :attr:`ShearCellModel.bandwidth`), with CVODE's band LU. CVODE's own banded
-difference-quotient Jacobian was measured 6 % slower at Nz = 201 and 25 % faster at
+difference-quotient Jacobian was measured 6-13 % slower at Nz = 201 and 25 % faster at
 Nz = 1601, but it breaks the exact mass conservation: q^T J_dq != 0 at the 1e-8 level, and
 the mass drifted by 1e-12 over fig. 7 against 2e-14 with the exact Jacobian. Chebyshev uses
 GMRES preconditioned by the exact LU of I - gamma J (:class:`_LUPreconditioner`), which lets
