@@ -116,10 +116,10 @@ def main():
           "< 1 s)")
     if not args.quick:
         f1 = ("FD 1601", "icidr")
+        steps = [sols[k + ("new",)].stats["steps"] for k in (f1, fd)]
         print(f"FD   Nz=1601 iCIDR: new {best[f1 + ('new',)]:.2f} s = "
               f"{best[f1 + ('new',)] / best[fd + ('new',)]:.1f}x Nz=201 "
-              f"({sols[f1 + ('new',)].stats['steps']:.0f} vs {sols[fd + ('new',)].stats['steps']:.0f}"
-              " steps)")
+              f"({steps[0]:.0f} vs {steps[1]:.0f} steps)")
 
 
 if __name__ == "__main__":

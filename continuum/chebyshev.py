@@ -87,9 +87,6 @@ class ChebyshevGrid:
     def mass_flux(self, phi, w):
         return phi * w
 
-    def advect(self, w, *fields):
-        return [w * (self.D @ f) for f in fields]
-
     def mass_flux_jac(self, phi, w):
         return np.diag(w), np.diag(phi)
 

@@ -114,10 +114,6 @@ class FDGrid:
         """f_z at nodes for each field f, stencil of :meth:`node_gradient` (side set by w)."""
         return list(self.nodal_from_gradient(w, self.gradient(np.stack(fields))))
 
-    def advect(self, w, *fields):
-        """w f_z at nodes for each field f."""
-        return [w * g for g in self.nodal_gradient(w, *fields)]
-
     def face_jacobian_to_nodes(self, aL, aR):
         """Diagonals (lower, main, upper) of Div applied to a face quantity q_{i+1/2} whose
         derivatives w.r.t. its left and right node values are aL, aR (length N-1)."""
