@@ -68,16 +68,24 @@ class ChebyshevGrid:
         self.A, self.G, self.Div = eye, self.D, self.D
 
     def at_stress_points(self, phi, u, w):
-        return phi, self.D @ u, self.D @ w
+        u_z, w_z = self.gradient(np.stack((u, w)))
+        return phi, u_z, w_z
+
+    def to_stress_points(self, phi):
+        return phi
+
+    def gradient(self, f):
+        """D f along the last axis (fields stacked in front)."""
+        return f @ self.D.T
 
     def div(self, F):
-        return self.D @ F
+        return F @ self.D.T
+
+    def nodal_from_gradient(self, w, Z):
+        return Z
 
     def mass_flux(self, phi, w):
         return phi * w
-
-    def advect(self, w, *fields):
-        return [w * (self.D @ f) for f in fields]
 
     def mass_flux_jac(self, phi, w):
         return np.diag(w), np.diag(phi)
