@@ -11,53 +11,66 @@ so that the momentum equations read ``phi (u_t + w u_z) = T_z`` and
 differentiates them exactly (complex step), for the solver's Jacobian and for the linear
 stability analysis of appendix A.
 
-Forms (pluggable through :class:`Material`): mu(I) (2.10); Phi(I) linear (2.11) or the
-saturating form below (2.11); Psi = Phi^-1 (2.13).
+Forms (pluggable through :class:`Material`, registered in :mod:`icidr.forms`): mu(I)
+(2.10) or non-monotonic (sec. 7.3); Phi(I) linear (2.11) or the saturating form below
+(2.11); Psi = Phi^-1 (2.13). A model (:data:`RHEOLOGIES`) is a :class:`Rheology` subclass
+whose ``name`` is one of :data:`icidr.forms.RHEOLOGIES`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
+
+from icidr import forms
 
 _CSTEP = 1e-30  # complex-step size: derivatives exact to round-off, no cancellation
 
 
 @dataclass(frozen=True)
 class Material:
-    """Material parameters of Table 1 and the choice of Phi(I) form."""
+    """Material parameters (Table 1 by default) and the choice of mu(I) and Phi(I) forms.
 
-    mu_s: float = 0.248
-    mu_d: float = 0.588
-    I0: float = 0.145
-    phi_c: float = 0.817
-    a: float = 0.314
+    The forms and their parameters are those of the rheology registry :mod:`icidr.forms`
+    (one mu(I), one Phi(I), one Table 1 for the whole suite); construct by keyword,
+    e.g. ``Material(mu_s=0.25, mu_d=0.6, I0=0.15)``, or from a case."""
+
+    mu_s: float = forms.PARAMS["mu_s"].default
+    mu_d: float = forms.PARAMS["mu_d"].default
+    I0: float = forms.PARAMS["I0"].default
+    phi_c: float = forms.PARAMS["phi_c"].default
+    a: float = forms.PARAMS["a"].default
     phi_form: str = "linear"
-    phi_min: float = 0.5
-    I_star: float = 1.0
+    phi_min: float = forms.PARAMS["phi_min"].default
+    I_star: float = forms.PARAMS["I_star"].default
+    mu_form: str = "monotonic"
+    mu_w: float = forms.PARAMS["mu_w"].default
+    I_w: float = forms.PARAMS["I_w"].default
+
+    def __post_init__(self):
+        for kind, name, reg in (("mu_form", self.mu_form, forms.MU_FORMS),
+                                ("phi_form", self.phi_form, forms.PHI_FORMS)):
+            if name not in reg:
+                raise ValueError(f"material.{kind} = {name!r}: allowed "
+                                 f"{', '.join(map(repr, reg))}")
 
     @classmethod
     def from_case(cls, case) -> "Material":
         m = case.material
-        return cls(m.mu_s, m.mu_d, m.I0, m.phi_c, m.a, m.phi_form, m.phi_min, m.I_star)
+        return cls(**{f.name: getattr(m, f.name) for f in fields(cls)})
 
     def mu(self, I):
-        """Friction coefficient mu(I) = mu_s + (mu_d - mu_s)/(I0/I + 1) (2.10)."""
-        return self.mu_s + (self.mu_d - self.mu_s) * I / (self.I0 + I)
+        """Friction coefficient mu(I): (2.10) or the form ``mu_form`` (:data:`icidr.forms.MU_FORMS`)."""
+        return forms.MU_FORMS[self.mu_form].f(I, self)
 
     def Phi(self, I):
-        """Steady solids fraction Phi(I): phi_c - a I (2.11) or the saturating form."""
-        if self.phi_form == "linear":
-            return self.phi_c - self.a * I
-        return self.phi_c - (self.phi_c - self.phi_min) * I / (self.I_star + I)
+        """Steady solids fraction Phi(I): phi_c - a I (2.11) or the form ``phi_form``."""
+        return forms.PHI_FORMS[self.phi_form].f(I, self)
 
     def Psi(self, phi):
-        """Inverse of Phi: (phi_c - phi)/a (2.13), or s I*/(1 - s), s = (phi_c-phi)/(phi_c-phi_min)."""
-        if self.phi_form == "linear":
-            return (self.phi_c - phi) / self.a
-        s = (self.phi_c - phi) / (self.phi_c - self.phi_min)
-        return s * self.I_star / (1 - s)
+        """Inverse of Phi: (phi_c - phi)/a (2.13) or the inverse of the form ``phi_form``."""
+        return forms.PHI_FORMS[self.phi_form].inverse(phi, self)
 
     def M(self, phi):
         """M(phi) = mu(Psi(phi)) (A 11a)."""
@@ -193,7 +206,8 @@ class ICIDR(Rheology):
         return k * u_z, -sp * sp + k * w_z
 
 
-RHEOLOGIES = {"muI": MuIPhiI, "icidr": ICIDR}
+RHEOLOGIES = {cls.name: cls for cls in (MuIPhiI, ICIDR)}
+assert set(RHEOLOGIES) == set(forms.RHEOLOGIES), "continuum.rheology and icidr.forms disagree"
 
 
 def rheology_from_case(case) -> Rheology:

@@ -70,8 +70,10 @@ def lambda_plus_mu_i(mat: Material, phi, u_z, w_z):
     return 0.5 * (-tr + np.sqrt(tr * tr - 4 * det))
 
 
-def stability_table(case, rheologies=("muI", "icidr"), xi=None):
-    """chi and Lambda (and max Re lambda over ``xi``) on the case's initial field, per model.
+def stability_table(case, rheologies=("muI", "icidr"), xi=None, state=None):
+    """chi and Lambda (and max Re lambda over ``xi``) per model, on the case's initial field
+    or on ``state = (phi, u, w)`` given on the nodes of the case's grid (e.g. a run's
+    profiles at one output time).
 
     Returns a dict of arrays on the stress points of the case's grid.
     """
@@ -80,12 +82,14 @@ def stability_table(case, rheologies=("muI", "icidr"), xi=None):
     from icidr.initial import InitialField
 
     g = grid_from_case(case)
-    f = InitialField.from_case(case)
-    phi, u, w = f.phi(g.z), f.u(g.z), f.w(g.z)
-    phis, uz, wz = g.at_stress_points(phi, u, w)
+    if state is None:
+        f = InitialField.from_case(case)
+        state = f.phi(g.z), f.u(g.z), f.w(g.z)
+    phis, uz, wz = g.at_stress_points(*(np.asarray(x, dtype=float) for x in state))
     mat = Material.from_case(case)
     xi = np.logspace(0, 4, 41) if xi is None else np.asarray(xi)
-    out = {"z": g.stress_z, "chi": chi(mat, phis, uz, wz), "xi": xi}
+    out = {"z": g.stress_z, "chi": chi(mat, phis, uz, wz), "xi": xi,
+           "phi": phis, "u_z": uz, "w_z": wz, "I": mat.Psi(phis)}
     for name in rheologies:
         r = RHEOLOGIES[name](mat)
         out[f"Lambda_{name}"] = leading_coefficient(r, phis, uz, wz)

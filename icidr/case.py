@@ -17,6 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from icidr import forms
+
 
 class CaseError(ValueError):
     """A bad case: the message names the key, the value and what is allowed."""
@@ -50,26 +52,30 @@ def _frac(x) -> bool:
 
 FLOAT = (int, float)
 
+
+def _form_choice(kind: str, forms) -> str:
+    return f"functional form of {kind}: " + "; ".join(f"'{n}' {f.doc}" for n, f in forms.items())
+
+
+def _material_section() -> dict[str, Key]:
+    """The [material] keys from the rheology registry (:mod:`icidr.forms`): every parameter,
+    then the form choices after the parameters they had beside them."""
+    keys = {k: Key(p.default, FLOAT, p.doc, p.ref, check=p.check, allowed=p.allowed)
+            for k, p in forms.PARAMS.items()}
+    out: dict[str, Key] = {}
+    for k, key in keys.items():
+        if k == "phi_min":
+            out["phi_form"] = Key("linear", str, _form_choice("Phi(I)", forms.PHI_FORMS),
+                                  "(2.11) and the text below it",
+                                  choices=tuple(forms.PHI_FORMS))
+        if k == "mu_w":
+            out["mu_form"] = Key("monotonic", str, _form_choice("mu(I)", forms.MU_FORMS),
+                                 "(2.10), sec. 7.3", choices=tuple(forms.MU_FORMS))
+        out[k] = key
+    return out
+
 SCHEMA: dict[str, dict[str, Key]] = {
-    "material": {
-        "mu_s": Key(0.248, FLOAT, "static friction coefficient", "(2.10), Table 1",
-                    check=_nonneg, allowed=">= 0"),
-        "mu_d": Key(0.588, FLOAT, "dynamic friction coefficient (mu at I -> inf)",
-                    "(2.10), Table 1", check=_nonneg, allowed=">= 0"),
-        "I0": Key(0.145, FLOAT, "inertial number scale of mu(I)", "(2.10), Table 1",
-                  check=_pos, allowed="> 0"),
-        "phi_c": Key(0.817, FLOAT, "critical (jamming) solids fraction", "(2.11), Table 1",
-                     check=_frac, allowed="0 < phi_c < 1"),
-        "a": Key(0.314, FLOAT, "slope of Phi(I) = phi_c - a I", "(2.11), Table 1",
-                 check=_pos, allowed="> 0"),
-        "phi_form": Key("linear", str, "functional form of Phi(I): 'linear' (2.11) or "
-                        "'saturating' phi_c - (phi_c - phi_min)/(I_star/I + 1)",
-                        "(2.11) and the text below it", choices=("linear", "saturating")),
-        "phi_min": Key(0.5, FLOAT, "phi at I -> inf for phi_form = 'saturating'",
-                       "text below (2.11)", check=_frac, allowed="0 < phi_min < 1"),
-        "I_star": Key(1.0, FLOAT, "inertial number scale for phi_form = 'saturating'",
-                      "text below (2.11)", check=_pos, allowed="> 0"),
-    },
+    "material": _material_section(),
     "cell": {
         "H": Key(30.0, FLOAT, "cell height in grain diameters", "sec. 3.2, (3.12)",
                  check=_pos, allowed="> 0"),
@@ -85,8 +91,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "w_amplitude": Key(0.1, FLOAT, "b-hat: amplitude of the sine in w", "(5.7c)"),
     },
     "continuum": {
-        "rheology": Key("icidr", str, "'muI' (mu(I),Phi(I), 3.13-3.15) or 'icidr' (5.3-5.6)",
-                        "sec. 3, sec. 5", choices=("muI", "icidr")),
+        "rheology": Key("icidr", str, " or ".join(f"'{n}' ({d})" for n, d in
+                                                  forms.RHEOLOGIES.items()),
+                        "sec. 3, sec. 5", choices=tuple(forms.RHEOLOGIES)),
         "scheme": Key("fd", str, "'fd' (finite differences, flux form) or 'chebyshev' "
                       "(Gauss-Lobatto collocation)", "sec. 3.2", choices=("fd", "chebyshev")),
         "transport": Key("upwind", str, "discretisation of w phi_z and w u_z, w w_z in FD: "

@@ -1,0 +1,151 @@
+"""The rheology registry: constitutive forms, their parameters and the continuum models.
+
+One place for everything a case may choose about the material and the model:
+
+* :data:`MU_FORMS` -- friction laws mu(I) (``material.mu_form``);
+* :data:`PHI_FORMS` -- steady solids fraction Phi(I) and its inverse Psi(phi)
+  (``material.phi_form``);
+* :data:`PARAMS` -- every material parameter with its default (Table 1 for the paper's),
+  meaning, paper reference and allowed range: the ``[material]`` rows of the case schema
+  (:mod:`icidr.case`) are generated from it;
+* :data:`RHEOLOGIES` -- the names of the continuum models (``continuum.rheology``); their
+  flux functions are the classes of :mod:`continuum.rheology` of the same names.
+
+A form is a pure function of I (or phi) and a parameter mapping ``p`` (a
+:class:`continuum.rheology.Material` or anything with the attributes it names). Adding a
+form: write the function, add a :class:`Form` entry and the :class:`Param` rows of any new
+parameter here, a field per new parameter in :class:`continuum.rheology.Material`, and
+regenerate the README key table (``icidr keys``). Nothing else reads the form names.
+
+This module is part of the neutral core: it imports numpy only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Param:
+    """A material parameter: default, meaning, paper reference, allowed range."""
+
+    default: float
+    doc: str
+    ref: str = ""
+    check: Callable[[float], bool] | None = None
+    allowed: str = ""
+
+
+@dataclass(frozen=True)
+class Form:
+    """A constitutive form: its function(s), the parameters it reads, doc and source."""
+
+    doc: str
+    ref: str
+    params: tuple[str, ...]
+    f: Callable                      # mu(I, p) or Phi(I, p)
+    inverse: Callable | None = None  # Psi(phi, p) for a Phi form
+
+
+def _nonneg(x):
+    return x >= 0
+
+
+def _pos(x):
+    return x > 0
+
+
+def _frac(x):
+    return 0 < x < 1
+
+
+# -- mu(I) ----------------------------------------------------------------------------------
+def mu_monotonic(I, p):
+    """mu(I) = mu_s + (mu_d - mu_s)/(I0/I + 1) (2.10)."""
+    return p.mu_s + (p.mu_d - p.mu_s) * I / (p.I0 + I)
+
+
+def mu_nonmonotonic(I, p):
+    """(2.10) plus a velocity-weakening term: mu(I) = mu_2.10(I) + mu_w exp(-I/I_w).
+
+    mu decreases from mu_s + mu_w at I = 0 to a minimum and rises to mu_d as I -> inf:
+    the non-monotonic shape of DeGiuli & Wyart (2017, PNAS 114, 9284; sec. 7.3 of the
+    paper), with the defaults mu_w = 0.4, I_w = 0.1 putting the minimum at I = 0.258, so
+    that the shear cell's states (I = Psi(phi) = 0.05-0.18 for phi = 0.76-0.80) lie on the
+    decreasing branch. The weakening term's form and parameters are illustrative (chosen
+    for that placement), not a fit to DeGiuli & Wyart's data."""
+    return mu_monotonic(I, p) + p.mu_w * np.exp(-I / p.I_w)
+
+
+MU_FORMS: dict[str, Form] = {
+    "monotonic": Form("(2.10): mu_s + (mu_d - mu_s)/(I0/I + 1), increasing", "(2.10)",
+                      ("mu_s", "mu_d", "I0"), mu_monotonic),
+    "nonmonotonic": Form("(2.10) + mu_w exp(-I/I_w): decreasing below a minimum, then rising "
+                         "to mu_d (DeGiuli & Wyart 2017 shape; defaults put the minimum at "
+                         "I = 0.258)", "sec. 7.3", ("mu_s", "mu_d", "I0", "mu_w", "I_w"),
+                         mu_nonmonotonic),
+}
+
+
+# -- Phi(I) and Psi(phi) ----------------------------------------------------------------------
+def phi_linear(I, p):
+    """Phi(I) = phi_c - a I (2.11)."""
+    return p.phi_c - p.a * I
+
+
+def psi_linear(phi, p):
+    """Psi(phi) = (phi_c - phi)/a (2.13)."""
+    return (p.phi_c - phi) / p.a
+
+
+def phi_saturating(I, p):
+    """Phi(I) = phi_c - (phi_c - phi_min)/(I_star/I + 1) (text below 2.11)."""
+    return p.phi_c - (p.phi_c - p.phi_min) * I / (p.I_star + I)
+
+
+def psi_saturating(phi, p):
+    """Inverse of the saturating Phi: s I_star/(1 - s), s = (phi_c - phi)/(phi_c - phi_min)."""
+    s = (p.phi_c - phi) / (p.phi_c - p.phi_min)
+    return s * p.I_star / (1 - s)
+
+
+PHI_FORMS: dict[str, Form] = {
+    "linear": Form("(2.11): phi_c - a I", "(2.11)", ("phi_c", "a"), phi_linear, psi_linear),
+    "saturating": Form("phi_c - (phi_c - phi_min)/(I_star/I + 1)",
+                       "(2.11) and the text below it", ("phi_c", "phi_min", "I_star"),
+                       phi_saturating, psi_saturating),
+}
+
+
+# -- parameters (the [material] rows of the schema, in this order) ------------------------------
+PARAMS: dict[str, Param] = {
+    "mu_s": Param(0.248, "static friction coefficient", "(2.10), Table 1", _nonneg, ">= 0"),
+    "mu_d": Param(0.588, "dynamic friction coefficient (mu at I -> inf)", "(2.10), Table 1",
+                  _nonneg, ">= 0"),
+    "I0": Param(0.145, "inertial number scale of mu(I)", "(2.10), Table 1", _pos, "> 0"),
+    "phi_c": Param(0.817, "critical (jamming) solids fraction", "(2.11), Table 1", _frac,
+                   "0 < phi_c < 1"),
+    "a": Param(0.314, "slope of Phi(I) = phi_c - a I", "(2.11), Table 1", _pos, "> 0"),
+    "phi_min": Param(0.5, "phi at I -> inf for phi_form = 'saturating'", "text below (2.11)",
+                     _frac, "0 < phi_min < 1"),
+    "I_star": Param(1.0, "inertial number scale for phi_form = 'saturating'",
+                    "text below (2.11)", _pos, "> 0"),
+    "mu_w": Param(0.4, "amplitude of the velocity-weakening term of mu_form = "
+                  "'nonmonotonic'", "sec. 7.3 (DeGiuli & Wyart 2017)", _nonneg, ">= 0"),
+    "I_w": Param(0.1, "inertial number scale of the weakening term of mu_form = "
+                 "'nonmonotonic'", "sec. 7.3 (DeGiuli & Wyart 2017)", _pos, "> 0"),
+}
+
+
+# -- the continuum models (flux functions in continuum.rheology) --------------------------------
+RHEOLOGIES: dict[str, str] = {
+    "muI": "mu(I),Phi(I), 3.13-3.15",
+    "icidr": "iCIDR, 5.3-5.6",
+}
+
+for _forms in (MU_FORMS, PHI_FORMS):
+    for _name, _form in _forms.items():
+        assert set(_form.params) <= set(PARAMS), (_name, _form.params)
