@@ -53,6 +53,8 @@ def clenshaw_curtis_weights(n: int):
 
 
 class ChebyshevGrid:
+    """Gauss-Lobatto collocation; the interface of :mod:`continuum.grid`."""
+
     dense = True
     transport = "collocation"
 
@@ -87,8 +89,73 @@ class ChebyshevGrid:
     def mass_flux(self, phi, w):
         return phi * w
 
+    def interpolate(self, values, z):
+        """Nodal values (..., n) at heights ``z``: the collocation polynomial (barycentric)."""
+        from scipy.interpolate import BarycentricInterpolator
+
+        values = np.asarray(values, dtype=float)
+        rows = values.reshape(-1, self.n)
+        return np.array([BarycentricInterpolator(self.z, row)(z) for row in rows]
+                        ).reshape(values.shape[:-1] + np.shape(z))
+
+    def jacobian_assembler(self, model):
+        return ChebyshevJacobian(model)
+
     def mass_flux_jac(self, phi, w):
         return np.diag(w), np.diag(phi)
 
     def advect_jac(self, w, f):
         return np.diag(self.D @ f), w[:, None] * self.D
+
+
+class ChebyshevJacobian:
+    """The exact dense collocation Jacobian of a :class:`continuum.model.ShearCellModel`
+    (A = I, G = Div = D): column scalings of D and one matrix product. No banded order."""
+
+    band_order = bandwidth = None
+
+    def __init__(self, model):
+        self.model = model
+
+    def jacobian(self, y):
+        m = self.model
+        g = m.grid
+        n = m.n
+        D = g.D
+        phi, u, w = m.unpack(y)
+        _, uz, wz = g.at_stress_points(phi, u, w)
+        T, S, dT, dS = m.rheo.flux_derivatives(phi, uz, wz)
+        inv_phi = 1 / phi
+        inner = slice(1, n - 1)
+        Di = D[:, inner]
+        J = np.empty((m.size, m.size))
+        p_, u_, w_ = slice(0, n), slice(n, 2 * n - 2), slice(2 * n - 2, 3 * n - 4)
+        J[p_, p_] = -D * w                                  # -D diag(w)
+        J[p_, u_] = 0.0
+        J[p_, w_] = -Di * phi[inner]                        # -D diag(phi), interior columns
+        prod = D[inner] @ np.hstack([dT[1][:, None] * Di, dT[2][:, None] * Di,
+                                     dS[1][:, None] * Di, dS[2][:, None] * Di])
+        k = n - 2
+        r = inv_phi[inner, None]
+        Dw = w[inner, None] * Di[inner]                     # w D on interior rows/columns
+        for a, (X, dX) in enumerate(((T, dT), (S, dS))):
+            rows_ = u_ if a == 0 else w_
+            J[rows_, p_] = r * (D[inner] * dX[0])
+            J[rows_, u_] = r * prod[:, (2 * a) * k:(2 * a + 1) * k]
+            J[rows_, w_] = r * prod[:, (2 * a + 1) * k:(2 * a + 2) * k]
+            divX = g.div(X)[inner]
+            J[rows_.start + np.arange(k), 1 + np.arange(k)] -= divX * inv_phi[inner] ** 2
+        J[u_, u_] -= Dw
+        J[w_, w_] -= Dw
+        uz_n, wz_n = D @ u, D @ w
+        J[u_.start + np.arange(k), w_.start + np.arange(k)] -= uz_n[inner]
+        J[w_.start + np.arange(k), w_.start + np.arange(k)] -= wz_n[inner]
+        return J
+
+    def sparsity(self):
+        """None: every entry may be non-zero."""
+        return None
+
+    def finish(self, J):
+        """The operator-algebra reference Jacobian (sparse) in this assembler's format."""
+        return J.toarray()

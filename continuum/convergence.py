@@ -1,17 +1,17 @@
 """Grid convergence: run one case at several Nz and measure the observed order.
 
 Every run is compared with the finest one at the case's output times, on the nodes of the
-coarser grid: FD solutions are sampled by linear interpolation (exact on nested grids,
-Nz - 1 doubling), Chebyshev ones by barycentric polynomial interpolation of the finer
-solution. The error of a field is max over (t, z) of |f_Nz - f_finest|; the observed order
+coarser grid, the finer solution sampled by its grid's own ``interpolate``
+(:mod:`continuum.grid`: linear for FD, exact on nested grids with Nz - 1 doubling;
+barycentric polynomial for Chebyshev). The error of a field is max over (t, z) of |f_Nz - f_finest|; the observed order
 between successive grids is log(e_1/e_2)/log(h_1/h_2) with h = H/(Nz - 1).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import BarycentricInterpolator
 
+from continuum.grid import grid_from_case
 from continuum.solver import solve
 
 FIELDS = ("phi", "u", "w")
@@ -20,9 +20,9 @@ FIELDS = ("phi", "u", "w")
 def sample(sol, z, field: str):
     """``sol.<field>`` (nt, nz) evaluated at heights ``z`` (nt, len(z))."""
     data = getattr(sol, field)
-    if sol.case is not None and sol.case.continuum.scheme == "chebyshev":
-        return np.array([BarycentricInterpolator(sol.z, row)(z) for row in data])
-    return np.array([np.interp(z, sol.z, row) for row in data])
+    if sol.case is None:                    # a bare solution: linear between its nodes
+        return np.array([np.interp(z, sol.z, row) for row in data])
+    return grid_from_case(sol.case).interpolate(data, z)
 
 
 def errors_against(coarse, fine) -> dict[str, float]:

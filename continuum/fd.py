@@ -29,6 +29,8 @@ import scipy.sparse as sp
 
 
 class FDGrid:
+    """Uniform nodes with faces between them; the interface of :mod:`continuum.grid`."""
+
     dense = False
 
     def __init__(self, H: float, nz: int, transport: str = "upwind"):
@@ -138,6 +140,16 @@ class FDGrid:
             dphi = (0.5 * wf, 0.5 * wf)
         return dphi, (0.5 * phis, 0.5 * phis)
 
+    def interpolate(self, values, z):
+        """Nodal values (..., n) at heights ``z``: piecewise linear (the scheme's own
+        reconstruction; exact on nested grids)."""
+        values = np.asarray(values, dtype=float)
+        return np.array([np.interp(z, self.z, row) for row in values.reshape(-1, self.n)]
+                        ).reshape(values.shape[:-1] + np.shape(z))
+
+    def jacobian_assembler(self, model):
+        return FDJacobian(model)
+
     # -- the same operators as sparse matrices (Jacobian) -----------------------------------
     def mass_flux_jac(self, phi, w):
         """(dF/dphi, dF/dw) as sparse (N-1) x N matrices."""
@@ -151,3 +163,88 @@ class FDGrid:
         lo, mi, up = self.node_gradient(w)
         Gn = sp.diags([lo[1:], mi, up[:-1]], [-1, 0, 1], format="csr")
         return sp.diags(Gn @ f).tocsr(), (sp.diags(w) @ Gn).tocsr()
+
+
+class FDJacobian:
+    """The exact FD Jacobian of a :class:`continuum.model.ShearCellModel`, from its 27
+    diagonals: every equation at node i depends on nodes i-1, i, i+1 only. Scattered into
+    a fixed CSC pattern (:meth:`jacobian`, for scipy's BDF) or into the band of a dense
+    array in the node-major order :attr:`band_order` (:meth:`node_major`, half-bandwidth
+    :attr:`bandwidth` = 5, for CVODE's band LU)."""
+
+    def __init__(self, model):
+        self.model = model
+        m, n = model, model.n
+        reduced = np.full(3 * n, -1)
+        reduced[m.unknown] = np.arange(m.size)
+        e, v, o, i = np.meshgrid(np.arange(3), np.arange(3), np.arange(3), np.arange(n),
+                                 indexing="ij")
+        j = i + o - 1
+        ok = (j >= 0) & (j < n)
+        r = np.where(ok, reduced[e * n + i], -1)
+        c = np.where(ok, reduced[v * n + np.clip(j, 0, n - 1)], -1)
+        keep = (r >= 0) & (c >= 0)
+        src = np.ravel_multi_index(tuple(x[keep] for x in (e, v, o, i)), (3, 3, 3, n))
+        rows, cols = r[keep], c[keep]
+        order = sp.csc_matrix((np.arange(1, rows.size + 1, dtype=float), (rows, cols)),
+                              shape=(m.size, m.size))
+        self._csc_src = src[order.data.astype(int) - 1]
+        self._csc_indices, self._csc_indptr = order.indices.copy(), order.indptr.copy()
+        # node-major order of the unknowns: the Jacobian is banded in it (for banded LU)
+        full = np.arange(3 * n)[m.unknown]
+        self.band_order = np.lexsort((full // n, full % n))
+        pos = np.empty(m.size, dtype=int)
+        pos[self.band_order] = np.arange(m.size)
+        self.bandwidth = int(np.max(np.abs(pos[rows] - pos[cols])))
+        self._band_src = src
+        self._node_major_rc = pos[rows], pos[cols]       # entries of the node-major matrix
+
+    def diagonals(self, y):
+        """The 27 diagonals Jd[equation, variable, offset + 1, row node] of the FD Jacobian
+        in full (phi, u, w) coordinates, from the face-flux derivatives (chain rule)."""
+        m = self.model
+        g = m.grid
+        n = m.n
+        phi, u, w = m.unpack(y)
+        phis, uz, wz = g.at_stress_points(phi, u, w)
+        T, S, dT, dS = m.rheo.flux_derivatives(phis, uz, wz)
+        Jd = np.zeros((3, 3, 3, n))
+        h = g.h
+        (pL, pR), (wL, wR) = g.mass_flux_face_derivatives(phi, w)
+        Jd[0, 0] = -np.array(g.face_jacobian_to_nodes(pL, pR))
+        Jd[0, 2] = -np.array(g.face_jacobian_to_nodes(wL, wR))
+        inv_phi = 1 / phi
+        for eq, X, dX in ((1, T, dT), (2, S, dS)):
+            Jd[eq, 0] = g.face_jacobian_to_nodes(dX[0] / 2, dX[0] / 2)
+            Jd[eq, 1] = g.face_jacobian_to_nodes(-dX[1] / h, dX[1] / h)
+            Jd[eq, 2] = g.face_jacobian_to_nodes(-dX[2] / h, dX[2] / h)
+            Jd[eq] *= inv_phi
+            Jd[eq, 0, 1] -= g.div(X) * inv_phi ** 2
+        Gn = np.array(g.node_gradient(w))                  # (3, n) lower, main, upper
+        Jd[1, 1] -= w * Gn
+        Jd[2, 2] -= w * Gn
+        u_z, w_z = g.nodal_gradient(w, u, w)
+        Jd[1, 2, 1] -= u_z                                   # d(w u_z)/dw = u_z
+        Jd[2, 2, 1] -= w_z
+        return Jd
+
+    def node_major(self, y, out):
+        """Write the Jacobian, rows and columns in the order :attr:`band_order`, into the
+        band of the dense array ``out`` (entries outside the pattern untouched)."""
+        out[self._node_major_rc] = self.diagonals(y).ravel()[self._band_src]
+
+    def jacobian(self, y):
+        """CSC, assembled from the 27 diagonals."""
+        data = self.diagonals(y).ravel()[self._csc_src]
+        size = self.model.size
+        return sp.csc_matrix((data, self._csc_indices, self._csc_indptr), shape=(size, size))
+
+    def sparsity(self):
+        """Structural non-zeros (for a finite-difference Jacobian baseline)."""
+        m = self.model
+        band = sp.diags([1.0, 1.0, 1.0], [-1, 0, 1], shape=(m.n, m.n))
+        return sp.bmat([[band] * 3] * 3, format="csr")[m.unknown][:, m.unknown]
+
+    def finish(self, J):
+        """The operator-algebra reference Jacobian (sparse) in this assembler's format."""
+        return J.tocsc()

@@ -118,14 +118,14 @@ class CvodeStepper:
     def __init__(self, model, y0, t_end, rtol, atol, jacobian=None):
         from sksundae.cvode import CVODE
 
-        dense = model.grid.dense
+        banded = getattr(model, "band_order", None) is not None   # else a dense Jacobian
         if jacobian not in (None, "exact"):
             raise ValueError(f"jacobian = {jacobian!r} for the cvode integrator: allowed "
                              "'exact' (the model's Jacobian)")
         self._precond = None
         self.nrhs = self.nevents = 0
         self.t_end = float(t_end)
-        if dense:
+        if not banded:
             self._perm = self._inv = None
             index = model.unknown
             self._precond = _LUPreconditioner(model)

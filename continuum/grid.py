@@ -1,0 +1,62 @@
+"""The discretisation interface: what :class:`continuum.model.ShearCellModel` asks of a grid.
+
+A grid (``continuum.scheme``, :data:`GRIDS`) is a class built as ``Grid(H, nz, transport)``
+with the attributes ``H, n, z`` (nodes, both walls included), ``weights`` (quadrature on the
+nodes, ``weights @ phi`` = the mass (3.11)), ``stress_z``, ``stress_weights`` (the points
+where stresses live and their quadrature) and
+
+* operators on arrays (fields stacked along the leading axes): ``to_stress_points(phi)``,
+  ``gradient(f)`` (f_z at the stress points), ``at_stress_points(phi, u, w)``, ``div(F)``
+  (stress points -> node rates, the conservative form), ``mass_flux(phi, w)``,
+  ``nodal_from_gradient(w, Z)`` and ``nodal_gradient(w, *fields)`` (the f_z of the
+  advective terms w f_z);
+* the same operators as matrices, for the reference Jacobian: ``A, G, Div``,
+  ``mass_flux_jac(phi, w)``, ``advect_jac(w, f)``;
+* ``interpolate(values, z)``: nodal values at other heights by the scheme's own
+  reconstruction (grid convergence, :mod:`continuum.convergence`);
+* ``jacobian_assembler(model)``: an object with ``jacobian(y)`` (the exact Jacobian in the
+  format the integrators factorise), ``sparsity()`` (structural non-zeros or None),
+  ``finish(J)`` (the sparse operator-algebra Jacobian in that format), ``band_order`` and
+  ``bandwidth`` (a node-major order in which the Jacobian is banded, or None) and, when
+  banded, ``node_major(y, out)``.
+
+The wall conditions are not the grid's: :class:`Walls` fixes u and w at the two wall nodes
+(3.9); phi is free everywhere. Adding a discretisation: a module with the grid class and its
+Jacobian assembler, one entry in :data:`GRIDS`, and the choice in the case schema
+(``continuum.scheme``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from continuum.chebyshev import ChebyshevGrid
+from continuum.fd import FDGrid
+
+GRIDS = {"fd": FDGrid, "chebyshev": ChebyshevGrid}
+
+
+def grid_from_case(case):
+    c = case.continuum
+    return GRIDS[c.scheme](case.cell.H, c.nz, c.transport)
+
+
+class Walls:
+    """Dirichlet wall conditions (3.9): u(0) = u_bottom, u(H) = u_top, w(0) = w(H) = 0.
+
+    ``fixed`` is the (3, n) mask of the (phi, u, w) x node values the walls set; the model's
+    unknowns are the others, in the block order phi, u, w (:attr:`unknown`, indices into
+    the flat (3 n) array)."""
+
+    def __init__(self, n: int, u_bottom: float = 0.0, u_top: float = 1.0):
+        self.values = np.zeros((3, n))
+        self.fixed = np.zeros((3, n), dtype=bool)
+        self.fixed[1:, [0, -1]] = True
+        self.values[1, 0], self.values[1, -1] = u_bottom, u_top
+        self.unknown = np.flatnonzero(~self.fixed)
+
+    def full(self, y, dtype=None):
+        """(3, n) array of (phi, u, w) on all nodes: the unknowns ``y`` and the wall values."""
+        out = self.values.astype(dtype or np.result_type(y, float), copy=True)
+        out.reshape(-1)[self.unknown] = y
+        return out
