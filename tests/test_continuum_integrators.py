@@ -1,5 +1,5 @@
-"""The two integrators (``continuum.integrator``, issue 9) solve the same problem: profiles,
-blow-up times and blow-up semantics agree between CVODE and scipy's BDF."""
+"""The two integrators (``continuum.integrator``, issue 9): blow-up semantics and the t*
+sweep agree between CVODE and scipy's BDF (profiles of figs 3, 6, 7: test_continuum_solver)."""
 
 from types import SimpleNamespace
 
@@ -17,29 +17,6 @@ pytestmark = pytest.mark.skipif(not cvode_available(), reason="scikit-sundae not
 def both(name, *overrides):
     case = load_case(name, list(overrides))
     return solve(case, integrator="cvode"), solve(case, integrator="scipy")
-
-
-@pytest.mark.parametrize("name", ["fig6_icidr", "fig7_icidr"])
-def test_backends_agree_on_the_icidr_figures(name):
-    """Figs 6, 7 (FD Nz = 201, t in [0, 20]): max over output times and nodes of the
-    difference <= 1e-4 in phi, u and w (measured: 2e-8 for fig. 6, 2e-6 for fig. 7)."""
-    a, b = both(f"inputs/{name}.toml")
-    assert a.status == b.status == "finished" and a.integrator == "cvode"
-    assert np.array_equal(a.t, b.t) and len(a.t) == 201
-    for f in ("phi", "u", "w"):
-        assert np.max(np.abs(getattr(a, f) - getattr(b, f))) <= 1e-4, f
-    for s in (a, b):
-        assert np.ptp(s.diagnostics["mass"]) < 1e-12      # round-off: the BDF step conserves
-
-
-def test_backends_agree_on_the_mu_i_chebyshev_t_star():
-    """Fig. 3/4a: mu(I),Phi(I), Chebyshev Nz = 201 blows up at the same t* within 1 %."""
-    a, b = both("inputs/fig3_muI.toml")
-    assert a.status == b.status == "blew_up"
-    assert abs(a.t_end - b.t_end) <= 0.01 * b.t_end
-    for s in (a, b):
-        assert s.t[-1] <= s.t_end and all(np.all(np.isfinite(v)) for v in s.last_state.values())
-        assert np.ptp(s.diagnostics["mass"]) < 1e-12
 
 
 @pytest.mark.slow

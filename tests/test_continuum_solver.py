@@ -21,10 +21,24 @@ def integrator(request):
     return request.param
 
 
+_RUNS = {}
+
+
 def run(integrator, *overrides):
-    s = solve(load_case(None, [f"continuum.integrator={integrator}", *overrides]))
+    """``solve`` of the default case with ``overrides``; each run is made once per session
+    (the backend-agreement tests compare the runs the physics tests made)."""
+    key = (integrator, *overrides)
+    if key not in _RUNS:
+        _RUNS[key] = solve(load_case(None, [f"continuum.integrator={integrator}", *overrides]))
+    s = _RUNS[key]
     assert s.integrator == integrator
     return s
+
+
+def both(*overrides):
+    if not cvode_available():
+        pytest.skip("scikit-sundae not installed")
+    return run("cvode", *overrides), run("scipy", *overrides)
 
 
 def test_mu_i_chebyshev_201_blows_up_at_the_papers_t_star(integrator):
@@ -58,11 +72,37 @@ def test_mu_i_fd_201_blows_up(integrator):
     assert s.status == "blew_up" and s.t_end < 0.1
 
 
+FIG7 = ["initial.kind=sine", "continuum.scheme=fd", "continuum.t_end=20.0",
+        "continuum.n_outputs=201"]
+FIG6 = ["initial.kind=gaussian_w", "continuum.scheme=fd", "continuum.t_end=20.0",
+        "continuum.n_outputs=201"]
+
+
 @pytest.fixture(scope="module", params=BACKENDS)
 def fig7_fd(request):
-    opts = ["initial.kind=sine", "continuum.scheme=fd", "continuum.t_end=20.0",
-            "continuum.n_outputs=201"]
-    return {n: run(request.param, *opts, f"continuum.nz={n}") for n in (47, 201)}
+    return {n: run(request.param, *FIG7, f"continuum.nz={n}") for n in (47, 201)}
+
+
+@pytest.mark.parametrize("opts", [FIG6, FIG7], ids=["fig6", "fig7"])
+def test_backends_agree_on_the_icidr_figures(opts):
+    """Figs 6, 7 (FD Nz = 201, t in [0, 20]): CVODE and scipy's BDF differ by at most 1e-4
+    in phi, u and w, max over output times and nodes (measured: 2e-8 for fig. 6, 2e-6 for
+    fig. 7), and both conserve the mass to round-off."""
+    a, b = both(*opts, "continuum.nz=201")
+    assert a.status == b.status == "finished"
+    assert np.array_equal(a.t, b.t) and len(a.t) == 201
+    for f in ("phi", "u", "w"):
+        assert np.max(np.abs(getattr(a, f) - getattr(b, f))) <= 1e-4, f
+    for s in (a, b):
+        assert np.ptp(s.diagnostics["mass"]) < 1e-12
+
+
+def test_backends_agree_on_the_mu_i_chebyshev_t_star():
+    """Fig. 3/4a: mu(I),Phi(I), Chebyshev Nz = 201 blows up at the same t* within 1 %
+    (measured 0.0105798 vs 0.0105812)."""
+    a, b = both(*MU_I, "continuum.scheme=chebyshev", "continuum.nz=201")
+    assert a.status == b.status == "blew_up"
+    assert abs(a.t_end - b.t_end) <= 0.01 * b.t_end
 
 
 def _agree(coarse, fine, times):
