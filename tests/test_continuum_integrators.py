@@ -11,7 +11,7 @@ from continuum.integrators import STEPPERS, cvode_available
 from continuum.model import ShearCellModel
 from icidr.case import load_case
 
-pytestmark = pytest.mark.skipif(not cvode_available(), reason="scikit-sundae not installed")
+needs_cvode = pytest.mark.skipif(not cvode_available(), reason="scikit-sundae not installed")
 
 
 def both(name, *overrides):
@@ -20,6 +20,7 @@ def both(name, *overrides):
 
 
 @pytest.mark.slow
+@needs_cvode
 def test_sweep_t_star_falls_with_nz_and_agrees_within_2_percent():
     """Fig. 4b sweep (Chebyshev mu(I),Phi(I), Nz = 31..301): t* decreases with Nz on the
     CVODE backend and each t* is within 2 % of the scipy backend's."""
@@ -57,7 +58,7 @@ class _Drift:
         return np.zeros((3, 3))
 
 
-@pytest.mark.parametrize("name", ["cvode", "scipy"])
+@pytest.mark.parametrize("name", [pytest.param("cvode", marks=needs_cvode), "scipy"])
 @pytest.mark.parametrize("rate, t_exit", [(-1.0, 0.5), (1.0, 0.3)])
 def test_leaving_0_phi_c_is_a_blow_up_with_the_last_good_state(name, rate, t_exit):
     model = _Drift(rate)
@@ -74,6 +75,7 @@ def test_leaving_0_phi_c_is_a_blow_up_with_the_last_good_state(name, rate, t_exi
         assert stepper.t_good < t_exit and model.in_domain(phi)
 
 
+@needs_cvode
 def test_cvode_rejects_an_unknown_jacobian_option():
     case = load_case("inputs/fig7_icidr.toml", ["continuum.nz=21", "continuum.t_end=0.1"])
     with pytest.raises(ValueError, match="jacobian = 'dq'.*'exact'"):
