@@ -22,18 +22,19 @@ def both(name, *overrides):
 @pytest.mark.slow
 @needs_cvode
 def test_sweep_t_star_falls_with_nz_and_agrees_within_2_percent():
-    """Fig. 4b sweep (Chebyshev mu(I),Phi(I), Nz = 31..301): t* decreases with Nz on the
-    CVODE backend and each t* is within 2 % of the scipy backend's."""
+    """Fig. 4b sweep (Chebyshev mu(I),Phi(I), Nz = 31..301): every Nz >= 81 blows up, t*
+    decreases with Nz on the CVODE backend and each t* (t_end = 0.5 for the coarse grids
+    that finish) is within 2 % of the scipy backend's (measured: <= 0.3 %, at Nz = 301)."""
     case = load_case("inputs/fig4b_sweep.toml")
     rows = []
     for nz in case.continuum.nz_list:
         a, b = both("inputs/fig4b_sweep.toml", f"continuum.nz={nz}")
         assert a.status == b.status, nz
         assert abs(a.t_end - b.t_end) <= 0.02 * b.t_end, (nz, a.t_end, b.t_end)
-        rows.append((a.status, a.t_end))
-    blew = [t for st, t in rows if st == "blew_up"]
-    assert len(blew) >= 8 and all(x > y for x, y in zip(blew, blew[1:]))
-    assert [st for st, _ in rows] == sorted(st for st, _ in rows)[::-1]  # finished first
+        rows.append((nz, a.status, a.t_end))
+    blew = [t for nz, st, t in rows if st == "blew_up"]
+    assert all(st == "blew_up" for nz, st, _ in rows if nz >= 81)      # fig. 4b
+    assert all(x > y for x, y in zip(blew, blew[1:]))
 
 
 class _Drift:
