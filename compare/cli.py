@@ -24,7 +24,7 @@ def _validate(args) -> int:
     out = Path(args.out or "icidr_validate")
     try:
         s = validate(case, out, progress=not args.quiet, workers=args.workers,
-                     repeats=args.repeats)
+                     repeats=args.repeats, steady_from=args.steady_from)
     except RuntimeError as e:  # e.g. no DEM repeat finished: one line, not a traceback
         print(f"icidr validate: error: {e}", file=sys.stderr)
         return 1
@@ -46,8 +46,9 @@ def _fit(args) -> int:
         print(f"icidr fit: error: {e}", file=sys.stderr)
         return 1
     p, e = s["params"], s["errors"]
-    print("icidr fit: " + ", ".join(f"{k} = {p[k]:.4f} +- {e[k]:.4f} (paper {s['paper'][k]})"
-                                    for k in p))
+    print("icidr fit: " + ", ".join(
+        (f"{k} = {p[k]:.4f} +- {e[k]:.4f}" if p[k] is not None else f"{k} not constrained") +
+        f" (paper {s['paper'][k]})" for k in p))
     print(f"icidr fit: Table 1 in {out / 'table1.md'}, [material] in {out / 'material.toml'}")
     return 0
 
@@ -58,6 +59,43 @@ def _paper(args) -> int:
     out = Path(args.out or "icidr_paper")
     make_paper(out, quick=args.quick, progress=not args.quiet, workers=args.workers)
     print(f"icidr paper: report in {out / 'report.md'}")
+    return 0
+
+
+def _beyond(args) -> int:
+    from compare.beyond import PARTS, run_beyond
+
+    parts = [x.strip() for x in args.parts.split(",") if x.strip()]
+    bad = [x for x in parts if x not in PARTS]
+    if bad or not parts:
+        raise CaseError(f"--parts {args.parts!r}: allowed are {', '.join(PARTS)}")
+    out = Path(args.out or "icidr_beyond")
+    try:
+        run_beyond(out, parts=parts, progress=not args.quiet, workers=args.workers)
+    except RuntimeError as e:
+        print(f"icidr beyond: error: {e}", file=sys.stderr)
+        return 1
+    print(f"icidr beyond: report in {out / 'report.md'}")
+    return 0
+
+
+def _map(args) -> int:
+    from compare.validation_map import run_map, states
+
+    case = case_from_args(args)
+    names = list(states(case))
+    only = [x.strip() for x in args.states.split(",") if x.strip()] if args.states else None
+    bad = [x for x in only or [] if x not in names]
+    if bad:
+        raise CaseError(f"--states {args.states!r}: allowed are {', '.join(names)}")
+    out = Path(args.out or "icidr_map")
+    try:
+        run_map(case, out, only=only, steady_from=args.steady_from, progress=not args.quiet,
+                workers=args.workers)
+    except RuntimeError as e:
+        print(f"icidr map: error: {e}", file=sys.stderr)
+        return 1
+    print(f"icidr map: table in {out / 'map.md'}")
     return 0
 
 
@@ -78,6 +116,8 @@ def register(sub) -> None:
     v = sub.add_parser("validate", help="transient DEM ensemble vs iCIDR (Figure 8): report, "
                        "errors, verdict vs the paper's 2.5 %%")
     add_case_args(v, optional=True, default="fig8_validate")
+    v.add_argument("--steady-from", default=None, help="an ensemble directory (e.g. an icidr "
+                   "fit's phi0_<phi0>/) whose steady states the repeats start from")
     _common(v)
     v.set_defaults(func=_validate)
     f = sub.add_parser("fit", help="steady DEM at several phi0 -> fit of mu(I), Phi(I) "
@@ -94,6 +134,21 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_paper)
+    b = sub.add_parser("beyond", help="results beyond the paper: precision Figure 8 (phi, "
+                       "stresses), the slow phi mode to t = 150")
+    b.add_argument("--out", default=None, help="output directory (default icidr_beyond)")
+    b.add_argument("--parts", default="precision,slow", help="comma-separated: precision, slow")
+    b.add_argument("--workers", type=int, default=None)
+    b.add_argument("--quiet", action="store_true")
+    b.set_defaults(func=_beyond)
+    m = sub.add_parser("map", help="validation map: the transient comparison at phi0 0.76, "
+                       "0.78, 0.80 x two amplitudes and a cell with H = 60")
+    add_case_args(m, optional=True, default="fig8_validate")
+    m.add_argument("--states", default=None, help="comma-separated subset of the states")
+    m.add_argument("--steady-from", default=None, help="an icidr fit directory whose "
+                   "phi0_<phi0>/ steady states the H = 30 states start from")
+    _common(m)
+    m.set_defaults(func=_map)
     s = sub.add_parser("smoke", help="small-N DEM run on 2 MPI ranks; non-zero exit if "
                        "anything is off")
     s.add_argument("--out", default=None, help="keep the run in this directory")

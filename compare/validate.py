@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.ensemble import EnsembleProfiles, dem_case, repeat_profiles
+from compare.ensemble import EnsembleProfiles, repeat_profiles
 from compare.errors import ErrorTable, bin_average, relative_errors
 from icidr.provenance import atomic_path, versions, write_text_atomic
 
@@ -249,16 +249,20 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
     return "\n".join(lines)
 
 
-def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dict:
-    """Run (or resume) the whole comparison; return the summary (also in summary.json)."""
+def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
+             steady_from=None) -> dict:
+    """Run (or resume) the whole comparison; return the summary (also in summary.json).
+    ``steady_from``: an ensemble directory whose steady states the repeats start from
+    (e.g. ``icidr fit``'s ``phi0_<phi0>/``; :func:`dem.ensemble.adopt_steady`)."""
     from dem import run_ensemble
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     timings = {}
     t0 = time.perf_counter()
-    res = run_ensemble(dem_case(case), out / "dem", stages=("prepare", "steady", "transient"),
-                       workers=workers, progress=progress, repeats=repeats)
+    res = run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
+                       workers=workers, progress=progress, repeats=repeats,
+                       steady_from=steady_from)
     timings["DEM (LAMMPS)"] = time.perf_counter() - t0
     failed = [r for r in res.repeats if not r.ok]
     sols = {}

@@ -142,10 +142,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        check=lambda n: n >= 1, allowed=">= 1"),
         "ranks": Key(1, int, "MPI ranks per repeat", "", check=lambda n: n >= 1,
                      allowed=">= 1"),
-        "steady_time": Key(50.0, FLOAT, "simulated time of steady shear from u = z/H before "
-                           "the transient (stress and kinetic energy plateau after 5-10 at "
-                           "phi0 = 0.78; see dem/steady.py)", "sec. 6", check=_pos,
-                           allowed="> 0"),
+        "steady_time": Key(70.0, FLOAT, "simulated time of steady shear from u = z/H before "
+                           "the transient (mu settles within a strain of about 1, t ~ 30; "
+                           "at least 2 steady_window + 20 so that the window can be tested "
+                           "against the one before it; see compare/rheometry.py)", "sec. 6",
+                           check=_pos, allowed="> 0"),
         "keep_fluctuations": Key(True, bool, "keep each particle's velocity fluctuation about "
                                  "the mean when the [initial] field is imposed", "sec. 6"),
         "prepare_time": Key(5.0, FLOAT, "duration of the frictionless elastic relaxation from "
@@ -154,7 +155,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "prepare_temperature": Key(0.01, FLOAT, "granular temperature (kinetic energy per "
                                    "degree of freedom) held by rescaling while the random "
                                    "overlaps relax", "app. C", check=_pos, allowed="> 0"),
-        "steady_window": Key(20.0, FLOAT, "final part of the steady stage in which "
+        "steady_window": Key(25.0, FLOAT, "final part of the steady stage in which "
                              "steady.dump frames are written and steadiness is judged", "app. C",
                              check=_pos, allowed="> 0 and <= steady_time"),
         "steady_dump_interval": Key(1.0, FLOAT, "time between steady.dump frames", "app. C",
@@ -162,6 +163,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "series_interval": Key(0.1, FLOAT, "averaging interval of the series.csv rows "
                                "(pressure, shear stress, kinetic energy)", "", check=_pos,
                                allowed="> 0"),
+        "slab_height": Key(2.0, FLOAT, "approximate height of the slabs of slabs_<stage>.dat "
+                           "(per-slab time averages of density, velocity, stress by LAMMPS "
+                           "fix ave/chunk; H/round(H/slab_height) exactly)", "app. C",
+                           check=_pos, allowed="> 0"),
+        "slab_interval": Key(1.0, FLOAT, "averaging interval of the slabs_<stage>.dat rows "
+                             "(a whole number of series intervals)",
+                             "", check=_pos, allowed="> 0"),
         "replace_bin_height": Key(2.0, FLOAT, "height of the bins of the mean velocity about "
                                   "which fluctuations are kept at the velocity replacement",
                                   "sec. 6, app. C", check=_pos, allowed="> 0"),
@@ -178,13 +186,22 @@ SCHEMA: dict[str, dict[str, Key]] = {
                         "that `icidr fit` fits (2.10), (2.11) to", "app. C, fig. 1, Table 1",
                         list_of=FLOAT, check=lambda v: len(v) >= 2 and all(0 < x < 1 for x in v),
                         allowed="at least 2 values in (0, 1)"),
-        "fit_blocks": Key(5, int, "time blocks per repeat for the error bars of the steady "
-                          "measurement", "app. C", check=lambda n: n >= 1, allowed=">= 1"),
+        "drift_alpha": Key(0.01, FLOAT, "significance of the steadiness (no-drift) tests of "
+                           "`icidr fit`, shared (Bonferroni) over quantities, tests and phi0",
+                           "app. C", check=_frac, allowed="0 < drift_alpha < 1"),
         "validate_nz": Key([47, 201], list, "grid sizes of the iCIDR runs of `icidr "
                            "validate` (the last one is compared)", "fig. 7, fig. 8",
                            list_of=int, check=lambda v: len(v) >= 1 and all(n >= 5 for n in v),
                            allowed="a non-empty list of integers >= 5"),
     },
+}
+
+
+DEPRECATED = {  # old keys: a clear error instead of silently ignoring them
+    "compare.fit_blocks": "compare.fit_blocks is no longer used: the steady errors come from "
+                          "the integrated autocorrelation time of LAMMPS's time-averaged "
+                          "series and the scatter of the repeats (compare/rheometry.py); "
+                          "remove the key",
 }
 
 
@@ -252,6 +269,8 @@ def _split_key(dotted: str) -> tuple[str, str]:
     if section not in SCHEMA:
         raise CaseError(f"unknown section [{section}] in {dotted!r}; allowed sections: "
                         f"{', '.join(SCHEMA)}")
+    if dotted in DEPRECATED:
+        raise CaseError(DEPRECATED[dotted])
     if key not in SCHEMA[section]:
         raise CaseError(f"unknown key {dotted!r}; allowed keys of [{section}]: "
                         f"{', '.join(SCHEMA[section])}")
@@ -304,6 +323,8 @@ def validate(raw: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
         body = raw.get(section, {})
         vals = {}
         for k in body:
+            if f"{section}.{k}" in DEPRECATED:
+                raise CaseError(DEPRECATED[f"{section}.{k}"])
             if k not in keys:
                 raise CaseError(f"unknown key {section}.{k}; allowed keys of [{section}]: "
                                 f"{', '.join(keys)}")
