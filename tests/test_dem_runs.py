@@ -264,7 +264,7 @@ def test_per_atom_stress_convention(run2):
               f"timestep {CASE.dem.dt}"]:
         lmp.command(c)
     for c in _shear_block(CASE, sched(CASE), "check"):
-        if not c.startswith("fix series"):
+        if not c.startswith(("fix series", "fix slabs")):  # no files in the cwd
             lmp.command(c)
     for c in ["compute s_sum all reduce sum c_stress[1] c_stress[2] c_stress[4]",
               "thermo_style custom step c_press c_press[4] c_s_sum[1] c_s_sum[2] c_s_sum[3]",
