@@ -114,7 +114,8 @@ class EnsembleProfiles:
     """Mean and standard deviation over repeats, per field: arrays ``(nt, nb)``.
 
     ``std`` is the sample standard deviation (ddof = 1) of the repeats -- the error bars of
-    figure 8; ``n`` the number of repeats. ``w_max``: mean and std over repeats of the
+    figure 8; ``n`` the number of repeats; ``samples`` the repeats themselves (n, nt, nb),
+    for the statistical comparison (:mod:`compare.consistency`). ``w_max``: mean and std over repeats of the
     largest |w| over the bins at each time (figure 8d).
     """
 
@@ -126,6 +127,7 @@ class EnsembleProfiles:
     w_max: tuple = ()
     bin_height: float = 2.0
     H: float = 0.0
+    samples: dict = field(default_factory=dict)  # per field: the repeats (n, nt, nb)
 
     @classmethod
     def from_profiles(cls, runs: list[Profiles], fields=FIELDS) -> "EnsembleProfiles":
@@ -136,15 +138,16 @@ class EnsembleProfiles:
         for r in runs:
             if not np.allclose(r.t[:nt], t, atol=1e-9) or not np.allclose(r.z, runs[0].z):
                 raise ValueError("repeats have different output times or bins")
-        mean, std = {}, {}
+        mean, std, samples = {}, {}, {}
         for name in fields:
             a = np.stack([getattr(r, name)[:nt] for r in runs])
+            samples[name] = a
             mean[name] = a.mean(axis=0)
             std[name] = a.std(axis=0, ddof=1) if len(runs) > 1 else np.zeros_like(mean[name])
         wm = np.stack([np.nanmax(np.abs(r.w[:nt]), axis=1) for r in runs])
         wstd = wm.std(axis=0, ddof=1) if len(runs) > 1 else np.zeros(nt)
         return cls(runs[0].z, t, mean, std, len(runs), (wm.mean(axis=0), wstd),
-                   runs[0].bin_height, runs[0].H)
+                   runs[0].bin_height, runs[0].H, samples)
 
     @property
     def edges(self) -> np.ndarray:
