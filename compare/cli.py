@@ -28,7 +28,11 @@ def _validate(args) -> int:
     except RuntimeError as e:  # e.g. no DEM repeat finished: one line, not a traceback
         print(f"icidr validate: error: {e}", file=sys.stderr)
         return 1
-    print(f"icidr validate: {s['verdict']}\nicidr validate: report in {out / 'report.md'}")
+    print(f"icidr validate: {s['verdict']}\nicidr validate: statistical verdict "
+          f"{s['statistical_verdict']} (T = {s['statistic']:.1f}, p = {s['p_value']:.4f}, "
+          f"alpha = {s['alpha']:g})\nicidr validate: report in {out / 'report.md'}")
+    if args.strict:
+        return 0 if s["statistical_verdict"] == "consistent" else 1
     return 0 if s["agrees"] else 1
 
 
@@ -79,6 +83,8 @@ def register(sub) -> None:
                        "errors, verdict vs the paper's 2.5 %%")
     add_case_args(v, optional=True, default="fig8_validate")
     _common(v)
+    v.add_argument("--strict", action="store_true", help="exit code follows the statistical "
+                   "verdict (0 only if 'consistent') instead of the paper's 2.5 %% criterion")
     v.set_defaults(func=_validate)
     f = sub.add_parser("fit", help="steady DEM at several phi0 -> fit of mu(I), Phi(I) "
                        "(Table 1, Figure 1, [material] TOML)")

@@ -181,15 +181,25 @@ def consistency_test(E: np.ndarray, *, alpha: float = 0.01, min_repeats: int = 8
                        len(eps), reason)
 
 
-def bootstrap_statistic(E: np.ndarray, n_boot: int = 200, rng=1) -> np.ndarray:
-    """T of ``E`` (R, m) over ``n_boot`` resamplings of the repeats with replacement (its
-    spread is the bootstrap spread of the statistic quoted beside it)."""
-    E = np.asarray(E, float)
-    E = E[:, np.std(E, axis=0) > 0]
+def bootstrap_statistic(Y: np.ndarray, predictions, n_boot: int = 400, rng=1) -> np.ndarray:
+    """Bootstrap spread of T: (n_boot, n_predictions) values of ``||W(ybar_b - mu)||^2`` over
+    resamplings of the repeats ``Y`` (R, m) with replacement, for each prediction ``mu``
+    (m,) on the same resamples (so differences are paired).
+
+    ``W`` (the shrunk covariance of the mean) is that of all repeats, held fixed: a resample
+    with repeated rows would otherwise re-estimate the covariance from fewer distinct repeats.
+    """
+    Y = np.asarray(Y, float)
+    W = whitener(Y)
     rng = np.random.default_rng(rng)
-    R = E.shape[0]
-    idx = rng.integers(0, R, size=(n_boot, R))
-    return hotelling_shrunk(E[idx])[0]
+    R = Y.shape[0]
+    out = np.empty((n_boot, len(predictions)))
+    for b in range(n_boot):
+        yb = Y[rng.integers(0, R, size=R)].mean(axis=0)
+        for k, mu in enumerate(predictions):
+            v = W(yb - np.asarray(mu, float))
+            out[b, k] = v @ v
+    return out
 
 
 def shrunk_covariance(Y: np.ndarray):
@@ -206,11 +216,11 @@ def whitener(Y: np.ndarray, *, of_mean: bool = True, s_floor: float = 0.0):
     mean): the residual map of a generalised least-squares fit with the shrunk covariance.
 
     Built from the eigen-decomposition of the R x R core, so applying it costs O(R m).
-    Columns with zero variance are given ``s_floor`` (or dropped by the caller).
+    Columns with zero variance get the standard deviation ``s_floor`` (default: weight 0).
     """
     s, X, lam = shrunk_covariance(Y)
     R = X.shape[0]
-    s = np.where(s > 0, s, s_floor)
+    s = np.where(s > 0, s, s_floor if s_floor > 0 else np.inf)  # no variance: no weight
     if of_mean:
         s = s / np.sqrt(R)
     c = (1.0 - lam) / (R - 1)

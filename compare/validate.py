@@ -8,6 +8,12 @@ repeat's ``transient.dump`` coarse-grained into slabs (:mod:`compare.coarse_grai
 the same output times, mean and std over repeats (:mod:`compare.ensemble`); (4) errors
 (:mod:`compare.errors`) of the DEM mean against the finest iCIDR run; (5) the report.
 
+Beside the paper's criterion, (6) the statistical verdict (:mod:`compare.verdict`,
+:mod:`compare.consistency`): residuals in standard-error units, the sign-flip test of the
+DEM mean = iCIDR at ``compare.alpha``, and (7) what the ensemble constrains
+(:mod:`compare.sensitivity`: Fisher matrix of the material, ten extra iCIDR solves,
+``fig8_sensitivity.png``).
+
 Files written atomically into ``out_dir``: ``report.md``, ``fig8.png``, ``errors.csv``,
 ``dem_profiles.csv`` (mean and std per time and bin), ``summary.json``, ``icidr_nz<N>.nc``,
 and the DEM repeats under ``dem/``.
@@ -24,12 +30,13 @@ import numpy as np
 
 from compare.ensemble import EnsembleProfiles, dem_case, repeat_profiles
 from compare.errors import ErrorTable, bin_average, relative_errors
+from compare.forward import ForwardModel, TransientData
 from icidr.provenance import atomic_path, versions, write_text_atomic
 
 METRIC = ("max over bins of |DEM mean - iCIDR bin average| / scale (and the RMS over bins), "
           "scale = V0 for u and w, phi0 for phi; the iCIDR profile is averaged over each DEM "
           "bin (exact integral of its piecewise linear interpolant); times matched within the DEM "
-          "time step")
+          "time step; the normalisation (V0, phi0) is our reading of the paper's 'relative error'")
 
 
 def _say(msg: str, progress: bool) -> None:
@@ -174,6 +181,64 @@ def lammps_wall_seconds(repeats) -> float:
     return tot
 
 
+def perturbation_errors(ens: EnsembleProfiles, sol, table: ErrorTable, case) -> dict:
+    """Largest |DEM mean - iCIDR| over bins and times relative to the size of the
+    perturbation: a-hat for u, b-hat for w, max over t and z of |phi_iCIDR - phi0| for phi."""
+    idx = [int(np.argmin(np.abs(sol.t - t))) for t in table.t]
+    amp = {"u": case.initial.u_amplitude, "w": case.initial.w_amplitude,
+           "phi": float(np.max(np.abs(sol.phi[idx] - case.cell.phi0))) if idx else 0.0}
+    out = {}
+    for name, e in table.max_err.items():
+        worst = float(np.max(e)) * table.scales[name] if e.size else float("nan")
+        out[name] = {"max_abs_error": worst, "amplitude": amp[name],
+                     "relative": worst / amp[name] if amp[name] > 0 else float("nan")}
+    return out
+
+
+def perturbation_rows(pert: dict) -> list[str]:
+    rows = ["| field | max abs error | perturbation amplitude | error / amplitude |",
+            "|---|---|---|---|"]
+    names = {"u": "a-hat", "w": "b-hat", "phi": "max over t, z of abs(phi_iCIDR - phi0)"}
+    for k, v in pert.items():
+        rows.append(f"| {k} | {v['max_abs_error']:.4f} | {v['amplitude']:.4f} ({names[k]}) | "
+                    f"{100 * v['relative']:.1f} % |")
+    return rows
+
+
+def statistical_section(case, data, model, sol, out: Path, *, sens=True):
+    """Statistical verdict of ``sol`` and (``sens``) the Fisher matrix of the material;
+    -> (summary dict, Markdown lines)."""
+    from compare import sensitivity as sn
+    from compare import verdict as vd
+
+    res = vd.compare_materials(data, {"this case": data.predict(sol)}, case)["this case"]
+    lines = ["## Statistical verdict (beside the paper's criterion)", "",
+             f"**{res['verdict'].upper()}**: T = {res['statistic']:.1f} "
+             f"(bootstrap SD {res.get('statistic_bootstrap_sd', float('nan')):.1f}), "
+             f"p = {res['p_value']:.4f} at alpha = {res['alpha']:g}"
+             + (f" ({res['reason']})" if res["reason"] else "") + ".", "",
+             *vd.explanation(res), "",
+             "Residuals DEM mean - iCIDR in units of their standard error (std/sqrt(R)):", "",
+             *vd.residual_markdown(res), ""]
+    summary = {"statistical_verdict": res["verdict"], "statistic": res["statistic"],
+               "p_value": res["p_value"], "alpha": res["alpha"],
+               "statistical": {k: v for k, v in res.items() if k != "residuals_se"},
+               "residuals_se": res["residuals_se"]}
+    if sens:
+        s = sn.sensitivity(data, model)
+        sn.figure(s, data, out / "fig8_sensitivity.png")
+        lines += ["## What Figure 8 constrains", "",
+                  "Fisher matrix F = J^T C^-1 J of the material at this case's values: J the "
+                  "derivative of the bin-averaged iCIDR profiles at the DEM's times and bins "
+                  f"(central differences, {s.n_solves} iCIDR solves), C the shrunk covariance "
+                  "of the DEM mean. 1 SD = the change that moves the prediction by one "
+                  "standard error (Fisher metric); estimated from the same repeats, so "
+                  "optimistic (see `icidr invert` for honest errors).", "",
+                  *sn.markdown(s), "", "![What Figure 8 constrains](fig8_sensitivity.png)", ""]
+        summary["fisher"] = s.as_dict()
+    return summary, lines
+
+
 def verdict(table: ErrorTable, tolerance: float) -> str:
     worst, name, t = table.worst
     if worst < 0:
@@ -184,7 +249,7 @@ def verdict(table: ErrorTable, tolerance: float) -> str:
 
 
 def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
-                    lammps_s: float = 0.0) -> str:
+                    lammps_s: float = 0.0, extra=(), pert=None, stat=None) -> str:
     nz_fine = max(sols)
     tab = tables[nz_fine]
     noise = noise_floor(ens, tab)
@@ -200,8 +265,12 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
         f"{case.initial.w_amplitude:g}), DEM N = {case.dem.n_particles}, "
         f"{ens.n} repeats finished" + (f" ({len(failed)} failed)" if failed else "") + ".",
         "",
-        f"**Verdict: {verdict(tab, case.compare.tolerance)}** (iCIDR nz = {nz_fine}).",
+        f"**Paper's criterion: {verdict(tab, case.compare.tolerance)}** (iCIDR nz = "
+        f"{nz_fine}; the exit code follows it unless --strict).",
         "",
+        *([f"**Statistical verdict: {stat['statistical_verdict']}** (T = "
+           f"{stat['statistic']:.1f}, p = {stat['p_value']:.4f}, alpha = {stat['alpha']:g}; "
+           "section below; `--strict` makes the exit code follow it).", ""] if stat else []),
         f"Error metric: {METRIC}.",
         f"Bins: {len(ens.z)} of height {ens.bin_height:g}, phi by "
         f"'{case.compare.phi_method}'.",
@@ -223,6 +292,10 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
         "max over bins of |phi_iCIDR - phi0| is:",
         "",
         *phi_shape_rows(ens, sols[nz_fine], tab, case.cell.phi0),
+        "",
+        *(["Largest errors relative to the perturbation amplitudes (max over bins and "
+           "compared times):", "", *perturbation_rows(pert), ""] if pert else []),
+        *extra,
     ]
     for nz, t in sorted(tables.items()):
         if nz != nz_fine:
@@ -249,7 +322,8 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
     return "\n".join(lines)
 
 
-def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dict:
+def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
+             sensitivity=True) -> dict:
     """Run (or resume) the whole comparison; return the summary (also in summary.json)."""
     from dem import run_ensemble
 
@@ -272,6 +346,12 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dic
     timings["analysis (coarse-graining, errors)"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     nz_fine = max(sols)
+    data = TransientData.from_ensemble(ens, case)
+    stat, stat_lines = statistical_section(case, data, ForwardModel(case, data, nz=nz_fine),
+                                           sols[nz_fine], out, sens=sensitivity)
+    pert = perturbation_errors(ens, sols[nz_fine], tables[nz_fine], case)
+    timings["statistics and sensitivity"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
     figure_8(ens, sols, case, out / "fig8.png")
     write_text_atomic(out / "errors.csv", tables[nz_fine].csv())
     write_text_atomic(out / "dem_profiles.csv", profiles_csv(ens))
@@ -289,11 +369,16 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dic
         "icidr_status": {str(nz): s.status for nz, s in sols.items()},
         "noise_floor": {k: v.tolist() for k, v in noise.items()},
         "timings_s": timings, "lammps_wall_s_as_run": lammps_s,
+        "relative_to_perturbation": pert,
+        **stat,
         "case": case.to_toml(), "versions": versions(),
     }
     write_text_atomic(out / "report.md", report_markdown(case, ens, tables, sols, timings,
-                                                         failed, lammps_s))
+                                                         failed, lammps_s, stat_lines, pert,
+                                                         stat))
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
     _say(summary["verdict"], progress)
+    _say(f"statistical verdict: {stat['statistical_verdict']} (T = {stat['statistic']:.1f}, "
+         f"p = {stat['p_value']:.4f}, alpha = {stat['alpha']:g})", progress)
     _say(f"report: {out / 'report.md'}", progress)
     return summary

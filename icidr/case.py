@@ -175,6 +175,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
                         allowed="at least 2 values in (0, 1)"),
         "fit_blocks": Key(5, int, "time blocks per repeat for the error bars of the steady "
                           "measurement", "app. C", check=lambda n: n >= 1, allowed=">= 1"),
+        "alpha": Key(0.01, FLOAT, "significance level of the statistical verdict (sign-flip "
+                     "test of DEM mean = iCIDR over repeats)", "", check=lambda a: 0 < a < 0.5,
+                     allowed="0 < alpha < 0.5"),
+        "min_repeats": Key(8, int, "fewest DEM repeats for a statistical verdict (below: 'too "
+                           "few repeats'; with R repeats the smallest p-value is 2/2^R)", "",
+                           check=lambda n: n >= 5, allowed=">= 5"),
         "validate_nz": Key([47, 201], list, "grid sizes of the iCIDR runs of `icidr "
                            "validate` (the last one is compared)", "fig. 7, fig. 8",
                            list_of=int, check=lambda v: len(v) >= 1 and all(n >= 5 for n in v),
