@@ -56,6 +56,24 @@ def _fit(args) -> int:
     return 0
 
 
+def _invert(args) -> int:
+    from compare.invert import run_invert
+
+    case = case_from_args(args)
+    out = Path(args.out or "icidr_validate")
+    try:
+        s = run_invert(case, out, fit_dir=args.fit, n_boot=args.bootstrap, also=args.also,
+                       progress=not args.quiet, workers=args.workers, repeats=args.repeats)
+    except RuntimeError as e:
+        print(f"icidr invert: error: {e}", file=sys.stderr)
+        return 1
+    print(f"icidr invert: {s['statistical_verdict']} at the inverted material (T = "
+          f"{s['statistic']:.1f}, p = {s['p_value']:.4f}); not constrained: "
+          f"{', '.join(s['not_constrained']) or 'none'}\nicidr invert: report in "
+          f"{out / 'invert.md'}")
+    return 0
+
+
 def _paper(args) -> int:
     from compare.paper import make_paper
 
@@ -93,6 +111,17 @@ def register(sub) -> None:
                    "compare.fit_phi0 = 0.76..0.80)")
     _common(f)
     f.set_defaults(func=_fit)
+    i = sub.add_parser("invert", help="fit the material to the transient DEM with iCIDR as "
+                       "forward model (reuses the repeats of `icidr validate --out DIR`)")
+    add_case_args(i, optional=True, default="fig8_validate")
+    _common(i)
+    i.add_argument("--bootstrap", type=int, default=0, metavar="N", help="N refits over "
+                   "repeats resampled with replacement (errors beside the jackknife's)")
+    i.add_argument("--fit", default=None, metavar="DIR", help="an `icidr fit` output: its "
+                   "material is the 'steady fit' column")
+    i.add_argument("--also", action="append", default=[], metavar="K=V[,K=V]",
+                   help="another material to test, Table 1 with these changes, e.g. a=0.2")
+    i.set_defaults(func=_invert)
     p = sub.add_parser("paper", help="regenerate Figures 1-4, 6-8 and Table 1 in one report")
     p.add_argument("--out", default=None, help="output directory (default icidr_paper)")
     p.add_argument("--quick", action="store_true", help="reduced runs (fewer repeats, "

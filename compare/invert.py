@@ -243,3 +243,228 @@ class LinearModel:
 
 
 __all__ = ["LinearModel", "PARAMS", "Inversion", "bootstrap_refits", "gauss_newton", "invert_data"]
+
+
+# -- `icidr invert`: the command ------------------------------------------------------------
+
+def _say(msg, progress):
+    import sys
+
+    if progress:
+        print(f"invert: {msg}", file=sys.stderr, flush=True)
+
+
+def transient_data(case, out_dir, *, progress=True, workers=None, repeats=None):
+    """The case's DEM ensemble (run, or reused from ``out_dir/dem`` as ``icidr validate``
+    leaves it) as :class:`compare.forward.TransientData`."""
+    from pathlib import Path
+
+    from compare.ensemble import dem_case
+    from compare.forward import TransientData
+    from compare.validate import dem_ensemble_profiles
+    from dem import run_ensemble
+
+    out = Path(out_dir)
+    res = run_ensemble(dem_case(case), out / "dem", stages=("prepare", "steady", "transient"),
+                       workers=workers, progress=progress, repeats=repeats)
+    ens = dem_ensemble_profiles(case, out / "dem", res.repeats, progress=False)
+    return TransientData.from_ensemble(ens, case)
+
+
+def steady_fit_material(fit_dir):
+    """The [material] of an ``icidr fit`` output directory (its summary.json), or None."""
+    import json
+    from pathlib import Path
+
+    if fit_dir is None:
+        return None
+    p = Path(fit_dir) / "summary.json"
+    if not p.exists():
+        from icidr.case import CaseError
+
+        raise CaseError(f"--fit {str(fit_dir)!r}: no summary.json of `icidr fit` there")
+    s = json.loads(p.read_text())
+    return {k: float(s["params"][k]) for k in PARAMS}, s
+
+
+def parse_also(items) -> dict:
+    """``["a=0.2", "mu_s=0.2,mu_d=0.5"]`` -> {label: {name: value}}."""
+    from icidr.case import CaseError
+
+    out = {}
+    for text in items or ():
+        d = {}
+        for part in text.split(","):
+            k, _, v = part.partition("=")
+            k = k.strip()
+            if k not in PARAMS:
+                raise CaseError(f"--also {text!r}: unknown parameter {k!r}; allowed: "
+                                f"{', '.join(PARAMS)}")
+            try:
+                d[k] = float(v)
+            except ValueError:
+                raise CaseError(f"--also {text!r}: {v!r} is not a number") from None
+        out[text] = d
+    return out
+
+
+def comparison_table(names, columns: dict, stats: dict, alpha) -> list[str]:
+    """Markdown: parameters as rows, one column per material (already formatted strings),
+    then the statistic, p-value and verdict of each."""
+    labels = list(columns)
+    first = labels[0]
+    rows = ["| | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    for n in names:
+        rows.append(f"| {n} | " + " | ".join(columns[c].get(n, "") for c in labels) + " |")
+
+    def cell(lab, what):
+        r = stats[lab]
+        if what == "T":
+            return (f"{r['statistic']:.1f} ({r.get('statistic_bootstrap_sd', float('nan')):.1f})")
+        if what == "dT":
+            return "—" if lab == first else (
+                f"{r['statistic'] - stats[first]['statistic']:+.1f} "
+                f"({r.get(f'minus_{first}_bootstrap_sd', float('nan')):.1f})")
+        if what == "p":
+            return f"{r['p_value']:.4f}"
+        return r["verdict"]
+
+    rows.append("| statistic T (bootstrap SD) | " + " | ".join(cell(c, "T") for c in labels) + " |")
+    rows.append(f"| T - T({first}) (paired bootstrap SD) | " +
+                " | ".join(cell(c, "dT") for c in labels) + " |")
+    rows.append("| p-value | " + " | ".join(cell(c, "p") for c in labels) + " |")
+    rows.append(f"| verdict (alpha = {alpha:g}) | " + " | ".join(cell(c, "v") for c in labels)
+                + " |")
+    return rows
+
+
+def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
+               workers=None, repeats=None, fit_material=None) -> dict:
+    """``icidr invert``: write invert.md, invert.json, material_inverted.toml; -> summary."""
+    import json
+    import time
+    from pathlib import Path
+
+    from compare import verdict as vd
+    from compare.forward import ForwardModel
+    from icidr.case import to_toml
+    from icidr.provenance import versions, write_text_atomic
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_all = time.perf_counter()
+    data = transient_data(case, out, progress=progress, workers=workers, repeats=repeats)
+    model = ForwardModel(case, data)
+    theta1 = model.theta()
+    _say(f"{data.n} repeats, {data.flat().shape[1]} values; Gauss-Newton from the case's "
+         "[material]", progress)
+    t0 = time.perf_counter()
+    inv = invert_data(data, model, theta1)
+    t_fit = time.perf_counter() - t0
+    n_fit = model.n_solves
+    t_boot = 0.0
+    if n_boot:
+        t0 = time.perf_counter()
+        inv.bootstrap = bootstrap_refits(data, model, inv, n_boot)
+        t_boot = time.perf_counter() - t0
+    names = model.names
+    mats = {"Table 1 (case)": dict(zip(names, theta1))}
+    steady = fit_material
+    steady_summary = None
+    if steady is None and fit_dir is not None:
+        steady, steady_summary = steady_fit_material(fit_dir)
+    if steady is not None:
+        mats["steady fit"] = {k: float(steady[k]) for k in names}
+    mats["transient inversion"] = dict(zip(names, inv.theta))
+    for lab, over in parse_also(also).items():
+        th = dict(mats["Table 1 (case)"])
+        th.update(over)
+        mats[lab] = th
+    preds, failed = {}, {}
+    for lab, m in mats.items():
+        try:
+            preds[lab] = model([m[k] for k in names])
+        except (BlowUp, Exception) as e:  # a bad material is a row, not a crash
+            failed[lab] = repr(e)
+    stats = vd.compare_materials(data, preds, case)
+    boot_sd = inv.bootstrap_sd()
+    honest, fisher = inv.honest, inv.result
+    cols = {"Table 1 (case)": {n: f"{theta1[k]:g}" for k, n in enumerate(names)}}
+    if steady is not None:
+        if steady_summary is not None and "errors" in steady_summary:
+            e = steady_summary["errors"]
+            cols["steady fit"] = {n: f"{steady[n]:.4f} ± {e.get(n, float('nan')):.4f}"
+                                  for n in names}
+        else:
+            cols["steady fit"] = {n: f"{steady[n]:.4f}" for n in names}
+    cols["transient inversion"] = {}
+    for n in names:
+        txt = honest.formatted(n)
+        if honest.constrained(n):
+            txt += f" (Fisher ± {fisher.errors.get(n, float('nan')):.4f}" + (
+                f", bootstrap ± {boot_sd[n]:.4f})" if n in boot_sd else ")")
+        cols["transient inversion"][n] = txt
+    for lab in mats:
+        if lab not in cols:
+            cols[lab] = {n: f"{mats[lab][n]:g}" for n in names}
+    cols = {k: v for k, v in cols.items() if k in stats}
+    table = comparison_table(names, cols, {k: stats[k] for k in cols}, case.compare.alpha)
+    lines = ["# icidr invert: the material from the transient DEM (iCIDR as forward model)", "",
+             f"{data.n} DEM repeats, {data.flat().shape[1]} values (phi, u, w at t = "
+             f"{', '.join(f'{t:g}' for t in data.t)}; the DEM bins). Objective: the "
+             "consistency statistic T itself (generalised least squares with the repeats' "
+             "shrunk covariance, fixed), bounds "
+             + ", ".join(f"{n} in [{BOUNDS[n][0]:g}, {BOUNDS[n][1]:g}]" for n in names) + ".",
+             "", *table, "",
+             "Inversion errors: delete-one jackknife over the repeats (covariance re-estimated "
+             "each time), Student t_{R-1}, 68.3 % intervals; 'not constrained' by the rule of "
+             "`compare.profile` (interval does not close inside the bounds, or best fit on a "
+             "bound), applied to the quadratic (Gauss-Newton, linearised) chi^2 around the best "
+             "fit. The Fisher errors beside them use the same covariance as the fit and are "
+             "optimistic (95 % intervals cover 64-71 % on synthetic ensembles, the jackknife "
+             "95-98.5 %).",
+             "", "Fisher profile intervals (68.3 %, linearised residuals around the best fit):",
+             "", "| parameter | best | interval | constrained |", "|---|---|---|---|"]
+    for n in names:
+        iv = fisher.intervals[n]
+        lines.append(f"| {n} | {iv.best:.4g} | [{iv.lo:.4g}, {iv.hi:.4g}] | "
+                     f"{'yes' if iv.constrained else 'no'} |")
+    lines += ["", "Correlations of the inversion (jackknife):", "",
+              "| | " + " | ".join(honest.names) + " |", "|---|" + "---|" * len(honest.names)]
+    cc = honest.corr
+    for i, n in enumerate(honest.names):
+        lines.append(f"| {n} | " + " | ".join(f"{cc[i, j]:+.2f}" for j in
+                                             range(len(honest.names))) + " |")
+    lines += ["", *vd.explanation(stats["transient inversion"]), "",
+              f"Gauss-Newton: {inv.n_iter} iterations, converged: {inv.converged}; "
+              f"{n_fit} iCIDR solves (nz = {model.case.continuum.nz}) in {t_fit:.1f} s wall"
+              + (f"; bootstrap {n_boot} refits ({len(inv.bootstrap)} succeeded) "
+                 f"{model.n_solves - n_fit} solves in {t_boot:.1f} s" if n_boot else "") + "."]
+    if failed:
+        lines += ["", "Not evaluated (iCIDR failed): " + "; ".join(f"{k}: {v}" for k, v in
+                                                                 failed.items())]
+    write_text_atomic(out / "invert.md", "\n".join(lines) + "\n")
+    mat = {n: float(inv.theta[k]) for k, n in enumerate(names)}
+    write_text_atomic(out / "material_inverted.toml",
+                      "# Fitted by `icidr invert` to the transient DEM (iCIDR forward model).\n"
+                      "# Parameters reported 'not constrained' are best-fit values without "
+                      "meaning.\n" + to_toml({"material": mat}))
+    summary = {
+        "materials": mats, "statistics": stats, "inverted": mat,
+        "inverted_errors_jackknife": {n: honest.errors.get(n, float("nan")) for n in names},
+        "inverted_errors_fisher": {n: fisher.errors.get(n, float("nan")) for n in names},
+        "inverted_errors_bootstrap": boot_sd,
+        "not_constrained": [n for n in names if not honest.constrained(n)],
+        "statistical_verdict": stats["transient inversion"]["verdict"],
+        "statistic": stats["transient inversion"]["statistic"],
+        "p_value": stats["transient inversion"]["p_value"], "alpha": case.compare.alpha,
+        "n_solves_fit": n_fit, "n_solves_total": model.n_solves, "wall_s_fit": t_fit,
+        "wall_s_bootstrap": t_boot, "wall_s_total": time.perf_counter() - t_all,
+        "iterations": inv.n_iter, "converged": inv.converged, "failed": failed,
+        "case": case.to_toml(), "versions": versions(),
+    }
+    for k in stats:
+        stats[k].pop("residuals_se", None)
+    write_text_atomic(out / "invert.json", json.dumps(summary, indent=1, default=float))
+    _say(f"report: {out / 'invert.md'}", progress)
+    return summary
