@@ -259,13 +259,12 @@ def transient_data(case, out_dir, *, progress=True, workers=None, repeats=None):
     leaves it) as :class:`compare.forward.TransientData`."""
     from pathlib import Path
 
-    from compare.ensemble import dem_case
     from compare.forward import TransientData
     from compare.validate import dem_ensemble_profiles
     from dem import run_ensemble
 
     out = Path(out_dir)
-    res = run_ensemble(dem_case(case), out / "dem", stages=("prepare", "steady", "transient"),
+    res = run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
                        workers=workers, progress=progress, repeats=repeats)
     ens = dem_ensemble_profiles(case, out / "dem", res.repeats, progress=False)
     return TransientData.from_ensemble(ens, case)
@@ -284,7 +283,7 @@ def steady_fit_material(fit_dir):
 
         raise CaseError(f"--fit {str(fit_dir)!r}: no summary.json of `icidr fit` there")
     s = json.loads(p.read_text())
-    return {k: float(s["params"][k]) for k in PARAMS}, s
+    return {k: float(s["material"][k]) for k in PARAMS}, s
 
 
 def parse_also(items) -> dict:
@@ -392,9 +391,10 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
     cols = {"Table 1 (case)": {n: f"{theta1[k]:g}" for k, n in enumerate(names)}}
     if steady is not None:
         if steady_summary is not None and "errors" in steady_summary:
-            e = steady_summary["errors"]
-            cols["steady fit"] = {n: f"{steady[n]:.4f} ± {e.get(n, float('nan')):.4f}"
-                                  for n in names}
+            e, p = steady_summary["errors"], steady_summary["params"]
+            cols["steady fit"] = {
+                n: (f"{steady[n]:.4f} ± {e[n]:.4f}" if p.get(n) is not None and e.get(n)
+                    else f"not constrained (material.toml: {steady[n]:.4g})") for n in names}
         else:
             cols["steady fit"] = {n: f"{steady[n]:.4f}" for n in names}
     cols["transient inversion"] = {}
