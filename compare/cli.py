@@ -75,6 +75,24 @@ def _invert(args) -> int:
     return 0
 
 
+def _loop(args) -> int:
+    from compare.loop import run_loop
+
+    case = case_from_args(args)
+    out = Path(args.out or "icidr_loop")
+    try:
+        s = run_loop(case, out, progress=not args.quiet, workers=args.workers,
+                     repeats=args.repeats)
+    except RuntimeError as e:
+        print(f"icidr loop: error: {e}", file=sys.stderr)
+        return 1
+    for lab, st in s["statistics"].items():
+        print(f"icidr loop: {lab}: {s['paper_criterion'][lab]}; statistical verdict "
+              f"{st['verdict']} (T = {st['statistic']:.1f}, p = {st['p_value']:.4f})")
+    print(f"icidr loop: report in {out / 'loop.md'}")
+    return 0
+
+
 def _paper(args) -> int:
     from compare.paper import make_paper
 
@@ -123,6 +141,11 @@ def register(sub) -> None:
     i.add_argument("--also", action="append", default=[], metavar="K=V[,K=V]",
                    help="another material to test, Table 1 with these changes, e.g. a=0.2")
     i.set_defaults(func=_invert)
+    lp = sub.add_parser("loop", help="closed loop: steady DEM fit -> fitted [material] -> "
+                        "iCIDR -> transient comparison, Table 1 and fitted side by side")
+    add_case_args(lp, optional=True, default="fig8_validate")
+    _common(lp)
+    lp.set_defaults(func=_loop)
     p = sub.add_parser("paper", help="regenerate Figures 1-4, 6-8 and Table 1 in one report")
     p.add_argument("--out", default=None, help="output directory (default icidr_paper)")
     p.add_argument("--quick", action="store_true", help="reduced runs (fewer repeats, "

@@ -83,6 +83,11 @@ def test_validate_end_to_end_on_a_tiny_case_writes_every_report_file(tmp_path):
         assert (tmp_path / f).exists(), f
     summ = json.loads((tmp_path / "summary.json").read_text())
     assert summ["repeats_ok"] == 2 and len(summ["errors"]["41"]) == 3  # t = 0, 0.5, 1
+    # 2 repeats: no statistical verdict, said so; the paper's keys stay
+    assert summ["statistical_verdict"] == "too few repeats"
+    assert summ["alpha"] == 0.01 and "p_value" in summ and "statistic" in summ
+    assert "verdict" in summ and "agrees" in summ
+    assert "Statistical verdict: too few repeats" in (tmp_path / "report.md").read_text()
     assert np.isfinite(s["worst_relative_error"])
     # at t = 0 the DEM carries the initial field: small error in u and w
     row0 = summ["errors"]["41"][0]

@@ -1,0 +1,134 @@
+"""The statistical comparison (compare.consistency, compare.invert): known answers on
+synthetic data without iCIDR or LAMMPS (fast); the calibration on iCIDR-based synthetic
+ensembles is in test_compare_calibration.py (slow)."""
+
+import numpy as np
+import pytest
+
+from compare.consistency import (CONSISTENT, INCONSISTENT, TOO_FEW, bootstrap_statistic,
+                                 consistency_test, hotelling_shrunk, naive_chi2,
+                                 shrinkage_lambda, whitener)
+from compare.invert import LinearModel, gauss_newton, invert_data
+from compare.forward import TransientData
+from icidr.case import CaseError, load_case
+
+
+def _correlated(rng, R, m, rho=0.8):
+    """R repeats of an AR(1)-correlated vector of length m (unit variance)."""
+    C = rho ** np.abs(np.subtract.outer(np.arange(m), np.arange(m)))
+    return rng.standard_normal((R, m)) @ np.linalg.cholesky(C).T, C
+
+
+def test_statistic_equals_the_dense_shrinkage_hotelling_formula():
+    rng = np.random.default_rng(0)
+    E, _ = _correlated(rng, 10, 40)
+    E += 0.3
+    T, lam = hotelling_shrunk(E)
+    ebar, S = E.mean(0), np.cov(E.T)
+    Sig = lam * np.diag(np.diag(S)) + (1 - lam) * S
+    assert T == pytest.approx(10 * ebar @ np.linalg.solve(Sig, ebar), rel=1e-10)
+    # lambda = 1: the naive sum of squared t values
+    t = ebar / (E.std(0, ddof=1) / np.sqrt(10))
+    assert naive_chi2(E) == pytest.approx(np.sum(t ** 2), rel=1e-12)
+    # the whitener gives the same quadratic form (used by the fit and the Fisher matrix)
+    W = whitener(E)
+    v = W(ebar)
+    assert v @ v == pytest.approx(T, rel=1e-10)
+    J = rng.standard_normal((40, 3))
+    np.testing.assert_allclose(W.matrix(J).T @ W.matrix(J),
+                               J.T @ np.linalg.solve(Sig / 10, J), rtol=1e-9)
+
+
+def test_shrinkage_intensity_is_schaefer_strimmer():
+    rng = np.random.default_rng(1)
+    E, _ = _correlated(rng, 8, 25, rho=0.5)
+    Xc = E - E.mean(0)
+    X = Xc / Xc.std(0, ddof=1)
+    R = len(X)
+    w = X[:, :, None] * X[:, None, :]
+    r = w.sum(0) / (R - 1)
+    var = R / (R - 1) ** 3 * ((w - w.mean(0)) ** 2).sum(0)
+    off = ~np.eye(X.shape[1], dtype=bool)
+    assert shrinkage_lambda(X) == pytest.approx(var[off].sum() / (r[off] ** 2).sum(), rel=1e-10)
+
+
+def test_sign_flip_test_holds_its_level_under_correlated_noise():
+    """300 ensembles of 8 repeats, strongly correlated values: rejected at alpha = 0.05 in
+    5 % of them within 3 binomial SE (the test is exact; a naive chi^2 would not be)."""
+    rng = np.random.default_rng(2)
+    n, alpha = 300, 0.05
+    rej = 0
+    for _ in range(n):
+        E, _ = _correlated(rng, 8, 30, rho=0.9)
+        rej += consistency_test(E, alpha=alpha, min_repeats=5).verdict == INCONSISTENT
+    assert abs(rej / n - alpha) <= 3 * np.sqrt(alpha * (1 - alpha) / n)
+
+
+def test_an_offset_far_beyond_the_noise_is_inconsistent_and_the_truth_is_not():
+    rng = np.random.default_rng(3)
+    E, _ = _correlated(rng, 10, 60)
+    c = consistency_test(E + 1.5)
+    assert c.verdict == INCONSISTENT and c.p_value == pytest.approx(2 / 1024)
+    assert consistency_test(E).verdict == CONSISTENT
+
+
+def test_too_few_repeats_for_a_verdict():
+    rng = np.random.default_rng(4)
+    E, _ = _correlated(rng, 7, 30)
+    c = consistency_test(E + 5.0, alpha=0.01, min_repeats=5)  # smallest p = 2/128 > 0.01
+    assert c.verdict == TOO_FEW and "smallest sign-flip p-value" in c.reason
+    c = consistency_test(E[:5] + 5.0, alpha=0.01, min_repeats=8)
+    assert c.verdict == TOO_FEW and "compare.min_repeats" in c.reason
+
+
+@pytest.mark.parametrize("over", [{"compare.alpha": 0.7}, {"compare.min_repeats": 3}])
+def test_bad_statistics_keys_name_the_key(over):
+    with pytest.raises(CaseError, match=list(over)[0]):
+        load_case(None, over)
+
+
+def test_bootstrap_spread_is_paired_and_centred_near_the_statistic():
+    rng = np.random.default_rng(5)
+    E, _ = _correlated(rng, 10, 40)
+    Y = E + 1.0
+    b = bootstrap_statistic(Y, [np.zeros(40), np.full(40, 0.1)], n_boot=300)
+    T = hotelling_shrunk(Y)[0]
+    assert b.shape == (300, 2)
+    assert abs(np.median(b[:, 0]) - T) < 3 * np.std(b[:, 0])
+    # paired: the difference varies less than either statistic
+    assert np.std(b[:, 1] - b[:, 0]) < np.std(b[:, 0])
+
+
+def _linear_problem(rng, R=10, m=60, noise=0.01):
+    x = np.linspace(0, 1, m)
+    J = np.stack([np.ones(m), x, np.sin(3 * x)], axis=1)
+    theta = np.array([0.5, 0.3, 0.2])
+    mu0 = J @ theta
+    E, _ = _correlated(rng, R, m, rho=0.7)
+    Y = mu0 + noise * E
+    data = TransientData(Y.reshape(R, 1, 1, m), np.array([1.0]), np.array([1.0]),
+                         np.arange(m), np.arange(m + 1.0), ("u",))
+    names = ("mu_s", "mu_d", "I0")
+    return data, LinearModel(names, theta, mu0, J), theta
+
+
+def test_inversion_of_a_linear_model_recovers_the_truth_with_finite_errors():
+    data, model, theta = _linear_problem(np.random.default_rng(6))
+    inv = invert_data(data, model, theta + 0.05, bounds={"mu_s": (0, 1), "mu_d": (0, 1),
+                                                         "I0": (0, 1)})
+    assert inv.converged and inv.n_iter <= 3
+    for k, n in enumerate(model.names):
+        assert inv.honest.constrained(n)
+        assert abs(inv.theta[k] - theta[k]) < 5 * inv.honest.errors[n]
+    # the objective is the consistency statistic itself
+    E = data.flat() - model(inv.theta)[None]
+    assert inv.statistic == pytest.approx(hotelling_shrunk(E)[0], rel=1e-8)
+
+
+def test_a_parameter_the_data_do_not_see_is_not_constrained():
+    data, model, theta = _linear_problem(np.random.default_rng(7))
+    model.J[:, 2] = 0.0
+    inv = gauss_newton(data.flat().mean(0), whitener(data.flat()), model, theta,
+                       bounds={"mu_s": (0, 1), "mu_d": (0, 1), "I0": (0, 1)})
+    assert not inv.result.constrained("I0") and inv.result.constrained("mu_s")
+    assert inv.result.formatted("I0") == "not constrained"
