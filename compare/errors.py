@@ -29,12 +29,13 @@ def bin_average(z, f, edges) -> np.ndarray:
     """Average over each bin [edges[k], edges[k+1]] of the piecewise linear f(z).
 
     ``f`` may have leading axes (e.g. time): shape ``(..., nz)`` -> ``(..., nbins)``.
-    Bins must lie within [z[0], z[-1]].
+    Bins must lie within [z[0], z[-1]] (to 1e-6 of its length; the ends are clipped).
     """
     z = np.asarray(z, float)
     f = np.asarray(f, float)
     edges = np.asarray(edges, float)
-    if edges[0] < z[0] - 1e-12 or edges[-1] > z[-1] + 1e-12:
+    tol = 1e-6 * (z[-1] - z[0])  # DEM box heights come through float32 (MDAnalysis)
+    if edges[0] < z[0] - tol or edges[-1] > z[-1] + tol:
         raise ValueError(f"bins [{edges[0]}, {edges[-1]}] outside the grid [{z[0]}, {z[-1]}]")
     dz = np.diff(z)
     cum = np.concatenate([np.zeros(f.shape[:-1] + (1,)),

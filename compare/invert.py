@@ -383,7 +383,7 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
     for lab, m in mats.items():
         try:
             preds[lab] = model([m[k] for k in names])
-        except (BlowUp, Exception) as e:  # a bad material is a row, not a crash
+        except Exception as e:  # a bad material (blow-up, bad case) is a row, not a crash
             failed[lab] = repr(e)
     stats = vd.compare_materials(data, preds, case)
     boot_sd = inv.bootstrap_sd()

@@ -53,28 +53,6 @@ def compare_materials(data, predictions: dict, case, *, n_boot: int = N_BOOT) ->
     return out
 
 
-def markdown(results: dict, alpha: float) -> list[str]:
-    """One row per material: T (bootstrap SD), T - first's T (paired SD), p, verdict."""
-    labels = list(results)
-    first = labels[0]
-    rows = ["| iCIDR material | statistic T (bootstrap SD) | T - T(" + first + ") (SD) | "
-            "mean t^2 | p-value | verdict at alpha = " + f"{alpha:g} |",
-            "|---|---|---|---|---|---|"]
-    for lab in labels:
-        r = results[lab]
-        sd = r.get("statistic_bootstrap_sd", float("nan"))
-        dsd = r.get(f"minus_{first}_bootstrap_sd", float("nan"))
-        diff = r["statistic"] - results[first]["statistic"]
-        p = r["p_value"]
-        ptxt = f"{p:.4f}" + (" (the smallest possible)" if r["n_patterns"] and
-                             p <= 2.0 / r["n_patterns"] + 1e-12 else "")
-        verdict = r["verdict"] + (f" ({r['reason']})" if r.get("reason") else "")
-        rows.append(f"| {lab} | {r['statistic']:.1f} ({sd:.1f}) | "
-                    + ("—" if lab == first else f"{diff:+.1f} ({dsd:.1f})")
-                    + f" | {r['naive_chi2_per_value']:.2f} | {ptxt} | {verdict} |")
-    return rows
-
-
 def residual_markdown(result: dict, fields=("phi", "u", "w")) -> list[str]:
     res = result["residuals_se"]
     rows = ["| t | " + " | ".join(f"{f} max abs(t) | {f} mean t^2" for f in fields) + " |",
