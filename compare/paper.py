@@ -65,8 +65,13 @@ def _validate_section(out: Path, quick: bool, case, progress, workers):
     from compare.validate import validate
 
     s = validate(case, out / "validate", progress=progress, workers=workers)
-    return ({k: s[k] for k in ("verdict", "worst_relative_error", "worst_field", "worst_time")},
-            [f"**{s['verdict']}**", "", "![Figure 8](validate/fig8.png)", "",
+    keys = ("verdict", "worst_relative_error", "worst_field", "worst_time",
+            "statistical_verdict", "statistic", "p_value", "alpha")
+    return ({k: s[k] for k in keys},
+            [f"**Paper's criterion: {s['verdict']}**", "",
+             f"**Statistical verdict: {s['statistical_verdict']}** (T = {s['statistic']:.1f}, "
+             f"p = {s['p_value']:.4f}, alpha = {s['alpha']:g})", "",
+             "![Figure 8](validate/fig8.png)", "",
              "Full error table: [validate/report.md](validate/report.md)", "",
              f"Paper: {PAPER_CLAIMS['Figure 8']}", ""])
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from compare.ensemble import EnsembleProfiles, repeat_profiles
 from compare.errors import ErrorTable, bin_average, relative_errors
-from compare.forward import ForwardModel, TransientData
+from compare.forward import BlowUp, ForwardModel, TransientData
 from icidr.provenance import atomic_path, versions, write_text_atomic
 
 METRIC = ("max over bins of |DEM mean - iCIDR bin average| / scale (and the RMS over bins), "
@@ -211,7 +211,14 @@ def statistical_section(case, data, model, sol, out: Path, *, sens=True):
     from compare import sensitivity as sn
     from compare import verdict as vd
 
-    res = vd.compare_materials(data, {"this case": data.predict(sol)}, case)["this case"]
+    try:
+        pred = data.predict(sol)
+    except BlowUp as e:  # no statistical comparison of times iCIDR did not reach
+        msg = f"no comparison: {e}"
+        return ({"statistical_verdict": msg, "statistic": float("nan"),
+                 "p_value": float("nan"), "alpha": case.compare.alpha},
+                ["## Statistical verdict", "", msg, ""])
+    res = vd.compare_materials(data, {"this case": pred}, case)["this case"]
     lines = ["## Statistical verdict (beside the paper's criterion)", "",
              f"**{res['verdict'].upper()}**: T = {res['statistic']:.1f} "
              f"(bootstrap SD {res.get('statistic_bootstrap_sd', float('nan')):.1f}), "
@@ -225,7 +232,10 @@ def statistical_section(case, data, model, sol, out: Path, *, sens=True):
                "statistical": {k: v for k, v in res.items() if k != "residuals_se"},
                "residuals_se": res["residuals_se"]}
     if sens:
-        s = sn.sensitivity(data, model)
+        try:
+            s = sn.sensitivity(data, model)
+        except BlowUp as e:
+            return summary, lines + ["## What Figure 8 constrains", "", f"Not computed: {e}", ""]
         sn.figure(s, data, out / "fig8_sensitivity.png")
         lines += ["## What Figure 8 constrains", "",
                   "Fisher matrix F = J^T C^-1 J of the material at this case's values: J the "

@@ -66,6 +66,8 @@ def residual_markdown(result: dict, fields=("phi", "u", "w")) -> list[str]:
 
 def explanation(result: dict) -> list[str]:
     R = result["n_repeats"]
+    if not result["n_patterns"]:
+        return [f"No statistical test with {R} repeat(s): {result.get('reason', '')}."]
     return [f"Statistic: T = R ebar^T Sigma_lambda^-1 ebar over the {result['n_values']} values "
             "(phi, u, w at the DEM times t > 0 and the DEM bins; t = 0 is the imposed field), "
             "ebar = DEM mean - iCIDR bin average, Sigma_lambda the repeats' sample covariance "
@@ -74,7 +76,7 @@ def explanation(result: dict) -> list[str]:
             f"distribution: all {result['n_patterns']} sign flips of the {R} repeats' deviations "
             "(exact for independent repeats with symmetric noise, whatever the correlations "
             "between bins and times); the smallest attainable p-value is "
-            f"{2 / max(result['n_patterns'], 1):.4f}. Bootstrap SD: {N_BOOT} resamplings of the "
-            "repeats with the covariance held fixed, paired across materials. mean t^2 "
-            f"(the naive chi^2 per value) is {(R - 1) / (R - 3) if R > 3 else float('nan'):.2f} "
-            f"in expectation for {R} independent values."]
+            f"{2 / result['n_patterns']:.4f}. Bootstrap SD: {N_BOOT} resamplings of the "
+            "repeats with the covariance held fixed, paired across materials. 'mean t^2' is "
+            "the naive chi^2 per value, (R - 1)/(R - 3) = "
+            f"{(R - 1) / (R - 3) if R > 3 else float('nan'):.2f} in expectation under the null."]

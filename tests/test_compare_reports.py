@@ -131,7 +131,9 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     def fake_validate(case, out, **kw):
         assert case.dem.repeats == 10 and case.cell.phi0 == 0.78  # the paper's fig. 8 case
         return {"verdict": "AGREES: largest relative error 1.00 %", "worst_relative_error":
-                0.01, "worst_field": "u", "worst_time": 3.0}
+                0.01, "worst_field": "u", "worst_time": 3.0,
+                "statistical_verdict": "inconsistent", "statistic": 1500.0, "p_value": 0.002,
+                "alpha": 0.01}
 
     fig = types.ModuleType("continuum.figures")
     fig.make_figures = lambda out, quick=False: {"fig4a_png": str(out / "fig4a.png"),
@@ -142,7 +144,7 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     make_paper(tmp_path, progress=False)
     md = (tmp_path / "report.md").read_text()
     for s in ("0.01052", "fig4a_t_star | 0.0105", "| mu_s | 0.25 |", "AGREES", "0.248",
-              "< 2.5 %"):
+              "< 2.5 %", "Statistical verdict: inconsistent"):
         assert s in md, s
     monkeypatch.setattr(compare.validate, "validate", lambda *a, **k: 1 / 0)
     make_paper(tmp_path, progress=False)
