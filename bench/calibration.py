@@ -17,17 +17,25 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=200)
+    ap.add_argument("--coverage-only", action="store_true")
+    args = ap.parse_args()
+    n = args.n
+    t0 = time.perf_counter()
+    if not args.coverage_only:
+        tests_and_power(n)
+    coverage(n)
+    print(f"wall {time.perf_counter() - t0:.0f} s")
+
+
+def tests_and_power(n):
     import numpy as np
 
     from compare.consistency import INCONSISTENT, consistency_test
     from compare.forward import PARAMS
-    from compare.invert import LinearModel, invert_data
-    from compare.synthetic import SCATTER, Synthetic
+    from compare.synthetic import Synthetic
 
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--n", type=int, default=200)
-    n = ap.parse_args().n
-    t0 = time.perf_counter()
     s = Synthetic.build()
     J = s.model.jacobian(s.theta)
     F = s.fisher(J)
@@ -52,6 +60,16 @@ def main():
             curve.append(f"{ksd} SD: {rej:.2f}")
         print(f"power, {name} alone offset by k Fisher SD ({m} ensembles each): "
               + ", ".join(curve))
+
+
+def coverage(n):
+    import numpy as np
+
+    from compare.forward import PARAMS
+    from compare.invert import LinearModel, invert_data
+    from compare.synthetic import SCATTER, Synthetic
+
+    rng = np.random.default_rng(22)
     s2 = Synthetic.build(scatter={k: 1e-3 * v for k, v in SCATTER.items()})
     J2 = s2.model.jacobian(s2.theta)
     lm = LinearModel(PARAMS, s2.theta, s2.mu0, J2)
@@ -61,12 +79,12 @@ def main():
         for k, nm in enumerate(PARAMS):
             iv = inv.honest.intervals[nm]
             hj[k] += iv.lo <= s2.theta[k] <= iv.hi
-            hf[k] += abs(inv.theta[k] - s2.theta[k]) <= 1.96 * inv.result.errors[nm]
+            sd = np.sqrt(inv.result.cov[k, k])  # Fisher SD (errors[] is NaN without profiles)
+            hf[k] += abs(inv.theta[k] - s2.theta[k]) <= 1.96 * sd
     band = 3 * np.sqrt(0.95 * 0.05 / n)
     print(f"coverage of 95 % intervals, linearised model ({n} ensembles; 0.95 +- {band:.3f}):")
     print("  jackknife (t_9): " + ", ".join(f"{nm} {h / n:.3f}" for nm, h in zip(PARAMS, hj)))
     print("  Fisher (1.96 SD): " + ", ".join(f"{nm} {h / n:.3f}" for nm, h in zip(PARAMS, hf)))
-    print(f"wall {time.perf_counter() - t0:.0f} s")
 
 
 if __name__ == "__main__":
