@@ -25,7 +25,7 @@ are optimistic: C is estimated from the same R repeats. On synthetic ensembles
 (tests/test_compare_calibration.py) their 95 % intervals cover the truth in only 64-71 % of
 ensembles. The errors the report quotes are therefore the delete-one **jackknife over
 repeats** of the whole estimate (covariance re-estimated without each repeat; linearised
-refits with the best fit's J, no extra solves), with Student t_{R-1} quantiles: 95-98.5 %
+refits with the best fit's J, no extra solves), with Student t_{R-1} quantiles: 92-98.5 %
 coverage of the 95 % interval on the same ensembles. Its intervals and the "not
 constrained" rule are :func:`compare.profile.fit` of the quadratic (Gauss-Newton) chi^2
 around the best fit with the jackknife covariance, with the inversion's bounds, at
@@ -422,7 +422,7 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
              "bound), applied to the quadratic (Gauss-Newton, linearised) chi^2 around the best "
              "fit. The Fisher errors beside them use the same covariance as the fit and are "
              "optimistic (95 % intervals cover 64-71 % on synthetic ensembles, the jackknife "
-             "95-98.5 %).",
+             "92-98.5 %, bench/calibration.py).",
              "", "Fisher profile intervals (68.3 %, linearised residuals around the best fit):",
              "", "| parameter | best | interval | constrained |", "|---|---|---|---|"]
     for n in names:
