@@ -161,7 +161,7 @@ def bootstrap_refits(data, model, inv: Inversion, n_boot: int, *, rng=2, fixed=N
             Wb = whitener(Yb)
             r = gauss_newton(Yb.mean(axis=0), Wb, model, inv.theta, fixed=fixed,
                              bounds=bounds, max_iter=boot_iter, jac=inv.jacobian,
-                             refresh_jacobian=False)
+                             refresh_jacobian=False, profile=False)
             out.append(r.theta)
         except BlowUp:
             continue

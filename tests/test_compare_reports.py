@@ -151,3 +151,26 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     md = (tmp_path / "report.md").read_text()
     assert "Not produced: ZeroDivisionError" in md and "| mu_s | 0.25 |" in md
 
+
+
+@pytest.mark.slow
+def test_loop_puts_table_1_and_the_fitted_material_side_by_side(tmp_path):
+    """The closed loop on the tiny case with a given steady fit (the fit itself is
+    test_fit_end_to_end_on_a_tiny_case): both materials compared with the same repeats; a
+    fitted material iCIDR cannot run is a row saying so."""
+    from compare.loop import run_loop
+
+    case = load_case(None, TINY | {"initial.kind": "sine"})
+    fitted = dict(PAPER_TABLE_1, a=0.25, mu_s=0.3)
+    s = run_loop(case, tmp_path, progress=False, workers=1,
+                 fit_summary={"material": fitted, "params": fitted})
+    md = (tmp_path / "loop.md").read_text()
+    assert "Table 1 (case)" in md and "fitted (steady DEM)" in md and "| a | 0.314 | 0.25 |" in md
+    assert set(s["statistics"]) == {"Table 1 (case)", "fitted (steady DEM)"}
+    assert all(v["verdict"] == "too few repeats" for v in s["statistics"].values())
+    assert (tmp_path / "fitted" / "icidr_nz41.nc").exists()
+    bad = dict(fitted, phi_c=0.7)  # below phi0 = 0.78: iCIDR cannot run it
+    s = run_loop(case, tmp_path, progress=False, workers=1,
+                 fit_summary={"material": bad, "params": bad})
+    assert "fitted (steady DEM)" in s["errors"]
+    assert "not evaluated" in (tmp_path / "loop.md").read_text()
