@@ -174,3 +174,31 @@ def test_loop_puts_table_1_and_the_fitted_material_side_by_side(tmp_path):
                  fit_summary={"material": bad, "params": bad})
     assert "fitted (steady DEM)" in s["errors"]
     assert "not evaluated" in (tmp_path / "loop.md").read_text()
+
+
+def test_errors_relative_to_the_perturbation_amplitudes():
+    """An offset of 0.008 in u is 5 % of a-hat = 0.16; w and phi agree exactly."""
+    from compare.validate import perturbation_errors
+
+    ens, sol = synthetic_ensemble_and_solution(offset_u=0.008)
+    case = load_case(None, {"cell.H": 10.0, "continuum.output_times": [0.0, 0.5, 1.0],
+                            "continuum.t_end": 1.0})
+    pert = perturbation_errors(ens, sol, compare_to(ens, sol, case), case)
+    assert pert["u"]["amplitude"] == 0.16
+    assert pert["u"]["relative"] == pytest.approx(0.05, rel=1e-3)  # grid of 401 points
+    assert pert["w"]["max_abs_error"] < 1e-4 and pert["phi"]["max_abs_error"] < 1e-12
+
+
+def test_statistical_data_leave_out_t0_and_match_the_dem_times():
+    from compare.forward import TransientData
+
+    ens, sol = synthetic_ensemble_and_solution()
+    rng = np.random.default_rng(0)
+    ens.samples = {f: ens.mean[f][None] + 0.01 * rng.standard_normal((3,) + ens.mean[f].shape)
+                   for f in ("phi", "u", "w")}
+    case = load_case(None, {"cell.H": 10.0, "continuum.output_times": [0.0, 0.5, 1.0],
+                            "continuum.t_end": 1.0})
+    data = TransientData.from_ensemble(ens, case)
+    assert data.Y.shape == (3, 3, 2, 5) and list(data.t) == [0.5, 1.0]
+    pred = data.predict(sol)
+    np.testing.assert_allclose(pred[1], ens.mean["u"][1:], atol=1e-5)
