@@ -28,7 +28,11 @@ def _validate(args) -> int:
     except RuntimeError as e:  # e.g. no DEM repeat finished: one line, not a traceback
         print(f"icidr validate: error: {e}", file=sys.stderr)
         return 1
-    print(f"icidr validate: {s['verdict']}\nicidr validate: report in {out / 'report.md'}")
+    print(f"icidr validate: {s['verdict']}\nicidr validate: statistical verdict "
+          f"{s['statistical_verdict']} (T = {s['statistic']:.1f}, p = {s['p_value']:.4f}, "
+          f"alpha = {s['alpha']:g})\nicidr validate: report in {out / 'report.md'}")
+    if args.strict:
+        return 0 if s["statistical_verdict"] == "consistent" else 1
     return 0 if s["agrees"] else 1
 
 
@@ -50,6 +54,42 @@ def _fit(args) -> int:
         (f"{k} = {p[k]:.4f} +- {e[k]:.4f}" if p[k] is not None else f"{k} not constrained") +
         f" (paper {s['paper'][k]})" for k in p))
     print(f"icidr fit: Table 1 in {out / 'table1.md'}, [material] in {out / 'material.toml'}")
+    return 0
+
+
+def _invert(args) -> int:
+    from compare.invert import run_invert
+
+    case = case_from_args(args)
+    out = Path(args.out or "icidr_validate")
+    try:
+        s = run_invert(case, out, fit_dir=args.fit, n_boot=args.bootstrap, also=args.also,
+                       progress=not args.quiet, workers=args.workers, repeats=args.repeats)
+    except RuntimeError as e:
+        print(f"icidr invert: error: {e}", file=sys.stderr)
+        return 1
+    print(f"icidr invert: {s['statistical_verdict']} at the inverted material (T = "
+          f"{s['statistic']:.1f}, p = {s['p_value']:.4f}); not constrained: "
+          f"{', '.join(s['not_constrained']) or 'none'}\nicidr invert: report in "
+          f"{out / 'invert.md'}")
+    return 0
+
+
+def _loop(args) -> int:
+    from compare.loop import run_loop
+
+    case = case_from_args(args)
+    out = Path(args.out or "icidr_loop")
+    try:
+        s = run_loop(case, out, progress=not args.quiet, workers=args.workers,
+                     repeats=args.repeats)
+    except RuntimeError as e:
+        print(f"icidr loop: error: {e}", file=sys.stderr)
+        return 1
+    for lab, st in s["statistics"].items():
+        print(f"icidr loop: {lab}: {s['paper_criterion'][lab]}; statistical verdict "
+              f"{st['verdict']} (T = {st['statistic']:.1f}, p = {st['p_value']:.4f})")
+    print(f"icidr loop: report in {out / 'loop.md'}")
     return 0
 
 
@@ -119,6 +159,8 @@ def register(sub) -> None:
     v.add_argument("--steady-from", default=None, help="an ensemble directory (e.g. an icidr "
                    "fit's phi0_<phi0>/) whose steady states the repeats start from")
     _common(v)
+    v.add_argument("--strict", action="store_true", help="exit code follows the statistical "
+                   "verdict (0 only if 'consistent') instead of the paper's 2.5 %% criterion")
     v.set_defaults(func=_validate)
     f = sub.add_parser("fit", help="steady DEM at several phi0 -> fit of mu(I), Phi(I) "
                        "(Table 1, Figure 1, [material] TOML)")
@@ -127,6 +169,22 @@ def register(sub) -> None:
                    "compare.fit_phi0 = 0.76..0.80)")
     _common(f)
     f.set_defaults(func=_fit)
+    i = sub.add_parser("invert", help="fit the material to the transient DEM with iCIDR as "
+                       "forward model (reuses the repeats of `icidr validate --out DIR`)")
+    add_case_args(i, optional=True, default="fig8_validate")
+    _common(i)
+    i.add_argument("--bootstrap", type=int, default=0, metavar="N", help="N refits over "
+                   "repeats resampled with replacement (errors beside the jackknife's)")
+    i.add_argument("--fit", default=None, metavar="DIR", help="an `icidr fit` output: its "
+                   "material is the 'steady fit' column")
+    i.add_argument("--also", action="append", default=[], metavar="K=V[,K=V]",
+                   help="another material to test, Table 1 with these changes, e.g. a=0.2")
+    i.set_defaults(func=_invert)
+    lp = sub.add_parser("loop", help="closed loop: steady DEM fit -> fitted [material] -> "
+                        "iCIDR -> transient comparison, Table 1 and fitted side by side")
+    add_case_args(lp, optional=True, default="fig8_validate")
+    _common(lp)
+    lp.set_defaults(func=_loop)
     p = sub.add_parser("paper", help="regenerate Figures 1-4, 6-8 and Table 1 in one report")
     p.add_argument("--out", default=None, help="output directory (default icidr_paper)")
     p.add_argument("--quick", action="store_true", help="reduced runs (fewer repeats, "

@@ -186,6 +186,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
                         "that `icidr fit` fits (2.10), (2.11) to", "app. C, fig. 1, Table 1",
                         list_of=FLOAT, check=lambda v: len(v) >= 2 and all(0 < x < 1 for x in v),
                         allowed="at least 2 values in (0, 1)"),
+        "alpha": Key(0.01, FLOAT, "significance level of the statistical verdict (sign-flip "
+                     "test of DEM mean = iCIDR over repeats)", "", check=lambda a: 0 < a < 0.5,
+                     allowed="0 < alpha < 0.5"),
+        "min_repeats": Key(8, int, "fewest DEM repeats for a statistical verdict (below: 'too "
+                           "few repeats'; with R repeats the smallest p-value is 2/2^R)", "",
+                           check=lambda n: n >= 5, allowed=">= 5"),
         "drift_alpha": Key(0.01, FLOAT, "significance of the steadiness (no-drift) tests of "
                            "`icidr fit`, shared (Bonferroni) over quantities, tests and phi0",
                            "app. C", check=_frac, allowed="0 < drift_alpha < 1"),

@@ -83,6 +83,11 @@ def test_validate_end_to_end_on_a_tiny_case_writes_every_report_file(tmp_path):
         assert (tmp_path / f).exists(), f
     summ = json.loads((tmp_path / "summary.json").read_text())
     assert summ["repeats_ok"] == 2 and len(summ["errors"]["41"]) == 3  # t = 0, 0.5, 1
+    # 2 repeats: no statistical verdict, said so; the paper's keys stay
+    assert summ["statistical_verdict"] == "too few repeats"
+    assert summ["alpha"] == 0.01 and "p_value" in summ and "statistic" in summ
+    assert "verdict" in summ and "agrees" in summ
+    assert "Statistical verdict: too few repeats" in (tmp_path / "report.md").read_text()
     assert np.isfinite(s["worst_relative_error"])
     # at t = 0 the DEM carries the initial field: small error in u and w
     row0 = summ["errors"]["41"][0]
@@ -126,7 +131,9 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     def fake_validate(case, out, **kw):
         assert case.dem.repeats == 10 and case.cell.phi0 == 0.78  # the paper's fig. 8 case
         return {"verdict": "AGREES: largest relative error 1.00 %", "worst_relative_error":
-                0.01, "worst_field": "u", "worst_time": 3.0}
+                0.01, "worst_field": "u", "worst_time": 3.0,
+                "statistical_verdict": "inconsistent", "statistic": 1500.0, "p_value": 0.002,
+                "alpha": 0.01}
 
     fig = types.ModuleType("continuum.figures")
     fig.make_figures = lambda out, quick=False: {"fig4a_png": str(out / "fig4a.png"),
@@ -137,10 +144,61 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     make_paper(tmp_path, progress=False)
     md = (tmp_path / "report.md").read_text()
     for s in ("0.01052", "fig4a_t_star | 0.0105", "| mu_s | 0.25 |", "AGREES", "0.248",
-              "< 2.5 %"):
+              "< 2.5 %", "Statistical verdict: inconsistent"):
         assert s in md, s
     monkeypatch.setattr(compare.validate, "validate", lambda *a, **k: 1 / 0)
     make_paper(tmp_path, progress=False)
     md = (tmp_path / "report.md").read_text()
     assert "Not produced: ZeroDivisionError" in md and "| mu_s | 0.25 |" in md
 
+
+
+@pytest.mark.slow
+def test_loop_puts_table_1_and_the_fitted_material_side_by_side(tmp_path):
+    """The closed loop on the tiny case with a given steady fit (the fit itself is
+    test_fit_end_to_end_on_a_tiny_case): both materials compared with the same repeats; a
+    fitted material iCIDR cannot run is a row saying so."""
+    from compare.loop import run_loop
+
+    case = load_case(None, TINY | {"initial.kind": "sine"})
+    fitted = dict(PAPER_TABLE_1, a=0.25, mu_s=0.3)
+    s = run_loop(case, tmp_path, progress=False, workers=1,
+                 fit_summary={"material": fitted, "params": fitted})
+    md = (tmp_path / "loop.md").read_text()
+    assert "Table 1 (case)" in md and "fitted (steady DEM)" in md and "| a | 0.314 | 0.25 |" in md
+    assert set(s["statistics"]) == {"Table 1 (case)", "fitted (steady DEM)"}
+    assert all(v["verdict"] == "too few repeats" for v in s["statistics"].values())
+    assert (tmp_path / "fitted" / "icidr_nz41.nc").exists()
+    bad = dict(fitted, phi_c=0.7)  # below phi0 = 0.78: iCIDR cannot run it
+    s = run_loop(case, tmp_path, progress=False, workers=1,
+                 fit_summary={"material": bad, "params": bad})
+    assert "fitted (steady DEM)" in s["errors"]
+    assert "not evaluated" in (tmp_path / "loop.md").read_text()
+
+
+def test_errors_relative_to_the_perturbation_amplitudes():
+    """An offset of 0.008 in u is 5 % of a-hat = 0.16; w and phi agree exactly."""
+    from compare.validate import perturbation_errors
+
+    ens, sol = synthetic_ensemble_and_solution(offset_u=0.008)
+    case = load_case(None, {"cell.H": 10.0, "continuum.output_times": [0.0, 0.5, 1.0],
+                            "continuum.t_end": 1.0})
+    pert = perturbation_errors(ens, sol, compare_to(ens, sol, case), case)
+    assert pert["u"]["amplitude"] == 0.16
+    assert pert["u"]["relative"] == pytest.approx(0.05, rel=1e-3)  # grid of 401 points
+    assert pert["w"]["max_abs_error"] < 1e-4 and pert["phi"]["max_abs_error"] < 1e-12
+
+
+def test_statistical_data_leave_out_t0_and_match_the_dem_times():
+    from compare.forward import TransientData
+
+    ens, sol = synthetic_ensemble_and_solution()
+    rng = np.random.default_rng(0)
+    ens.samples = {f: ens.mean[f][None] + 0.01 * rng.standard_normal((3,) + ens.mean[f].shape)
+                   for f in ("phi", "u", "w")}
+    case = load_case(None, {"cell.H": 10.0, "continuum.output_times": [0.0, 0.5, 1.0],
+                            "continuum.t_end": 1.0})
+    data = TransientData.from_ensemble(ens, case)
+    assert data.Y.shape == (3, 3, 2, 5) and list(data.t) == [0.5, 1.0]
+    pred = data.predict(sol)
+    np.testing.assert_allclose(pred[1], ens.mean["u"][1:], atol=1e-5)

@@ -1,0 +1,470 @@
+"""Material parameters from the transient DEM: iCIDR as the forward model (item 4 of issue 8).
+
+The objective is the consistency statistic of :mod:`compare.consistency` itself,
+
+    chi^2(theta) = (ybar - mu(theta))^T (Sigma_lambda / R)^-1 (ybar - mu(theta)) = T(theta),
+
+a generalised (bounded, weighted) least-squares fit with the shrunk covariance of the DEM
+mean (fixed: estimated once from the repeats). So the inverted material has, by
+construction, the smallest statistic of all materials, and its verdict is the test of the
+whole model family at its best.
+
+Fitting and the "not constrained" rule are :func:`compare.profile.fit`. An iCIDR solve is
+~0.4 s and least squares with finite differences through an integrator with rtol = 1e-6 is
+noise-dominated, so the fit is Gauss-Newton: at the current theta_k, one solve for
+mu(theta_k) and ten for the central-difference Jacobian J_k (:meth:`ForwardModel.jacobian`),
+then :func:`compare.profile.fit` of the linearised residuals
+``W (ybar - mu_k - J_k (theta - theta_k))`` inside a trust box; the step is accepted when the
+true statistic drops (else the box is halved). At convergence the same function is called
+once more on the linearisation at the best fit with the full bounds: its covariance is the
+inverse Fisher matrix, its profile intervals and its "not constrained" verdicts are those
+of the Gauss-Newton (linearised) residuals around the best fit.
+
+**Errors.** The Fisher errors (the covariance of that fit, (J^T C^-1 J)^-1 with the shrunk C)
+are optimistic: C is estimated from the same R repeats. On synthetic ensembles
+(tests/test_compare_calibration.py) their 95 % intervals cover the truth in only 64-71 % of
+ensembles. The errors the report quotes are therefore the delete-one **jackknife over
+repeats** of the whole estimate (covariance re-estimated without each repeat; linearised
+refits with the best fit's J, no extra solves), with Student t_{R-1} quantiles: 92-98.5 %
+coverage of the 95 % interval on the same ensembles. Its intervals and the "not
+constrained" rule are :func:`compare.profile.fit` of the quadratic (Gauss-Newton) chi^2
+around the best fit with the jackknife covariance, with the inversion's bounds, at
+``delta = t_{R-1}(0.8413)^2`` (68.3 %).
+
+``bootstrap``: refits over repeats resampled with replacement; each refit re-estimates the
+covariance and is a frozen-Jacobian Gauss-Newton from the best fit (J of the best fit, one
+solve per iteration, at most ``boot_iter`` iterations).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from compare.consistency import whitener
+from compare.forward import BOUNDS, PARAMS, BlowUp
+from compare.profile import fit as profile_fit
+
+
+@dataclass
+class Inversion:
+    """Best fit (a :class:`compare.profile.FitResult`), its statistic, and the path."""
+
+    result: object
+    theta: np.ndarray
+    statistic: float
+    names: tuple
+    n_iter: int
+    history: list = field(default_factory=list)
+    jacobian: np.ndarray | None = None
+    bootstrap: np.ndarray | None = None   # (n_boot, n_params) refits
+    converged: bool = True
+    mu_best: np.ndarray | None = None     # prediction at the best fit (m,)
+    honest: object = None                 # FitResult with the jackknife covariance
+    jackknife: np.ndarray | None = None   # (R, n_params) delete-one refits
+
+    def bootstrap_sd(self) -> dict:
+        if self.bootstrap is None or len(self.bootstrap) < 2:
+            return {}
+        return {n: float(np.std(self.bootstrap[:, k], ddof=1)) for k, n in
+                enumerate(self.names)}
+
+
+def _bounds(names, bounds):
+    b = {**BOUNDS, **(bounds or {})}
+    return np.array([b[n][0] for n in names]), np.array([b[n][1] for n in names])
+
+
+def gauss_newton(ybar, W, model, theta0, *, fixed=None, bounds=None, max_iter=12, tol=0.02,
+                 dT=0.1, jac=None, refresh_jacobian=True, delta=1.0, trust=0.25,
+                 profile=True):
+    """Minimise ||W(ybar - model(theta))||^2 (module doc); -> Inversion.
+
+    ``tol``: stop when every free step is below ``tol`` Fisher standard deviations, or the
+    statistic drops by less than ``dT`` (0.1: a tenth of the Delta chi^2 of one sigma). ``trust``: initial half-width of the trust box,
+    as a fraction of each parameter's bound range. ``profile=False`` skips the profile
+    intervals of the Fisher fit (calibration runs that only need the jackknife).
+    """
+    names = model.names
+    lo, hi = _bounds(names, bounds)
+    fixed = dict(fixed or {})
+    th = np.clip(np.asarray(theta0, float).copy(), lo, hi)
+    for k, n in enumerate(names):
+        if n in fixed:
+            th[k] = fixed[n]
+
+    def stat(theta):
+        try:
+            return float(np.sum(W(ybar - model(theta).ravel()) ** 2))
+        except BlowUp:
+            return np.inf
+
+    T = stat(th)
+    if not np.isfinite(T):
+        raise BlowUp(f"iCIDR blows up at the start {dict(zip(names, th))}")
+    radius = trust * (hi - lo)
+    history = [(th.copy(), T)]
+    J = jac
+    converged = False
+    it = 0
+    for it in range(1, max_iter + 1):
+        if J is None or refresh_jacobian:
+            J = model.jacobian(th)
+        mu_k = model(th).ravel()
+        A = W.matrix(J)
+        r0 = W(ybar - mu_k)
+
+        def lin(theta, th_k=th.copy(), A=A, r0=r0):
+            return r0 - A @ (np.asarray(theta) - th_k)
+
+        box_lo, box_hi = np.maximum(lo, th - radius), np.minimum(hi, th + radius)
+        step_fit = profile_fit(lin, th, names, box_lo, box_hi, fixed=fixed, delta=delta,
+                               max_steps=0)
+        new = np.array([step_fit.params[n] for n in names])
+        Tn = stat(new)
+        if Tn <= T + 1e-9 * max(T, 1.0):  # descent (or a round-off tie at the minimum)
+            sd = np.sqrt(np.clip(np.diag(np.linalg.pinv(A.T @ A)), 0, None))
+            small = np.all(np.abs(new - th) <= tol * np.where(sd > 0, sd, np.inf))
+            done = small or T - Tn < dT
+            th, T = new, min(T, Tn)
+            history.append((th.copy(), T))
+            if done:
+                converged = True
+                break
+            radius = np.minimum(radius * 2.0, hi - lo)
+        else:
+            radius = radius / 4.0
+            if np.all(radius < 1e-6 * (hi - lo)):
+                converged = True  # no descent left in the box
+                break
+    J = model.jacobian(th) if refresh_jacobian or J is None else J
+    A = W.matrix(J)
+    r0 = W(ybar - model(th).ravel())
+    final = profile_fit(lambda theta: r0 - A @ (np.asarray(theta) - th), th, names, lo, hi,
+                        fixed=fixed, delta=delta, max_steps=40 if profile else 0)
+    inv = Inversion(final, th, T, names, it, history, J, None, converged)
+    inv.mu_best = model(th).ravel()
+    return inv
+
+
+def bootstrap_refits(data, model, inv: Inversion, n_boot: int, *, rng=2, fixed=None,
+                     bounds=None, boot_iter: int = 3) -> np.ndarray:
+    """(n_boot, n_params) refits over repeats resampled with replacement (module doc)."""
+    rng = np.random.default_rng(rng)
+    R = data.n
+    out = []
+    for _ in range(n_boot):
+        idx = rng.integers(0, R, size=R)
+        Yb = data.flat(idx)
+        try:
+            Wb = whitener(Yb)
+            r = gauss_newton(Yb.mean(axis=0), Wb, model, inv.theta, fixed=fixed,
+                             bounds=bounds, max_iter=boot_iter, jac=inv.jacobian,
+                             refresh_jacobian=False, profile=False)
+            out.append(r.theta)
+        except BlowUp:
+            continue
+    return np.array(out)
+
+
+def interval_delta(R: int, level: float = 0.6827) -> float:
+    """Delta chi^2 of a two-sided Student-t_{R-1} interval at ``level``."""
+    from scipy import stats
+
+    return float(stats.t.ppf(0.5 + level / 2, R - 1) ** 2)
+
+
+def jackknife(data, inv: Inversion, *, fixed=None, bounds=None, level: float = 0.6827):
+    """Delete-one jackknife over repeats (module doc); sets ``inv.jackknife`` and
+    ``inv.honest`` (a FitResult from :func:`compare.profile.fit`) and returns ``inv``."""
+    names = inv.names
+    fixed = dict(fixed or {})
+    free = [k for k, n in enumerate(names) if n not in fixed]
+    R = data.n
+    J = inv.jacobian[:, free]
+    mu = inv.mu_best
+    loo = []
+    for i in range(R):
+        Y = data.flat(np.delete(np.arange(R), i))
+        W = whitener(Y)
+        step = np.linalg.lstsq(W.matrix(J), W(Y.mean(axis=0) - mu), rcond=None)[0]
+        th = inv.theta.copy()
+        th[free] += step
+        loo.append(th)
+    loo = np.array(loo)
+    d = loo[:, free] - loo[:, free].mean(axis=0)
+    V = (R - 1) / R * d.T @ d
+    C = np.linalg.cholesky(np.linalg.pinv(V) + 1e-300 * np.eye(len(free))).T
+    best = inv.theta.copy()
+    lo, hi = _bounds(names, bounds)
+
+    def quad(theta):
+        return C @ (np.asarray(theta, float)[free] - best[free])
+
+    inv.jackknife = loo
+    inv.honest = profile_fit(quad, best, names, lo, hi, fixed=fixed,
+                             delta=interval_delta(R, level))
+    return inv
+
+
+def invert_data(data, model, theta0=None, *, fixed=None, bounds=None, n_boot: int = 0,
+                max_iter: int = 12, delta: float = 1.0, profile: bool = True,
+                level: float = 0.6827) -> Inversion:
+    """Invert :class:`compare.forward.TransientData` with a :class:`ForwardModel`."""
+    Y = data.flat()
+    W = whitener(Y)
+    theta0 = model.theta() if theta0 is None else theta0
+    inv = gauss_newton(Y.mean(axis=0), W, model, theta0, fixed=fixed, bounds=bounds,
+                       max_iter=max_iter, delta=delta, profile=profile)
+    jackknife(data, inv, fixed=fixed, bounds=bounds, level=level)
+    if n_boot:
+        inv.bootstrap = bootstrap_refits(data, model, inv, n_boot, fixed=fixed, bounds=bounds)
+    return inv
+
+
+class LinearModel:
+    """theta -> mu0 + J (theta - theta0): the linearised forward model (same interface as
+    :class:`compare.forward.ForwardModel`), for many-ensemble calibration runs."""
+
+    def __init__(self, names, theta0, mu0, J):
+        self.names = tuple(names)
+        self.theta0, self.mu0, self.J = np.asarray(theta0, float), np.asarray(mu0), J
+        self.n_solves = 0
+
+    def theta(self):
+        return self.theta0.copy()
+
+    def __call__(self, theta):
+        return self.mu0 + self.J @ (np.asarray(theta, float) - self.theta0)
+
+    def jacobian(self, theta):
+        return self.J
+
+
+__all__ = ["LinearModel", "PARAMS", "Inversion", "bootstrap_refits", "gauss_newton", "invert_data"]
+
+
+# -- `icidr invert`: the command ------------------------------------------------------------
+
+def _say(msg, progress):
+    import sys
+
+    if progress:
+        print(f"invert: {msg}", file=sys.stderr, flush=True)
+
+
+def transient_data(case, out_dir, *, progress=True, workers=None, repeats=None):
+    """The case's DEM ensemble (run, or reused from ``out_dir/dem`` as ``icidr validate``
+    leaves it) as :class:`compare.forward.TransientData`."""
+    from pathlib import Path
+
+    from compare.forward import TransientData
+    from compare.validate import dem_ensemble_profiles
+    from dem import run_ensemble
+
+    out = Path(out_dir)
+    res = run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
+                       workers=workers, progress=progress, repeats=repeats)
+    ens = dem_ensemble_profiles(case, out / "dem", res.repeats, progress=False)
+    return TransientData.from_ensemble(ens, case)
+
+
+def steady_fit_material(fit_dir):
+    """The [material] of an ``icidr fit`` output directory (its summary.json), or None."""
+    import json
+    from pathlib import Path
+
+    if fit_dir is None:
+        return None
+    p = Path(fit_dir) / "summary.json"
+    if not p.exists():
+        from icidr.case import CaseError
+
+        raise CaseError(f"--fit {str(fit_dir)!r}: no summary.json of `icidr fit` there")
+    s = json.loads(p.read_text())
+    return {k: float(s["material"][k]) for k in PARAMS}, s
+
+
+def parse_also(items) -> dict:
+    """``["a=0.2", "mu_s=0.2,mu_d=0.5"]`` -> {label: {name: value}}."""
+    from icidr.case import CaseError
+
+    out = {}
+    for text in items or ():
+        d = {}
+        for part in text.split(","):
+            k, _, v = part.partition("=")
+            k = k.strip()
+            if k not in PARAMS:
+                raise CaseError(f"--also {text!r}: unknown parameter {k!r}; allowed: "
+                                f"{', '.join(PARAMS)}")
+            try:
+                d[k] = float(v)
+            except ValueError:
+                raise CaseError(f"--also {text!r}: {v!r} is not a number") from None
+        out[text] = d
+    return out
+
+
+def comparison_table(names, columns: dict, stats: dict, alpha) -> list[str]:
+    """Markdown: parameters as rows, one column per material (already formatted strings),
+    then the statistic, p-value and verdict of each."""
+    labels = list(columns)
+    first = labels[0]
+    rows = ["| | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    for n in names:
+        rows.append(f"| {n} | " + " | ".join(columns[c].get(n, "") for c in labels) + " |")
+
+    def cell(lab, what):
+        r = stats[lab]
+        if what == "T":
+            return (f"{r['statistic']:.1f} ({r.get('statistic_bootstrap_sd', float('nan')):.1f})")
+        if what == "dT":
+            return "—" if lab == first else (
+                f"{r['statistic'] - stats[first]['statistic']:+.1f} "
+                f"({r.get(f'minus_{first}_bootstrap_sd', float('nan')):.1f})")
+        if what == "p":
+            return f"{r['p_value']:.4f}"
+        return r["verdict"]
+
+    rows.append("| statistic T (bootstrap SD) | " + " | ".join(cell(c, "T") for c in labels) + " |")
+    rows.append(f"| T - T({first}) (paired bootstrap SD) | " +
+                " | ".join(cell(c, "dT") for c in labels) + " |")
+    rows.append("| p-value | " + " | ".join(cell(c, "p") for c in labels) + " |")
+    rows.append(f"| verdict (alpha = {alpha:g}) | " + " | ".join(cell(c, "v") for c in labels)
+                + " |")
+    return rows
+
+
+def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
+               workers=None, repeats=None, fit_material=None) -> dict:
+    """``icidr invert``: write invert.md, invert.json, material_inverted.toml; -> summary."""
+    import json
+    import time
+    from pathlib import Path
+
+    from compare import verdict as vd
+    from compare.forward import ForwardModel
+    from icidr.case import to_toml
+    from icidr.provenance import versions, write_text_atomic
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_all = time.perf_counter()
+    data = transient_data(case, out, progress=progress, workers=workers, repeats=repeats)
+    model = ForwardModel(case, data)
+    theta1 = model.theta()
+    _say(f"{data.n} repeats, {data.flat().shape[1]} values; Gauss-Newton from the case's "
+         "[material]", progress)
+    t0 = time.perf_counter()
+    inv = invert_data(data, model, theta1)
+    t_fit = time.perf_counter() - t0
+    n_fit = model.n_solves
+    t_boot = 0.0
+    if n_boot:
+        t0 = time.perf_counter()
+        inv.bootstrap = bootstrap_refits(data, model, inv, n_boot)
+        t_boot = time.perf_counter() - t0
+    names = model.names
+    mats = {"Table 1 (case)": dict(zip(names, theta1))}
+    steady = fit_material
+    steady_summary = None
+    if steady is None and fit_dir is not None:
+        steady, steady_summary = steady_fit_material(fit_dir)
+    if steady is not None:
+        mats["steady fit"] = {k: float(steady[k]) for k in names}
+    mats["transient inversion"] = dict(zip(names, inv.theta))
+    for lab, over in parse_also(also).items():
+        th = dict(mats["Table 1 (case)"])
+        th.update(over)
+        mats[lab] = th
+    preds, failed = {}, {}
+    for lab, m in mats.items():
+        try:
+            preds[lab] = model([m[k] for k in names])
+        except Exception as e:  # a bad material (blow-up, bad case) is a row, not a crash
+            failed[lab] = repr(e)
+    stats = vd.compare_materials(data, preds, case)
+    boot_sd = inv.bootstrap_sd()
+    honest, fisher = inv.honest, inv.result
+    cols = {"Table 1 (case)": {n: f"{theta1[k]:g}" for k, n in enumerate(names)}}
+    if steady is not None:
+        if steady_summary is not None and "errors" in steady_summary:
+            e, p = steady_summary["errors"], steady_summary["params"]
+            cols["steady fit"] = {
+                n: (f"{steady[n]:.4f} ± {e[n]:.4f}" if p.get(n) is not None and e.get(n)
+                    else f"not constrained (material.toml: {steady[n]:.4g})") for n in names}
+        else:
+            cols["steady fit"] = {n: f"{steady[n]:.4f}" for n in names}
+    cols["transient inversion"] = {}
+    for n in names:
+        txt = honest.formatted(n)
+        if honest.constrained(n):
+            txt += f" (Fisher ± {fisher.errors.get(n, float('nan')):.4f}" + (
+                f", bootstrap ± {boot_sd[n]:.4f})" if n in boot_sd else ")")
+        cols["transient inversion"][n] = txt
+    for lab in mats:
+        if lab not in cols:
+            cols[lab] = {n: f"{mats[lab][n]:g}" for n in names}
+    cols = {k: v for k, v in cols.items() if k in stats}
+    table = comparison_table(names, cols, {k: stats[k] for k in cols}, case.compare.alpha)
+    lines = ["# icidr invert: the material from the transient DEM (iCIDR as forward model)", "",
+             f"{data.n} DEM repeats, {data.flat().shape[1]} values (phi, u, w at t = "
+             f"{', '.join(f'{t:g}' for t in data.t)}; the DEM bins). Objective: the "
+             "consistency statistic T itself (generalised least squares with the repeats' "
+             "shrunk covariance, fixed), bounds "
+             + ", ".join(f"{n} in [{BOUNDS[n][0]:g}, {BOUNDS[n][1]:g}]" for n in names) + ".",
+             "", *table, "",
+             "Inversion errors: delete-one jackknife over the repeats (covariance re-estimated "
+             "each time), Student t_{R-1}, 68.3 % intervals; 'not constrained' by the rule of "
+             "`compare.profile` (interval does not close inside the bounds, or best fit on a "
+             "bound), applied to the quadratic (Gauss-Newton, linearised) chi^2 around the best "
+             "fit. The Fisher errors beside them use the same covariance as the fit and are "
+             "optimistic (95 % intervals cover 64-71 % on synthetic ensembles, the jackknife "
+             "92-98.5 %, bench/calibration.py).",
+             "", "Fisher profile intervals (68.3 %, linearised residuals around the best fit):",
+             "", "| parameter | best | interval | constrained |", "|---|---|---|---|"]
+    for n in names:
+        iv = fisher.intervals[n]
+        lines.append(f"| {n} | {iv.best:.4g} | [{iv.lo:.4g}, {iv.hi:.4g}] | "
+                     f"{'yes' if iv.constrained else 'no'} |")
+    lines += ["", "Correlations of the inversion (jackknife):", "",
+              "| | " + " | ".join(honest.names) + " |", "|---|" + "---|" * len(honest.names)]
+    cc = honest.corr
+    for i, n in enumerate(honest.names):
+        lines.append(f"| {n} | " + " | ".join(f"{cc[i, j]:+.2f}" for j in
+                                             range(len(honest.names))) + " |")
+    lines += ["", *vd.explanation(stats["transient inversion"]), "",
+              f"Gauss-Newton: {inv.n_iter} iterations, converged: {inv.converged}; "
+              f"{n_fit} iCIDR solves (nz = {model.case.continuum.nz}) in {t_fit:.1f} s wall"
+              + (f"; bootstrap {n_boot} refits ({len(inv.bootstrap)} succeeded) "
+                 f"{model.n_solves - n_fit} solves in {t_boot:.1f} s" if n_boot else "") + "."]
+    if failed:
+        lines += ["", "Not evaluated (iCIDR failed): " + "; ".join(f"{k}: {v}" for k, v in
+                                                                 failed.items())]
+    write_text_atomic(out / "invert.md", "\n".join(lines) + "\n")
+    mat = {n: float(inv.theta[k]) for k, n in enumerate(names)}
+    write_text_atomic(out / "material_inverted.toml",
+                      "# Fitted by `icidr invert` to the transient DEM (iCIDR forward model).\n"
+                      "# Parameters reported 'not constrained' are best-fit values without "
+                      "meaning.\n" + to_toml({"material": mat}))
+    summary = {
+        "materials": mats, "statistics": stats, "inverted": mat,
+        "inverted_errors_jackknife": {n: honest.errors.get(n, float("nan")) for n in names},
+        "inverted_errors_fisher": {n: fisher.errors.get(n, float("nan")) for n in names},
+        "inverted_errors_bootstrap": boot_sd,
+        "not_constrained": [n for n in names if not honest.constrained(n)],
+        "statistical_verdict": stats["transient inversion"]["verdict"],
+        "statistic": stats["transient inversion"]["statistic"],
+        "p_value": stats["transient inversion"]["p_value"], "alpha": case.compare.alpha,
+        "n_solves_fit": n_fit, "n_solves_total": model.n_solves, "wall_s_fit": t_fit,
+        "wall_s_bootstrap": t_boot, "wall_s_total": time.perf_counter() - t_all,
+        "iterations": inv.n_iter, "converged": inv.converged, "failed": failed,
+        "case": case.to_toml(), "versions": versions(),
+    }
+    for k in stats:
+        stats[k].pop("residuals_se", None)
+    write_text_atomic(out / "invert.json", json.dumps(summary, indent=1, default=float))
+    _say(f"report: {out / 'invert.md'}", progress)
+    return summary
