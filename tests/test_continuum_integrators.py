@@ -1,5 +1,5 @@
-"""The two integrators (``continuum.integrator``, issue 9) solve the same problem: profiles,
-blow-up times and blow-up semantics agree between CVODE and scipy's BDF."""
+"""The two integrators (``continuum.integrator``, issue 9): blow-up semantics and the t*
+sweep agree between CVODE and scipy's BDF (profiles of figs 3, 6, 7: test_continuum_solver)."""
 
 from types import SimpleNamespace
 
@@ -11,7 +11,7 @@ from continuum.integrators import STEPPERS, cvode_available
 from continuum.model import ShearCellModel
 from icidr.case import load_case
 
-pytestmark = pytest.mark.skipif(not cvode_available(), reason="scikit-sundae not installed")
+needs_cvode = pytest.mark.skipif(not cvode_available(), reason="scikit-sundae not installed")
 
 
 def both(name, *overrides):
@@ -19,43 +19,22 @@ def both(name, *overrides):
     return solve(case, integrator="cvode"), solve(case, integrator="scipy")
 
 
-@pytest.mark.parametrize("name", ["fig6_icidr", "fig7_icidr"])
-def test_backends_agree_on_the_icidr_figures(name):
-    """Figs 6, 7 (FD Nz = 201, t in [0, 20]): max over output times and nodes of the
-    difference <= 1e-4 in phi, u and w (measured: 2e-8 for fig. 6, 2e-6 for fig. 7)."""
-    a, b = both(f"inputs/{name}.toml")
-    assert a.status == b.status == "finished" and a.integrator == "cvode"
-    assert np.array_equal(a.t, b.t) and len(a.t) == 201
-    for f in ("phi", "u", "w"):
-        assert np.max(np.abs(getattr(a, f) - getattr(b, f))) <= 1e-4, f
-    for s in (a, b):
-        assert np.ptp(s.diagnostics["mass"]) < 1e-12      # round-off: the BDF step conserves
-
-
-def test_backends_agree_on_the_mu_i_chebyshev_t_star():
-    """Fig. 3/4a: mu(I),Phi(I), Chebyshev Nz = 201 blows up at the same t* within 1 %."""
-    a, b = both("inputs/fig3_muI.toml")
-    assert a.status == b.status == "blew_up"
-    assert abs(a.t_end - b.t_end) <= 0.01 * b.t_end
-    for s in (a, b):
-        assert s.t[-1] <= s.t_end and all(np.all(np.isfinite(v)) for v in s.last_state.values())
-        assert np.ptp(s.diagnostics["mass"]) < 1e-12
-
-
 @pytest.mark.slow
+@needs_cvode
 def test_sweep_t_star_falls_with_nz_and_agrees_within_2_percent():
-    """Fig. 4b sweep (Chebyshev mu(I),Phi(I), Nz = 31..301): t* decreases with Nz on the
-    CVODE backend and each t* is within 2 % of the scipy backend's."""
+    """Fig. 4b sweep (Chebyshev mu(I),Phi(I), Nz = 31..301): every Nz >= 81 blows up, t*
+    decreases with Nz on the CVODE backend and each t* (t_end = 0.5 for the coarse grids
+    that finish) is within 2 % of the scipy backend's (measured: <= 0.3 %, at Nz = 301)."""
     case = load_case("inputs/fig4b_sweep.toml")
     rows = []
     for nz in case.continuum.nz_list:
         a, b = both("inputs/fig4b_sweep.toml", f"continuum.nz={nz}")
         assert a.status == b.status, nz
         assert abs(a.t_end - b.t_end) <= 0.02 * b.t_end, (nz, a.t_end, b.t_end)
-        rows.append((a.status, a.t_end))
-    blew = [t for st, t in rows if st == "blew_up"]
-    assert len(blew) >= 8 and all(x > y for x, y in zip(blew, blew[1:]))
-    assert [st for st, _ in rows] == sorted(st for st, _ in rows)[::-1]  # finished first
+        rows.append((nz, a.status, a.t_end))
+    blew = [t for nz, st, t in rows if st == "blew_up"]
+    assert all(st == "blew_up" for nz, st, _ in rows if nz >= 81)      # fig. 4b
+    assert all(x > y for x, y in zip(blew, blew[1:]))
 
 
 class _Drift:
@@ -80,7 +59,7 @@ class _Drift:
         return np.zeros((3, 3))
 
 
-@pytest.mark.parametrize("name", ["cvode", "scipy"])
+@pytest.mark.parametrize("name", [pytest.param("cvode", marks=needs_cvode), "scipy"])
 @pytest.mark.parametrize("rate, t_exit", [(-1.0, 0.5), (1.0, 0.3)])
 def test_leaving_0_phi_c_is_a_blow_up_with_the_last_good_state(name, rate, t_exit):
     model = _Drift(rate)
@@ -97,6 +76,7 @@ def test_leaving_0_phi_c_is_a_blow_up_with_the_last_good_state(name, rate, t_exi
         assert stepper.t_good < t_exit and model.in_domain(phi)
 
 
+@needs_cvode
 def test_cvode_rejects_an_unknown_jacobian_option():
     case = load_case("inputs/fig7_icidr.toml", ["continuum.nz=21", "continuum.t_end=0.1"])
     with pytest.raises(ValueError, match="jacobian = 'dq'.*'exact'"):
