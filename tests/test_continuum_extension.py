@@ -1,0 +1,75 @@
+"""The extension points of continuum/: trackers, the grid interface, the wall conditions."""
+
+import numpy as np
+import pytest
+
+from continuum import solve
+from continuum.grid import GRIDS, Walls
+from continuum.io import read_profiles, write_profiles
+from continuum.model import ShearCellModel
+from continuum.trackers import Diagnostics, Tracker
+from icidr.case import load_case
+
+
+def small(*extra):
+    return load_case(None, ["continuum.nz=41", "continuum.t_end=2.0", "continuum.n_outputs=5",
+                            *extra])
+
+
+def test_a_new_diagnostic_is_a_new_tracker(tmp_path):
+    """A Diagnostics tracker's series lands in Solution.diagnostics and in profiles.nc; the
+    default diagnostics are unchanged by it. The test diagnostic, the trapezoid integral of u
+    over the cell, is exact (1/2 of H) on the linear profile of t = 0 of IC (5.7) plus a full
+    sine period, whose trapezoid integral vanishes."""
+    case = small()
+
+    def u_mean(model, y):
+        _, u, _ = model.unpack(y)
+        return {"u_integral": float(model.grid.weights @ u)}
+
+    sol = solve(case, trackers=[Diagnostics(u_mean, ["u_integral"])])
+    ref = solve(case)
+    assert sol.diagnostics["u_integral"].shape == sol.t.shape
+    assert sol.diagnostics["u_integral"][0] == pytest.approx(case.cell.H / 2, rel=1e-12)
+    for k, v in ref.diagnostics.items():
+        assert np.array_equal(sol.diagnostics[k], v)
+    write_profiles(sol, tmp_path / "p.nc")
+    back = read_profiles(tmp_path / "p.nc")
+    assert np.array_equal(back.diagnostics["u_integral"], sol.diagnostics["u_integral"])
+
+
+def test_a_tracker_can_stop_a_run():
+    class StopAt(Tracker):
+        def handle(self, run, t, y, failure):
+            return t >= 1.0
+
+    sol = solve(small(), trackers=[StopAt()])
+    assert list(sol.t) == [0.0, 0.5, 1.0] and sol.t_end == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("scheme", list(GRIDS))
+def test_grid_interpolation_is_the_schemes_own(scheme):
+    """FD: exact for linear functions (piecewise linear); Chebyshev: exact for polynomials
+    of degree < n (the collocation polynomial)."""
+    g = GRIDS[scheme](30.0, 17, "upwind")
+    z = np.linspace(0, 30, 7)
+    f = (lambda x: 2 - 0.1 * x) if scheme == "fd" else (lambda x: (x / 30) ** 9 - x / 30)
+    vals = np.stack([f(g.z), 2 * f(g.z)])
+    out = g.interpolate(vals, z)
+    assert out.shape == (2, 7)
+    assert np.allclose(out, np.stack([f(z), 2 * f(z)]), atol=1e-12)
+
+
+def test_walls_fix_u_and_w_at_the_walls_only():
+    w = Walls(6, u_top=1.0)
+    assert list(w.unknown) == list(range(6)) + [7, 8, 9, 10] + [13, 14, 15, 16]
+    full = w.full(np.arange(14.0))
+    assert full[1, 0] == 0 and full[1, -1] == 1 and full[2, 0] == full[2, -1] == 0
+    assert np.array_equal(full[0], np.arange(6.0))
+
+
+@pytest.mark.parametrize("scheme", list(GRIDS))
+def test_pack_unpack_round_trip(scheme):
+    m = ShearCellModel.from_case(small(f"continuum.scheme={scheme}"))
+    y = np.random.default_rng(0).random(m.size)
+    assert np.array_equal(m.pack(*m.unpack(y)), y)
