@@ -16,18 +16,21 @@ tests/test_compare_dump.py against dumps written by LAMMPS):
   this way (float64) because MDAnalysis only fills ``ts.velocities`` when vx, vy AND vz
   are present;
 * MDAnalysis's reader needs x, y AND z columns. A 2-D dump without z (as the DEM driver
-  writes, contracts.md) is read by :class:`PlanarDumpReader`, the same reader with z
-  taken from the y column (z is never used: fields are averaged over x and need only y).
+  writes, :mod:`dem.outputs`) is read by the stock reader from a temporary copy with a
+  ``z = 0`` column added (:func:`_with_z_column`; z is never used: fields are averaged over
+  x and need only y); the copy is deleted with the Universe.
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
 import warnings
+import weakref
 from pathlib import Path
 
 import MDAnalysis as mda
 import numpy as np
-from MDAnalysis.coordinates.LAMMPS import DumpReader
 
 from compare.frames import Frame, stack
 
@@ -35,16 +38,20 @@ STRESS_COLUMNS = ("c_stress[1]", "c_stress[2]", "c_stress[4]")
 REQUIRED = ("id", "radius", "mass", "x", "y", "vx", "vy")
 
 
-class PlanarDumpReader(DumpReader):
-    """MDAnalysis's LAMMPS dump reader for 2-D dumps without a z column (z := y)."""
-
-    format = "LAMMPSDUMP2D"
-    _coordtype_column_names = {
-        "unscaled": ["x", "y", "y"],
-        "scaled": ["xs", "ys", "ys"],
-        "unwrapped": ["xu", "yu", "yu"],
-        "scaled_unwrapped": ["xsu", "ysu", "ysu"],
-    }
+def _with_z_column(path: str) -> str:
+    """A temporary copy of a z-less dump with ``z = 0`` appended to every atom line."""
+    fd, tmp = tempfile.mkstemp(suffix=".lammpstrj", prefix="icidr_dump_")
+    with open(path) as src, os.fdopen(fd, "w") as out:
+        atoms = False
+        for line in src:
+            if line.startswith("ITEM:"):
+                atoms = line.startswith("ITEM: ATOMS")
+                out.write(line.rstrip("\n") + " z\n" if atoms else line)
+            elif atoms:
+                out.write(line.rstrip("\n") + " 0\n")
+            else:
+                out.write(line)
+    return tmp
 
 
 def dump_columns(path: str | Path) -> list[str]:
@@ -65,11 +72,15 @@ def open_dump(path: str | Path, stress_columns=STRESS_COLUMNS) -> mda.Universe:
         raise ValueError(f"{path}: dump lacks column(s) {', '.join(missing)}; needed: "
                          f"{' '.join(REQUIRED)} (+ per-atom stress {' '.join(stress_columns)})")
     extra = ["radius", "mass", "vx", "vy"] + [c for c in stress_columns if c in cols]
-    fmt = "LAMMPSDUMP" if "z" in cols or "zs" in cols else "LAMMPSDUMP2D"
+    planar = not ({"z", "zs", "zu", "zsu"} & set(cols))
+    source = _with_z_column(path) if planar else path
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "Guessed all Masses" etc.: we read mass ourselves
-        return mda.Universe(path, topology_format="LAMMPSDUMP", format=fmt,
-                            additional_columns=extra, dt=1.0)
+        u = mda.Universe(source, topology_format="LAMMPSDUMP", format="LAMMPSDUMP",
+                         additional_columns=extra, dt=1.0)
+    if planar:
+        weakref.finalize(u, os.unlink, source)
+    return u
 
 
 def _frame_of(ts, stress_columns, V0, stress_bias, dt, step0) -> Frame:

@@ -1,71 +1,29 @@
 """Profiles of DEM runs and their ensemble statistics over repeats (app. C, fig. 8).
 
-:class:`SlabProfiles` is an MDAnalysis analysis (``prepare / single frame / conclude`` of
-``MDAnalysis.analysis.base.AnalysisBase``, results in ``.results``): it collects the
-frames of a LAMMPS dump Universe and coarse-grains them in ONE vectorised call at the end.
-:func:`repeat_profiles` coarse-grains one DEM repeat directory (frames of
-:func:`repeat_frames`, times from its ``run.json``), and :class:`EnsembleProfiles` holds
-the mean and standard deviation over repeats, per field, time and bin.
+:func:`repeat_profiles` coarse-grains one DEM repeat directory (all frames of
+:func:`repeat_frames` in ONE vectorised call, times from its ``run.json``), and
+:class:`EnsembleProfiles` holds the mean and standard deviation over repeats, per field,
+time and bin.
 """
 
 from __future__ import annotations
 
 import json
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from MDAnalysis.analysis.base import AnalysisBase
 
 from compare.coarse_grain import Profiles, bin_fields
-from compare.dump_reader import STRESS_COLUMNS, _frame_of, open_dump, read_dump
-from compare.frames import Frame, stack
+from compare.dump_reader import read_dump
+from compare.errors import bin_edges
+from compare.frames import Frame
 
 FIELDS = ("phi", "u", "w", "p", "shear_stress", "mu")
 
-class SlabProfiles(AnalysisBase):
-    """Slab fields of every frame of a dump Universe (:func:`compare.dump_reader.open_dump`).
-
-    ``SlabProfiles(u, bin_height=2, method="area", V0=1, dt=None, step0=0).run()`` ->
-    ``.results.profiles`` (a :class:`compare.coarse_grain.Profiles`, ``t`` = (step - step0)
-    dt, or the step when ``dt`` is None) and ``.results.steps``.
-    """
-
-    def __init__(self, universe, *, bin_height: float = 2.0, method: str = "area",
-                 V0: float = 1.0, dt: float | None = None, step0: int = 0,
-                 stress_bias: str = "deform", stress_columns=STRESS_COLUMNS, verbose=False):
-        super().__init__(universe.trajectory, verbose=verbose)
-        self._opts = dict(bin_height=bin_height, method=method)
-        self._read = dict(stress_columns=stress_columns, V0=V0, stress_bias=stress_bias,
-                          dt=dt, step0=step0)
-
-    def _prepare(self):
-        self._frames = []
-        self._steps = []
-
-    def _single_frame(self):
-        self._frames.append(_frame_of(self._ts, **self._read))
-        self._steps.append(int(self._ts.data["step"]))
-
-    def _conclude(self):
-        self.results.profiles = bin_fields(stack(self._frames), **self._opts)
-        self.results.steps = np.array(self._steps)
-        del self._frames
-
-
-def dump_profiles(path, *, bin_height=2.0, method="area", V0=1.0, dt=None, step0=0):
-    """Coarse-grain every frame of one dump file."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        a = SlabProfiles(open_dump(path), bin_height=bin_height, method=method, V0=V0, dt=dt,
-                         step0=step0).run()
-    return a.results.profiles
-
-
 def repeat_frames(repeat_dir, stage: str = "transient") -> Frame:
     """All frames of ``<repeat_dir>/<stage>.dump`` (stacked); times from its run.json
-    (contracts.md).
+    (``dt``, ``transient_t0_step``, ``stage_end_steps``: :mod:`dem.ensemble`).
 
     transient: t = (step - transient_t0_step) dt, so t = 0 is the velocity replacement;
     steady: t since the start of the steady stage.
@@ -129,4 +87,4 @@ class EnsembleProfiles:
 
     @property
     def edges(self) -> np.ndarray:
-        return np.concatenate([self.z - self.bin_height / 2, [self.z[-1] + self.bin_height / 2]])
+        return bin_edges(self.z, self.bin_height)

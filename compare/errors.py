@@ -22,7 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SCALES = {"phi": "phi0", "u": "V0", "w": "V0"}
+def bin_edges(centres, bin_height: float) -> np.ndarray:
+    """Edges of bins of height ``bin_height`` centred at ``centres`` (nb + 1)."""
+    c = np.asarray(centres, float)
+    return np.concatenate([c - bin_height / 2, [c[-1] + bin_height / 2]])
 
 
 def bin_average(z, f, edges) -> np.ndarray:
@@ -117,8 +120,7 @@ def relative_errors(dem_z, dem_t, dem_fields: dict, cont_z, cont_t, cont_fields:
     ``time_tol``: absolute tolerance of the time matching; a DEM frame is written at the
     timestep nearest to an output time, so pass the DEM time step ``dt``.
     """
-    edges = np.concatenate([np.asarray(dem_z) - bin_height / 2,
-                            [dem_z[-1] + bin_height / 2]])
+    edges = bin_edges(dem_z, bin_height)
     pairs, missing = match_times(dem_t, cont_t, time_tol)
     idem = [i for i, _ in pairs]
     icon = [j for _, j in pairs]

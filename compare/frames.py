@@ -6,8 +6,8 @@ bottom). A :class:`Frame` holds one snapshot (arrays of shape ``(N,)``) or a sta
 snapshots with the same particles (arrays ``(nf, N)``; ``lx``, ``ly``, ``time`` of shape
 ``(nf,)``) -- stacks are what make coarse-graining fast.
 
-Per-atom stress is the LAMMPS ``compute stress/atom`` convention (contracts.md): stress
-times the atom's area, with the sign of minus the virial, so that ``sum(s)/A`` is the
+Per-atom stress is the LAMMPS ``compute stress/atom`` convention (as :mod:`dem.deck` dumps
+it): stress times the atom's area, with the sign of minus the virial, so that ``sum(s)/A`` is the
 Cauchy stress (tension positive) and ``p = -(sxx + syy)/(2 A)``. ``stress_bias`` says what
 kinetic part LAMMPS put into it: ``"deform"`` (``compute temp/deform``: velocities about
 the streaming profile ``V0 (y - ylo)/ly``), ``"none"`` (total velocities), ``"contact"``

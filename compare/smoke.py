@@ -14,7 +14,7 @@ list: the chain works):
 * every frame run.json lists is read and holds all ``dem.n_particles`` atoms, and every
   per-atom stress is finite (:func:`frame_problems`);
 * the area coarse-graining conserves the disks' total area exactly, fields are finite, the
-  steady pressure is positive and mu in (0, 1), the steady shear rate is V0/H within 30 %;
+  steady pressure is positive and mu in (0, 1);
 * the steady mean u profile is linear within noise: the slab u of the steady frames,
   averaged over them, fits a straight line with an F-test p-value above :data:`P_MIN`
   (errors from block means, :func:`steady_profile`) and slope H du/dz within
@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.coarse_grain import Profiles, _wrap, bin_fields, shear_rate
+from compare.coarse_grain import Profiles, _wrap, bin_fields
 from compare.ensemble import EnsembleProfiles, repeat_frames
 from compare.errors import relative_errors
 from compare.frames import Frame
@@ -157,60 +157,89 @@ def check_chain(dem_out_dir, case, *, nz: int = 21, summary: dict | None = None)
     reps = _finished_repeats(Path(dem_out_dir))
     if not reps:
         return [f"{dem_out_dir}: no finished repeat to coarse-grain"]
-    H = case.cell.H
     transient = []
     for rdir in reps:
         listed = json.loads((rdir / "run.json").read_text()).get("dumps", {})
         for stage in ("steady", "transient"):
             if not (rdir / f"{stage}.dump").exists():
                 continue
-            where = f"{rdir.name}/{stage}"
-            try:
-                frames = repeat_frames(rdir, stage)
-                prof = bin_fields(frames, bin_height=case.compare.bin_height,
-                                  method=case.compare.phi_method)
-            except Exception as e:  # a reader failure is a problem, not a crash
-                problems.append(f"{where}.dump: coarse-graining failed: {e}")
+            found, frames, prof = _read_stage(rdir, stage, case, listed)
+            problems += found
+            if prof is None:
                 continue
-            times = [t for _, t in listed[stage]] if stage in listed else None
-            problems += [f"{where}: {p}" for p in
-                         frame_problems(frames, case.dem.n_particles, times, case.dem.dt)]
-            for name in ("phi", "u", "w", "p", "mu"):
-                if not np.isfinite(prof.field(name)).all():
-                    problems.append(f"{where}: non-finite {name}")
-            area = prof.phi.mean(axis=1) * H  # x L gives the disks' area per frame
-            if np.ptp(area) > 1e-9 * area.mean():
-                problems.append(f"{where}: disk area not conserved between "
-                                f"frames ({area.min():.12g} .. {area.max():.12g})")
+            where = f"{rdir.name}/{stage}"
             if stage == "steady":
-                p = prof.p.mean()
-                mu = np.nanmean(prof.tau_norm.mean(axis=0)) / p if p > 0 else float("nan")
-                if not p > 0:
-                    problems.append(f"{where}: mean pressure {p:.3g} not > 0")
-                elif not 0 < mu < 1:
-                    problems.append(f"{where}: mu = {mu:.3g} outside (0, 1)")
-                g = float(np.mean(shear_rate(prof)))
-                if abs(g * H - 1) > 0.3:
-                    problems.append(f"{where}: measured shear rate x H = "
-                                    f"{g * H:.3f}, expected 1 +- 0.3")
-                lin, stats = profile_problems(prof, H)
-                problems += [f"{where}: {p}" for p in lin]
+                found, stats = _steady_problems(prof, case.cell.H)
                 if summary is not None:
                     summary[rdir.name] = stats
             else:
-                worst = first_frame_mismatch(case, frames[0])
-                if max(worst.values()) > FIELD_SE_MAX:
-                    problems.append(f"{where}: first frame does not carry the [initial] "
-                                    f"field: worst slab off by {worst} standard errors")
+                found = _first_frame_problems(case, frames)
                 transient.append(prof)
+            problems += [f"{where}: {p}" for p in found]
     if not transient:
         return problems + ["no transient.dump to compare with iCIDR"]
     try:
         ens = EnsembleProfiles.from_profiles(transient)
     except ValueError as e:
         return problems + [f"ensemble of transient profiles: {e}"]
+    return problems + _icidr_problems(ens, case, nz)
+
+
+def _read_stage(rdir: Path, stage: str, case, listed: dict):
+    """Read and coarse-grain one stage's dump: (problems, frames, profiles or None).
+
+    Frames complete and finite (:func:`frame_problems`), fields finite, the disks' area
+    conserved between frames (area coarse-graining)."""
+    where = f"{rdir.name}/{stage}"
+    try:
+        frames = repeat_frames(rdir, stage)
+        prof = bin_fields(frames, bin_height=case.compare.bin_height,
+                          method=case.compare.phi_method)
+    except Exception as e:  # a reader failure is a problem, not a crash
+        return [f"{where}.dump: coarse-graining failed: {e}"], None, None
+    times = [t for _, t in listed[stage]] if stage in listed else None
+    problems = [f"{where}: {p}" for p in
+                frame_problems(frames, case.dem.n_particles, times, case.dem.dt)]
+    for name in ("phi", "u", "w", "p", "mu"):
+        if not np.isfinite(prof.field(name)).all():
+            problems.append(f"{where}: non-finite {name}")
+    area = prof.phi.mean(axis=1) * case.cell.H  # x L gives the disks' area per frame
+    if np.ptp(area) > 1e-9 * area.mean():
+        problems.append(f"{where}: disk area not conserved between "
+                        f"frames ({area.min():.12g} .. {area.max():.12g})")
+    return problems, frames, prof
+
+
+def _steady_problems(prof: Profiles, H: float) -> tuple[list[str], dict]:
+    """Steady stage: p > 0, mu in (0, 1), the mean u profile linear with slope V0/H within
+    :data:`SLOPE_TOL` (:func:`profile_problems`) -> (problems, linearity figures)."""
+    problems = []
+    p = prof.p.mean()
+    mu = np.nanmean(prof.tau_norm.mean(axis=0)) / p if p > 0 else float("nan")
+    if not p > 0:
+        problems.append(f"mean pressure {p:.3g} not > 0")
+    elif not 0 < mu < 1:
+        problems.append(f"mu = {mu:.3g} outside (0, 1)")
+    lin, stats = profile_problems(prof, H)
+    return problems + lin, stats
+
+
+def _first_frame_problems(case, frames: Frame) -> list[str]:
+    """Transient stage: the first frame carries the [initial] field
+    (:func:`first_frame_mismatch`)."""
+    worst = first_frame_mismatch(case, frames[0])
+    if max(worst.values()) > FIELD_SE_MAX:
+        return [f"first frame does not carry the [initial] field: worst slab off by {worst} "
+                "standard errors"]
+    return []
+
+
+def _icidr_problems(ens: EnsembleProfiles, case, nz: int) -> list[str]:
+    """A tiny iCIDR run against the ensemble: every DEM time reached, finite errors, and
+    at t = 0 (both carry the [initial] field) a difference within the DEM's noise."""
     from continuum import solve
 
+    problems = []
     sol = solve(case.replace({"continuum.nz": nz}))
     tab = relative_errors(ens.z, ens.t, ens.mean, sol.z, sol.t,
                           {"phi": sol.phi, "u": sol.u, "w": sol.w},
@@ -223,7 +252,6 @@ def check_chain(dem_out_dir, case, *, nz: int = 21, summary: dict | None = None)
         if not np.isfinite(e).all():
             problems.append(f"error table: non-finite {name} errors")
     if len(tab.t) and tab.t[0] == 0.0:
-        # at t = 0 both carry the [initial] field: the error is the DEM's noise only
         noise = {n: float(np.nanmax(ens.std[n][0]) / np.sqrt(ens.n)) if ens.n > 1 else 0.0
                  for n in ("u", "w")}
         for n in ("u", "w"):

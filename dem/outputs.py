@@ -1,7 +1,7 @@
 """What a DEM repeat wrote: the frame timesteps of its dumps and the per-stage series files.
 
-Dump columns (contracts.md): ``id type radius mass x y vx vy omegaz c_stress[1]
-c_stress[2] c_stress[4]``; per-atom stress is stress x area with the sign of -virial, its
+Dump columns (``dump custom`` of :mod:`dem.deck`): ``id type radius mass x y vx vy omegaz
+c_stress[1] c_stress[2] c_stress[4]``; per-atom stress is stress x area with the sign of -virial, its
 kinetic part about u = V0 y/H. Positions are as LAMMPS holds them: an atom not yet remapped
 (LAMMPS remaps at neighbour-list rebuilds) can lie a little outside [0, H). The frames are
 read by ``compare/`` (:func:`compare.dump_reader.read_dump`, which also wraps such atoms with

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+import tomli_w
+
 from icidr import forms
 
 
@@ -448,26 +450,17 @@ def packaged_case(name: str) -> Path:
     return p
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, float):
-        return repr(v)
+def _toml_literal(v) -> str:
+    """A value as the one-line TOML literal a user writes (``--set key=value``, key table)."""
     if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return str(v)
+        return "[" + ", ".join(_toml_literal(x) for x in v) + "]"
+    return tomli_w.dumps({"v": v})[4:].rstrip("\n")
 
 
 def to_toml(values: Mapping[str, Mapping[str, Any]]) -> str:
-    """Serialise a case (or a part of one) as TOML that :func:`load_case` reads back."""
-    lines = []
-    for section, body in values.items():
-        lines.append(f"[{section}]")
-        lines += [f"{k} = {_toml_value(v)}" for k, v in body.items()]
-        lines.append("")
-    return "\n".join(lines)
+    """Serialise a case (or a part of one) as TOML that :func:`load_case` reads back
+    (``tomli_w``)."""
+    return tomli_w.dumps({section: dict(body) for section, body in values.items()})
 
 
 def keys_markdown() -> str:
@@ -475,6 +468,6 @@ def keys_markdown() -> str:
     rows = ["| key | default | meaning | paper |", "|---|---|---|---|"]
     for section, keys in SCHEMA.items():
         for k, key in keys.items():
-            rows.append(f"| `{section}.{k}` | `{_toml_value(key.default)}` | {key.doc} | "
+            rows.append(f"| `{section}.{k}` | `{_toml_literal(key.default)}` | {key.doc} | "
                         f"{key.ref} |")
     return "\n".join(rows)
