@@ -3,6 +3,7 @@ both integrators (``continuum.integrator``)."""
 
 import numpy as np
 import pytest
+from scipy.signal import argrelmax
 
 from continuum import solve
 from continuum.convergence import sample
@@ -124,7 +125,7 @@ def test_icidr_fd_w_max_has_a_local_maximum_near_t_3_and_decays(fig7_fd):
     """Fig. 7e: rapid readjustment, local max of |w|max near t = 3, then steady by t = 20."""
     for s in fig7_fd.values():
         t, wmax = s.t, s.diagnostics["w_max"]
-        peaks = np.flatnonzero((wmax[1:-1] > wmax[:-2]) & (wmax[1:-1] > wmax[2:])) + 1
+        peaks = argrelmax(wmax)[0]
         assert len(peaks) == 1 and 2.0 < t[peaks[0]] < 4.0   # one local maximum, near t = 3
         assert np.all(wmax[t >= 15] < 0.02 * wmax[0])      # w has relaxed to 0 by t ~ 20
         # what remains at t = 20 is the slow phi mode (sec. 5: phi "decays much more
