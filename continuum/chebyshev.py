@@ -122,9 +122,7 @@ class ChebyshevJacobian:
         g = m.grid
         n = m.n
         D = g.D
-        phi, u, w = m.unpack(y)
-        _, uz, wz = g.at_stress_points(phi, u, w)
-        T, S, dT, dS = m.rheo.flux_derivatives(phi, uz, wz)
+        (phi, u, w), _, (T, S, dT, dS) = m.flux_state(y)
         inv_phi = 1 / phi
         inner = slice(1, n - 1)
         Di = D[:, inner]

@@ -205,9 +205,7 @@ class FDJacobian:
         m = self.model
         g = m.grid
         n = m.n
-        phi, u, w = m.unpack(y)
-        phis, uz, wz = g.at_stress_points(phi, u, w)
-        T, S, dT, dS = m.rheo.flux_derivatives(phis, uz, wz)
+        (phi, u, w), _, (T, S, dT, dS) = m.flux_state(y)
         Jd = np.zeros((3, 3, 3, n))
         h = g.h
         (pL, pR), (wL, wR) = g.mass_flux_face_derivatives(phi, w)

@@ -57,6 +57,13 @@ class ShearCellModel:
         phi, u, w = self.walls.full(y, y.dtype)
         return phi, u, w
 
+    def flux_state(self, y):
+        """For the Jacobian: (phi, u, w) on the nodes, (phi, u_z, w_z) at the stress points,
+        and the fluxes with their exact derivatives there, (T, S, dT, dS)."""
+        phi, u, w = self.unpack(y)
+        at = self.grid.at_stress_points(phi, u, w)
+        return (phi, u, w), at, self.rheo.flux_derivatives(*at)
+
     def in_domain(self, y) -> bool:
         """The state is finite and 0 < phi < phi_c everywhere (else the run has blown up)."""
         phi = y[:self.n]
@@ -108,9 +115,7 @@ class ShearCellModel:
         """The Jacobian by operator algebra (sparse, any grid), returned in the format of
         :meth:`jacobian`: the reference the fast assemblers are tested against."""
         g = self.grid
-        phi, u, w = self.unpack(y)
-        phis, uz, wz = g.at_stress_points(phi, u, w)
-        T, S, dT, dS = self.rheo.flux_derivatives(phis, uz, wz)
+        (phi, u, w), _, (T, S, dT, dS) = self.flux_state(y)
         csr = sp.csr_matrix
 
         def rows(v, M):
