@@ -109,8 +109,12 @@ def icidr_bin_stresses(sol, case, edges, t) -> dict:
 
 
 def strip_uniformity(rdirs, case, n_strips: int = 4) -> dict:
-    """Largest difference between x-strips of the mean u, w and phi (centre-counted), in
-    units of its standard error over repeats, per field (all output times t > 0)."""
+    """Uniformity in x: per field (phi, u, w; centre-counted) the strip-minus-cell means of
+    ``n_strips`` x-strips in units of their standard error over the R repeats (a t with
+    R - 1 dof under uniformity), at all output times t > 0 and bins: the largest |t|, and
+    the fraction of |t| > 3 beside its expectation under the null (two-sided t tail)."""
+    from scipy import stats
+
     per = []
     for rd in rdirs:
         f = repeat_frames(rd, "transient").stacked()
@@ -127,8 +131,13 @@ def strip_uniformity(rdirs, case, n_strips: int = 4) -> dict:
         per.append(np.stack(strips))  # (n_strips, 3, nt, nb)
     a = np.stack(per)[:, :, :, 1:, :]  # repeats, strips, field, t > 0, bins
     d = a - a.mean(axis=1, keepdims=True)
-    z = d.mean(axis=0) / (d.std(axis=0, ddof=1) / np.sqrt(len(per)))
-    return {k: float(np.nanmax(np.abs(z[:, j]))) for j, k in enumerate(("phi", "u", "w"))}
+    R = len(per)
+    z = d.mean(axis=0) / (d.std(axis=0, ddof=1) / np.sqrt(R))
+    out = {k: float(np.nanmax(np.abs(z[:, j]))) for j, k in enumerate(("phi", "u", "w"))}
+    out.update({f"{k} frac |t|>3": float(np.mean(np.abs(z[:, j]) > 3))
+                for j, k in enumerate(("phi", "u", "w"))})
+    out["expected frac |t|>3"] = float(2 * stats.t.sf(3, R - 1))
+    return out
 
 
 def _dem(case, out: Path, progress, workers):
@@ -172,16 +181,19 @@ def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, li
     amp = float(np.max(np.abs(np.asarray(sol.phi) - phi0)))
     rows = ["| t | max SE phi (plain) | max SE phi (control variate) | beta | "
             "max abs(phi resid)/SE | max abs(phi resid)/amp | max abs(u resid)/SE | "
-            "max abs(w resid)/SE | max abs(p resid)/SE | p resid/p | "
-            "max abs(tau resid)/SE | tau resid/tau |", "|---" * 12 + "|"]
+            "max abs(w resid)/SE | max abs(p resid)/SE | max abs(p resid)/max p | "
+            "max abs(tau resid)/SE | max abs(tau resid)/max tau |", "|---" * 12 + "|"]
     stats = {}
     for j, tj in enumerate(t):
         if tj <= 0:
             continue
         res = {k: (dem[k][0][j] - model[k][j], dem[k][1][j]) for k in dem}
         zs = {k: float(np.max(np.abs(r / s))) for k, (r, s) in res.items()}
-        rel_p = float(np.max(np.abs(res["p"][0]) / np.abs(model["p"][j])))
-        rel_t = float(np.max(np.abs(res["shear_stress"][0]) / np.abs(model["shear_stress"][j])))
+        # relative to the largest iCIDR value at that time (iCIDR's p vanishes in the
+        # dilating core, so a per-bin ratio would be meaningless there)
+        rel_p = float(np.max(np.abs(res["p"][0])) / np.max(np.abs(model["p"][j])))
+        rel_t = float(np.max(np.abs(res["shear_stress"][0])) /
+                      np.max(np.abs(model["shear_stress"][j])))
         stats[f"{tj:g}"] = {"z_max": zs, "phi_resid_over_amp":
                             float(np.max(np.abs(res["phi"][0])) / amp),
                             "se_phi_cv": float(cv["se"][j].max()),
@@ -220,8 +232,9 @@ def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, li
              "The coherent part of the residual: its k = 1 Fourier amplitudes (mean ± SE "
              "over repeats; phi with the control variate):", "",
              *residual_mode_rows(modes, (1.0, 3.0, 10.0, 20.0)), "",
-             "Uniformity in x (4 strips of the cell): largest |strip mean - cell mean|/SE: " +
-             ", ".join(f"{k} {v:.1f}" for k, v in uni.items()), "",
+             "Uniformity in x (4 strips of the cell; strip mean - cell mean in SE units, "
+             "a t with R - 1 dof if uniform): " +
+             ", ".join(f"{k} {v:.3g}" for k, v in uni.items()), "",
              "![precision Figure 8](precision.png)", ""]
     return summary, lines
 

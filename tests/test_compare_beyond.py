@@ -47,7 +47,7 @@ def test_beyond_chain_on_a_tiny_case(tmp_path):
                    cases={"precision": case, "slow": case})
     pr = s["precision"]
     assert pr["repeats"] == 3 and np.isfinite(pr["se_phi_cv_max_t_ge_1"])
-    assert set(pr["x_strip_max_z"]) == {"phi", "u", "w"}
+    assert {"phi", "u", "w", "expected frac |t|>3"} <= set(pr["x_strip_max_z"])
     assert all(np.isfinite(v) for v in pr["mean_sq_residual_se_t_ge_1"].values())
     sl = run_beyond(tmp_path, parts=("slow",), progress=False,
                     cases={"slow": case})["slow"]
