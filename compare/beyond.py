@@ -1,6 +1,7 @@
 """Beyond the paper: a Figure 8 precise enough to see phi, the stresses, the slow phi mode.
 
-``icidr beyond --out DIR`` (parts ``precision``, ``slow``; each resumable, DEM reused):
+``icidr beyond --out DIR`` (parts ``precision``, ``slow``, ``residual``; each resumable, DEM
+reused):
 
 * **precision** (case ``fig8_precision``: N = 3600 at H = 30, 10 repeats): the DEM phi
   bin means with each repeat's own phi(z, 0) as a control variate
@@ -12,6 +13,8 @@
   projected on iCIDR's late-time shape against time, the fitted DEM and iCIDR decay rates
   (:mod:`compare.slow_mode`) and the quasi-static rate of the linear analysis
   (:func:`continuum.stability.quasi_static_rate`).
+* **residual** (:func:`residual`): the coherent part of the departure against the cell
+  width, the perturbation amplitude and the material.
 """
 
 from __future__ import annotations
@@ -160,10 +163,10 @@ def _icidr(case, out: Path, progress):
     return run_continuum(case, out, case.compare.validate_nz[-1], progress=progress)
 
 
-def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, list[str]]:
-    """The precision Figure 8 (module doc) -> (summary, Markdown lines)."""
-    ok, runs = _dem(case, out, progress, workers)
-    sol = _icidr(case, out, progress)
+def _compare(case, runs, sol) -> dict:
+    """DEM repeats against an iCIDR solution at the DEM's times and bins: the bin-averaged
+    model, the DEM means and SEs (phi with its control variate), the per-repeat fields and
+    the k = 1 residual modes."""
     z, t, R = runs[0].z, runs[0].t, len(runs)
     h = runs[0].bin_height
     edges = np.concatenate([z - h / 2, [z[-1] + h / 2]])
@@ -177,6 +180,21 @@ def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, li
     for k in ("u", "w", "p", "shear_stress"):
         a = np.stack([getattr(r, k) for r in runs])
         dem[k] = (a.mean(axis=0), a.std(axis=0, ddof=1) / np.sqrt(R))
+    per = {k: np.stack([getattr(r, k) for r in runs]) for k in ("u", "w")}
+    X = np.stack([r.phi for r in runs])
+    per["phi"] = X - cv["beta"][None, :, None] * (X[:, :1, :] - phi0)
+    return {"z": z, "t": t, "R": R, "cv": cv, "model": model, "dem": dem,
+            "modes": residual_modes(per, model, z, case.cell.H, t)}
+
+
+def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, list[str]]:
+    """The precision Figure 8 (module doc) -> (summary, Markdown lines)."""
+    ok, runs = _dem(case, out, progress, workers)
+    sol = _icidr(case, out, progress)
+    c = _compare(case, runs, sol)
+    z, t, R, cv, model, dem, modes = (c[k] for k in ("z", "t", "R", "cv", "model", "dem",
+                                                     "modes"))
+    phi0 = case.cell.phi0
     late = t >= 1.0 - 1e-9
     amp = float(np.max(np.abs(np.asarray(sol.phi) - phi0)))
     rows = ["| t | max SE phi (plain) | max SE phi (control variate) | beta | "
@@ -206,10 +224,6 @@ def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, li
                     f"{rel_t:.2f} |")
     chi2 = {k: float(np.mean(((dem[k][0][late] - model[k][late]) / dem[k][1][late]) ** 2))
             for k in dem}
-    per = {k: np.stack([getattr(r, k) for r in runs]) for k in ("u", "w")}
-    per["phi"] = np.stack([r.phi for r in runs]) - cv["beta"][None, :, None] * (
-        np.stack([r.phi for r in runs])[:, :1, :] - phi0)
-    modes = residual_modes(per, model, z, case.cell.H, t)
     uni = strip_uniformity([r.dir for r in ok], case)
     se_cv_max = float(cv["se"][late].max())
     summary = {"repeats": R, "n_particles": case.dem.n_particles, "per_time": stats,
@@ -340,11 +354,56 @@ def _slow_figure(path, t, a_dem, a_icidr, r_dem, r_icidr, t_min):
     plt.close(fig)
 
 
-PARTS = {"precision": ("fig8_precision", precision), "slow": ("fig8_slow", slow)}
+RESIDUAL_TIMES = (1.0, 3.0, 10.0, 20.0)
+
+
+def residual(case, out: Path, *, progress=True, workers=None, fit_dir=None):
+    """What the departure beyond noise is not: the k = 1 residual modes of u, w, phi at a
+    few times against the cell width (the case's N and 4 N: ``fig8_validate`` and
+    ``fig8_precision``), the perturbation amplitude (the case's, half) and the material
+    (the case's, and with ``fit_dir`` the steady-DEM fit's ``material.toml``). DEM
+    ensembles: ``out/n``, ``out/half``, ``out/../precision`` (run or reused; any may be a
+    link to an existing ensemble directory)."""
+    from icidr.case import load_case
+
+    n = case.dem.n_particles
+    variants = [(f"N = {n}", case, out / "n"),
+                (f"N = {n}, half amplitude", case.replace({
+                    "initial.u_amplitude": 0.5 * case.initial.u_amplitude,
+                    "initial.w_amplitude": 0.5 * case.initial.w_amplitude}), out / "half"),
+                (f"N = {4 * n}", case.replace({"dem.n_particles": 4 * n}),
+                 out.parent / "precision")]
+    materials = [("case material", {})]
+    if fit_dir is not None:
+        fitted = load_case(Path(fit_dir) / "material.toml").material.to_dict()
+        materials.append(("steady-DEM fit", {f"material.{k}": v for k, v in fitted.items()}))
+    rows = ["| DEM | material | field | t | sin(2 pi z/H) amplitude | cos(2 pi z/H) amplitude |",
+            "|---|---|---|---|---|---|"]
+    summary = []
+    for label, c, sub in variants:
+        _, runs = _dem(c, sub, progress, workers)
+        for mlabel, over in materials:
+            cm = c.replace(over)
+            sol = _icidr(cm, sub / ("icidr_fitted" if over else "."), progress)
+            modes = _compare(cm, runs, sol)["modes"]
+            summary.append({"dem": label, "material": mlabel, "modes": modes})
+            for f in ("u", "w", "phi"):
+                for r in modes[f]:
+                    if any(abs(r["t"] - x) < 1e-3 for x in RESIDUAL_TIMES):
+                        rows.append(f"| {label} | {mlabel} | {f} | {r['t']:g} | "
+                                    f"{r['sin']:+.4f} ± {r['sin_se']:.4f} | "
+                                    f"{r['cos']:+.4f} ± {r['cos_se']:.4f} |")
+    lines = ["The coherent part of the departure, k = 1 Fourier amplitudes of DEM - iCIDR "
+             "(mean ± SE over repeats; phi with its control variate):", "", *rows, ""]
+    return {"rows": summary}, lines
+
+
+PARTS = {"precision": ("fig8_precision", precision), "slow": ("fig8_slow", slow),
+         "residual": ("fig8_validate", residual)}
 
 
 def run_beyond(out_dir, *, parts=("precision", "slow"), progress=True, workers=None,
-               cases=None) -> dict:
+               cases=None, fit_dir=None) -> dict:
     """Run the parts (module doc) into ``out_dir/<part>/``; report.md, summary.json."""
     from icidr.case import load_case, packaged_case
 
@@ -354,7 +413,8 @@ def run_beyond(out_dir, *, parts=("precision", "slow"), progress=True, workers=N
         case_name, fn = PARTS[name]
         case = (cases or {}).get(name) or load_case(packaged_case(case_name))
         _say(f"{name}: case {case_name} -> {out / name}", progress)
-        summary[name], body = fn(case, out / name, progress=progress, workers=workers)
+        kw = {"fit_dir": fit_dir} if name == "residual" else {}
+        summary[name], body = fn(case, out / name, progress=progress, workers=workers, **kw)
         write_text_atomic(out / name / "summary.json", json.dumps(summary[name], indent=1))
         lines += [f"## {name} (case `{case_name}`)", "", *body]
     lines += ["Versions: " + ", ".join(f"{k} {v}" for k, v in versions().items()), ""]

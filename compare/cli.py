@@ -111,7 +111,8 @@ def _beyond(args) -> int:
         raise CaseError(f"--parts {args.parts!r}: allowed are {', '.join(PARTS)}")
     out = Path(args.out or "icidr_beyond")
     try:
-        run_beyond(out, parts=parts, progress=not args.quiet, workers=args.workers)
+        run_beyond(out, parts=parts, progress=not args.quiet, workers=args.workers,
+                   fit_dir=args.fit)
     except RuntimeError as e:
         print(f"icidr beyond: error: {e}", file=sys.stderr)
         return 1
@@ -195,7 +196,10 @@ def register(sub) -> None:
     b = sub.add_parser("beyond", help="results beyond the paper: precision Figure 8 (phi, "
                        "stresses), the slow phi mode to t = 150")
     b.add_argument("--out", default=None, help="output directory (default icidr_beyond)")
-    b.add_argument("--parts", default="precision,slow", help="comma-separated: precision, slow")
+    b.add_argument("--parts", default="precision,slow", help="comma-separated: precision, "
+                   "slow, residual")
+    b.add_argument("--fit", default=None, help="an icidr fit directory: the residual part "
+                   "also compares with its material.toml")
     b.add_argument("--workers", type=int, default=None)
     b.add_argument("--quiet", action="store_true")
     b.set_defaults(func=_beyond)

@@ -51,6 +51,11 @@ def test_beyond_chain_on_a_tiny_case(tmp_path):
     assert all(np.isfinite(v) for v in pr["mean_sq_residual_se_t_ge_1"].values())
     sl = run_beyond(tmp_path, parts=("slow",), progress=False,
                     cases={"slow": case})["slow"]
+    rs = run_beyond(tmp_path / "r", parts=("residual",), progress=False, workers=2,
+                    cases={"residual": case})["residual"]
+    assert [r["dem"] for r in rs["rows"]] == ["N = 250", "N = 250, half amplitude",
+                                              "N = 1000"]
+    assert all(np.isfinite(r["modes"]["u"][-1]["sin"]) for r in rs["rows"])
     assert np.isfinite(sl["rate_dem"]) and sl["rate_quasi_static"] < 0
     assert (tmp_path / "precision" / "precision.png").exists()
     assert (tmp_path / "slow" / "slow_mode.png").exists()
