@@ -5,8 +5,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from icidr import errors
 from icidr.case import CaseError
-from icidr.cli import add_case_args, case_from_args
+from icidr.cli import add_case_args, add_dask_arg, case_from_args, positive_int, writable_dir
+from icidr.provenance import begin_results, finish_results
 
 
 def _float_list(text: str, name: str) -> list[float]:
@@ -21,15 +23,18 @@ def _validate(args) -> int:
     from compare.validate import validate
 
     case = case_from_args(args)
-    out = Path(args.out or "icidr_validate")
-    try:
-        s = validate(case, out, progress=not args.quiet, workers=args.workers,
-                     repeats=args.repeats)
-    except RuntimeError as e:  # e.g. no DEM repeat finished: one line, not a traceback
-        print(f"icidr validate: error: {e}", file=sys.stderr)
-        return 1
+    out = writable_dir(args.out or "icidr_validate")
+    s = validate(case, out, progress=not args.quiet, workers=args.workers,
+                 repeats=args.repeats, rerun_damaged=args.rerun_damaged)
     print(f"icidr validate: {s['verdict']}\nicidr validate: report in {out / 'report.md'}")
-    return 0 if s["agrees"] else 1
+    if s["repeats_failed"]:  # the verdict is on the others; the run is not complete
+        print(f"icidr validate: failed: {len(s['repeats_failed'])} repeat(s) failed or "
+              f"damaged ({', '.join(s['repeats_failed'])}), the verdict is on the other "
+              f"{s['repeats_ok']}; see the report" +
+              ("" if args.rerun_damaged or not s["repeats_damaged"] else
+               "; --rerun-damaged runs damaged repeats again"), file=sys.stderr)
+        return errors.FAILED
+    return errors.OK if s["agrees"] else errors.DISAGREES
 
 
 def _fit(args) -> int:
@@ -38,13 +43,13 @@ def _fit(args) -> int:
     case = case_from_args(args)
     if args.phi0:
         case = case.replace({"compare.fit_phi0": _float_list(args.phi0, "--phi0")})
-    out = Path(args.out or "icidr_fit")
-    try:
+    out = begin_results(writable_dir(args.out or "icidr_fit"))
+    try:  # (--dask reaches the ensembles through $ICIDR_DASK, set by icidr.cli.main)
         s = run_fit(case, out, progress=not args.quiet, workers=args.workers,
                     repeats=args.repeats)
     except RuntimeError as e:  # e.g. too few steady points for the fit
-        print(f"icidr fit: error: {e}", file=sys.stderr)
-        return 1
+        raise errors.RunFailed(str(e)) from e
+    finish_results(out, [p for p in out.iterdir() if p.is_file()], "icidr fit")
     p, e = s["params"], s["errors"]
     print("icidr fit: " + ", ".join(
         (f"{k} = {p[k]:.4f} +- {e[k]:.4f}" if p[k] is not None else f"{k} not constrained") +
@@ -56,10 +61,15 @@ def _fit(args) -> int:
 def _paper(args) -> int:
     from compare.paper import make_paper
 
-    out = Path(args.out or "icidr_paper")
-    make_paper(out, quick=args.quick, progress=not args.quiet, workers=args.workers)
+    out = writable_dir(args.out or "icidr_paper")
+    s = make_paper(out, quick=args.quick, progress=not args.quiet, workers=args.workers)
     print(f"icidr paper: report in {out / 'report.md'}")
-    return 0
+    bad = [k.removesuffix("_error") for k in s if k.endswith("_error")]
+    if bad:  # a disagreement is a result; a section that could not be made is a failure
+        print(f"icidr paper: failed: section(s) {', '.join(bad)} not produced; see the "
+              "report", file=sys.stderr)
+        return errors.FAILED
+    return errors.OK
 
 
 def _smoke(args) -> int:
@@ -69,10 +79,11 @@ def _smoke(args) -> int:
 
 
 def _common(p):
-    p.add_argument("--workers", type=int, default=None, help="DEM repeats run at once "
-                   "(default: cores // dem.ranks)")
-    p.add_argument("--repeats", type=int, default=None, help="override dem.repeats")
+    p.add_argument("--workers", type=positive_int, default=None, help="DEM repeats run at "
+                   "once (default: cores // dem.ranks; with --dask local: worker processes)")
+    p.add_argument("--repeats", type=positive_int, default=None, help="override dem.repeats")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_dask_arg(p)
 
 
 def register(sub) -> None:
@@ -80,6 +91,9 @@ def register(sub) -> None:
                        "errors, verdict vs the paper's 2.5 %%")
     add_case_args(v, optional=True, default="fig8_validate")
     _common(v)
+    v.add_argument("--rerun-damaged", action="store_true", help="run damaged repeats "
+                   "(truncated, unreadable or wrongly timed dump frames) again instead of "
+                   "leaving them out")
     v.set_defaults(func=_validate)
     f = sub.add_parser("fit", help="steady DEM at several phi0 -> fit of mu(I), Phi(I) "
                        "(Table 1, Figure 1, [material] TOML)")
@@ -92,8 +106,9 @@ def register(sub) -> None:
     p.add_argument("--out", default=None, help="output directory (default icidr_paper)")
     p.add_argument("--quick", action="store_true", help="reduced runs (fewer repeats, "
                    "shorter continuum figures) for a fast look")
-    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--workers", type=positive_int, default=None)
     p.add_argument("--quiet", action="store_true")
+    add_dask_arg(p)
     p.set_defaults(func=_paper)
     s = sub.add_parser("smoke", help="small-N DEM run on 2 MPI ranks; non-zero exit if "
                        "anything is off")

@@ -15,8 +15,9 @@ import time
 import traceback
 from pathlib import Path
 
+from icidr import errors
 from icidr.case import load_case, packaged_case
-from icidr.provenance import versions, write_text_atomic
+from icidr.provenance import begin_results, finish_results, versions, write_text_atomic
 
 PAPER_CLAIMS = {
     "Figure 1 / Table 1": "mu_s = 0.248, mu_d = 0.588, I0 = 0.145, phi_c = 0.817, a = 0.314 "
@@ -55,7 +56,9 @@ def _fit_section(out: Path, quick: bool, case, progress, workers):
     from compare.table1 import run_fit
 
     # the DEM of Figure 8's case (the steady stage does not depend on [initial])
-    s = run_fit(case, out / "fit", progress=progress, workers=workers)
+    fit_dir = begin_results(out / "fit")
+    s = run_fit(case, fit_dir, progress=progress, workers=workers)
+    finish_results(fit_dir, [p for p in fit_dir.iterdir() if p.is_file()], "icidr fit")
     return ({"params": s["params"], "errors": s["errors"]},
             [(out / "fit" / "table1.md").read_text(), "", "![Figure 1](fit/fig1.png)", "",
              f"Paper: {PAPER_CLAIMS['Figure 1 / Table 1']}", ""])
@@ -79,8 +82,9 @@ SECTIONS = (  # (summary key, heading, builder -> (summary value, Markdown lines
 
 
 def make_paper(out_dir, *, quick=False, progress=True, workers=None) -> dict:
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    """Every section into ``out_dir`` (a failed section is reported and the others go on:
+    ``summary[<section>_error]``); ``COMPLETE`` only when every section was produced."""
+    out = begin_results(out_dir)
     lines = ["# icidr paper: the figures and tables of Schaeffer et al. (2019) the suite covers",
              "", "Each item beside the paper's published value (the text's numbers).", ""]
     summary = {}
@@ -92,15 +96,18 @@ def make_paper(out_dir, *, quick=False, progress=True, workers=None) -> dict:
             summary[key], body = build(out, quick, case, progress, workers)
             lines += body
         except Exception as e:  # report it and go on with the other sections
-            summary[f"{key}_error"] = repr(e)
-            lines += [f"Not produced: {e!r}", ""]
-            if progress:
+            summary[f"{key}_error"] = f"{type(e).__name__}: {e}"
+            lines += [f"**Not produced: {type(e).__name__}: {e}**", ""]
+            print(f"paper: section {key} failed: {type(e).__name__}: {e}", file=sys.stderr)
+            if errors.DEBUG:
                 traceback.print_exc()
     summary["wall_s"] = time.perf_counter() - t0
     lines += [f"Wall time {summary['wall_s']:.0f} s. Versions: " +
               ", ".join(f"{k} {v}" for k, v in versions().items()), ""]
     write_text_atomic(out / "report.md", "\n".join(lines))
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=str))
+    if not any(k.endswith("_error") for k in summary):
+        finish_results(out, ["report.md", "summary.json"], "icidr paper")
     if progress:
         print(f"paper: report in {out / 'report.md'}", file=sys.stderr)
     return summary

@@ -24,7 +24,9 @@ import numpy as np
 
 from compare.ensemble import EnsembleProfiles, repeat_profiles
 from compare.errors import ErrorTable, bin_average, relative_errors
-from icidr.provenance import atomic_path, versions, write_text_atomic
+from compare.integrity import checked_ensemble
+from icidr.provenance import (atomic_path, begin_results, finish_results, versions,
+                              write_text_atomic)
 
 METRIC = ("max over bins of |DEM mean - iCIDR bin average| / scale (and the RMS over bins), "
           "scale = V0 for u and w, phi0 for phi; the iCIDR profile is averaged over each DEM "
@@ -59,16 +61,13 @@ def run_continuum(case, out_dir: Path, nz: int, *, progress=True):
 
 
 def dem_ensemble_profiles(case, dem_dir: Path, repeats, *, progress=True):
-    """Coarse-grain the transient dump of every finished repeat -> EnsembleProfiles."""
-    runs = []
-    for k, r in enumerate(repeats):
-        if not r.ok:
-            continue
-        _say(f"coarse-graining {r.dir.name} ({k + 1}/{len(repeats)})", progress)
-        runs.append(repeat_profiles(r.dir, case, "transient"))
-    if not runs:
-        raise RuntimeError("no DEM repeat finished; see the repeats' run.json / lammps.out")
-    return EnsembleProfiles.from_profiles(runs)
+    """Coarse-grain the transient dump of every finished, intact repeat -> EnsembleProfiles
+    (damaged repeats are left out and named on stderr: :mod:`compare.integrity`)."""
+    chk = checked_ensemble(case, repeats, say=(lambda m: _say(m, True)) if progress else None)
+    for r in chk.failed:
+        if r.status == "damaged":
+            print(f"validate: {r.dir.name} left out: {r.error}", file=sys.stderr)
+    return chk.ensemble
 
 
 def compare_to(ens: EnsembleProfiles, sol, case) -> ErrorTable:
@@ -198,7 +197,9 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
         f"Case: phi0 = {case.cell.phi0:g}, H = {case.cell.H:g}, initial = "
         f"{case.initial.kind} (a-hat = {case.initial.u_amplitude:g}, b-hat = "
         f"{case.initial.w_amplitude:g}), DEM N = {case.dem.n_particles}, "
-        f"{ens.n} repeats finished" + (f" ({len(failed)} failed)" if failed else "") + ".",
+        f"{ens.n} repeats compared" + (f" ({len(failed)} failed or damaged and left out: "
+                                       "see 'Failed and damaged repeats')" if failed else "")
+        + ".",
         "",
         f"**Verdict: {verdict(tab, case.compare.tolerance)}** (iCIDR nz = {nz_fine}).",
         "",
@@ -232,7 +233,10 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
                       f"t = {sols[nz_fine].t_end:g}, status {sols[nz_fine].status}): "
                       f"{tab.missing_times}"]
     if failed:
-        lines += ["", "Failed repeats: " + "; ".join(f"{r.dir.name}: {r.error}" for r in failed)]
+        lines += ["", "## Failed and damaged repeats", "",
+                  "Left out of the ensemble and counted as failed (the compared times of the "
+                  "others are unchanged); `--rerun-damaged` runs damaged ones again:", "",
+                  *(f"- {r.dir.name} ({r.status}): {r.error}" for r in failed)]
     tot = sum(timings.values())
     lines += ["", "## Time", "",
               f"LAMMPS wall time of the repeats as they were run (run.json): {lammps_s:.1f} s; "
@@ -249,16 +253,25 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
     return "\n".join(lines)
 
 
-def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dict:
-    """Run (or resume) the whole comparison; return the summary (also in summary.json)."""
+def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
+             rerun_damaged=False, dask=None) -> dict:
+    """Run (or resume) the whole comparison; return the summary (also in summary.json).
+
+    Damaged repeats (:mod:`compare.integrity`) are reported and counted as failed, or,
+    with ``rerun_damaged``, run again. ``out_dir/COMPLETE`` is written last.
+    """
     from dem import run_ensemble
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = begin_results(out_dir)
+
+    def ensemble(indices=None):
+        return run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
+                            workers=workers, progress=progress, repeats=repeats,
+                            indices=indices, dask=dask)
+
     timings = {}
     t0 = time.perf_counter()
-    res = run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
-                       workers=workers, progress=progress, repeats=repeats)
+    res = ensemble()
     timings["DEM (LAMMPS)"] = time.perf_counter() - t0
     failed = [r for r in res.repeats if not r.ok]
     sols = {}
@@ -267,7 +280,9 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dic
         sols[nz] = run_continuum(case, out, nz, progress=progress)
     timings["iCIDR"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    ens = dem_ensemble_profiles(case, out / "dem", res.repeats, progress=progress)
+    chk = checked_ensemble(case, res.repeats, rerun=ensemble if rerun_damaged else None,
+                           say=(lambda m: _say(m, True)) if progress else None)
+    ens, failed = chk.ensemble, chk.failed
     tables = {nz: compare_to(ens, s, case) for nz, s in sols.items()}
     timings["analysis (coarse-graining, errors)"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -286,6 +301,8 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dic
         "tolerance": case.compare.tolerance, "metric": METRIC,
         "errors": {str(nz): tb.rows() for nz, tb in tables.items()},
         "repeats_ok": ens.n, "repeats_failed": [r.dir.name for r in failed],
+        "repeats_damaged": {k: [str(d) for d in v] for k, v in chk.damaged.items()},
+        "repeats_rerun": [f"repeat_{k:03d}" for k in chk.rerun],
         "icidr_status": {str(nz): s.status for nz, s in sols.items()},
         "noise_floor": {k: v.tolist() for k, v in noise.items()},
         "timings_s": timings, "lammps_wall_s_as_run": lammps_s,
@@ -294,6 +311,8 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None) -> dic
     write_text_atomic(out / "report.md", report_markdown(case, ens, tables, sols, timings,
                                                          failed, lammps_s))
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
+    if not failed:  # complete: every repeat in (a failed one makes the set incomplete)
+        finish_results(out, [p for p in out.iterdir() if p.is_file()], "icidr validate")
     _say(summary["verdict"], progress)
     _say(f"report: {out / 'report.md'}", progress)
     return summary

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from icidr.cli import add_case_args, case_from_args
+from icidr import errors
 from icidr.case import CaseError
+from icidr.cli import add_case_args, add_dask_arg, case_from_args, positive_int, writable_dir
 
 
 def _dem(args) -> int:
@@ -14,14 +15,15 @@ def _dem(args) -> int:
     case = case_from_args(args)
     if not args.out:
         raise CaseError("--out DIR is required: the directory of the repeats")
+    writable_dir(args.out)
     res = run_ensemble(case, args.out, stages=args.stages, workers=args.workers,
                        ranks=args.ranks, lmp=args.lmp, mpiexec=args.mpiexec,
-                       repeats=args.repeats, progress=not args.quiet)
+                       repeats=args.repeats, progress=not args.quiet, dask=args.dask)
     for r in res.failed:
         print(f"icidr dem: {r.dir.name} (seed {r.seed}) failed: {r.error}", file=sys.stderr)
     ok = len(res.repeats) - len(res.failed)
     print(f"icidr dem: {ok}/{len(res.repeats)} repeats finished in {args.out}")
-    return 0 if res.ok else 1
+    return errors.OK if res.ok else errors.FAILED
 
 
 def _launcher_args(p):
@@ -37,11 +39,13 @@ def register(sub) -> None:
     p.add_argument("--stages", default="prepare,steady,transient",
                    help="comma-separated consecutive stages (default: all): prepare, "
                    "steady, transient")
-    p.add_argument("--repeats", type=int, default=None, help="override dem.repeats")
-    p.add_argument("--ranks", type=int, default=None, help="MPI ranks per repeat "
+    p.add_argument("--repeats", type=positive_int, default=None,
+                   help="override dem.repeats")
+    p.add_argument("--ranks", type=positive_int, default=None, help="MPI ranks per repeat "
                    "(default: dem.ranks)")
-    p.add_argument("--workers", type=int, default=None, help="repeats run at once "
+    p.add_argument("--workers", type=positive_int, default=None, help="repeats run at once "
                    "(default: cores // ranks)")
+    add_dask_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     _launcher_args(p)
     p.set_defaults(func=_dem)

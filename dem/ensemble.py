@@ -9,6 +9,16 @@ it as the stage's last act), so a rerun skips finished repeats and resumes an un
 one from the restart of its last finished stage (``-var start <stage>``); an interrupted
 stage is rerun from its start, which reproduces what an uninterrupted run does.
 
+Ctrl-C (or SIGTERM) stops the running LAMMPS processes (each runs in its own session, so
+only the driver sees the terminal's Ctrl-C and stops them in order), marks those repeats
+``"status": "interrupted"`` in their ``run.json`` and re-raises KeyboardInterrupt. The time
+step is checked against the contact time (:func:`dem.contact.check_time_step`) before any
+LAMMPS starts.
+
+``dask=ADDRESS`` (or ``"local"``, or the environment variable ``ICIDR_DASK``) sends every
+repeat as one task to a Dask cluster (:mod:`dem.dask_runner`); the task runs the same
+:func:`run_repeat` on a worker, so reuse, failure isolation and the files are the same.
+
 Per repeat: ``in.deck``, ``log.lammps``, ``*.restart``, ``steady.dump``, ``transient.dump``,
 ``series.csv`` (see :mod:`dem.outputs`), ``run.json`` (case TOML, seed, ranks, versions,
 dt, ``transient_t0_step``, the (step, time) of every dump frame, the steadiness verdict of
@@ -19,6 +29,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -32,6 +43,7 @@ import numpy as np
 from icidr.case import CaseError
 from icidr.provenance import versions, write_text_atomic
 from dem import identity, outputs, steady
+from dem.contact import check_time_step
 from dem.deck import STAGES, deck_text, schedule
 from dem.lammps_env import Launcher, launcher as default_launcher
 from dem.lees_edwards import shear_rate
@@ -44,6 +56,11 @@ class RepeatResult:
     dir: Path
     ok: bool
     error: str | None = None
+    status: str = ""  # finished | failed | interrupted | not started
+
+    def __post_init__(self):
+        if not self.status:
+            self.status = "finished" if self.ok else "failed"
 
 
 @dataclass
@@ -58,6 +75,10 @@ class EnsembleResult:
     @property
     def failed(self) -> list[RepeatResult]:
         return [r for r in self.repeats if not r.ok]
+
+    @property
+    def interrupted(self) -> bool:
+        return any(r.status in ("interrupted", "not started") for r in self.repeats)
 
 
 def repeat_dir(out_dir: Path, index: int) -> Path:
@@ -168,6 +189,19 @@ STAGE_FILES = {"prepare": ("prepare.restart",),
                              "slabs_transient.dat")}
 
 
+def discard_stage(rdir: Path, stage: str) -> None:
+    """Remove the files of ``stage`` and of the stages after it (a damaged stage that is to
+    be run again from the restart of the stage before it); run.json says so."""
+    rdir = Path(rdir)
+    for s in STAGES[STAGES.index(stage):]:
+        for name in STAGE_FILES[s]:
+            (rdir / name).unlink(missing_ok=True)
+    meta = _read_json(rdir / "run.json")
+    if meta:
+        meta.update({"status": "discarded", "error": f"{stage} stage discarded (damaged)"})
+        write_text_atomic(rdir / "run.json", json.dumps(meta, indent=1, default=str))
+
+
 def _reuse_or_refuse(rdir: Path, meta: dict, ids: dict, stages) -> None:
     """Keep the finished stages whose identity (:mod:`dem.identity`) is unchanged.
 
@@ -198,10 +232,52 @@ def _reuse_or_refuse(rdir: Path, meta: dict, ids: dict, stages) -> None:
                         "use another --out or remove it")
 
 
+def _run_lammps(cmd, rdir: Path, stop, procs, index, progress_info) -> int | None:
+    """Run LAMMPS in ``rdir`` in its own session; its exit code, or None if ``stop`` was set
+    (then the whole process group was terminated)."""
+    with open(rdir / "lammps.out", "w") as out:
+        p = subprocess.Popen(cmd, cwd=rdir, stdout=out, stderr=subprocess.STDOUT,
+                             env={**os.environ, "OMP_NUM_THREADS": "1"},
+                             start_new_session=True)
+        if procs is not None:
+            procs[index] = (p, *progress_info)
+        try:
+            while True:
+                try:
+                    return p.wait(timeout=0.5)
+                except subprocess.TimeoutExpired:
+                    if stop is not None and stop.is_set():
+                        _stop_process(p)
+                        return None
+        except BaseException:  # e.g. KeyboardInterrupt in a single-threaded caller
+            _stop_process(p)
+            raise
+
+
+def _stop_process(p: subprocess.Popen) -> None:
+    """SIGTERM to LAMMPS's process group (mpiexec and its ranks), SIGKILL after 10 s."""
+    for sig, wait in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(p.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            pass
+        try:
+            p.wait(timeout=wait)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
 def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | None = None,
-               lau: Launcher | None = None, procs: dict | None = None) -> RepeatResult:
-    """Run (or resume, or skip) one repeat; never raises for a LAMMPS failure."""
+               lau: Launcher | None = None, procs: dict | None = None,
+               stop=None) -> RepeatResult:
+    """Run (or resume, or skip) one repeat; never raises for a LAMMPS failure.
+
+    ``stop``: an object with ``is_set()`` (a ``threading.Event``, a Dask ``Event``); when it
+    is set LAMMPS is stopped and the repeat is marked interrupted.
+    """
     stages = _normalise_stages(stages)
+    check_time_step(case)
     seed = case.dem.seed + index
     ranks = ranks or case.dem.ranks
     rdir = repeat_dir(out_dir, index)
@@ -238,13 +314,14 @@ def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | N
             cmd = lau.command(ranks) + ["-in", "in.deck", "-var", "start", start,
                                         "-log", "none", "-screen", "none", "-nocite"]
             t0 = time.time()
-            with open(rdir / "lammps.out", "w") as out:
-                p = subprocess.Popen(cmd, cwd=rdir, stdout=out, stderr=subprocess.STDOUT,
-                                     env={**os.environ, "OMP_NUM_THREADS": "1"})
-                if procs is not None:
-                    procs[index] = (p, rdir, sch.stage_start(start), sch.stage_end[todo[-1]])
-                rc = p.wait()
+            rc = _run_lammps(cmd, rdir, stop, procs, index,
+                             (rdir, sch.stage_start(start), sch.stage_end[todo[-1]]))
             meta.setdefault("wall_seconds", {})[",".join(todo)] = round(time.time() - t0, 3)
+            if rc is None:  # stopped by Ctrl-C / SIGTERM: not a failure, a rerun resumes
+                meta.update({"status": "interrupted", "error": None})
+                write_text_atomic(meta_path, json.dumps(meta, indent=1, default=str))
+                return RepeatResult(index, seed, rdir, False, "interrupted",
+                                    status="interrupted")
             if rc != 0 or first_missing_stage(rdir, stages) is not None:
                 raise RuntimeError(_last_error(rdir) + f" (exit code {rc})")
         checks = _collect(case, rdir, meta)
@@ -254,6 +331,10 @@ def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | N
         write_text_atomic(meta_path, json.dumps(meta, indent=1))
         return RepeatResult(index, seed, rdir, True, None)
     except CaseError:
+        raise
+    except KeyboardInterrupt:  # called from the main thread itself: LAMMPS was stopped
+        meta.update({"status": "interrupted", "error": None})
+        write_text_atomic(meta_path, json.dumps(meta, indent=1, default=str))
         raise
     except Exception as e:  # a failed repeat is reported, the others go on
         meta.update({"status": "failed", "error": str(e)})
@@ -305,57 +386,63 @@ class _Progress(threading.Thread):
                   file=sys.stderr, flush=True)
 
 
+def dask_address(dask: str | None = None) -> str | None:
+    """The Dask scheduler to use: ``dask``, else $ICIDR_DASK, else None (local threads)."""
+    a = dask if dask is not None else os.environ.get("ICIDR_DASK", "")
+    return a.strip() or None
+
+
 def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
                  ranks: int | None = None, lmp: str | None = None,
-                 mpiexec: str | None = None, repeats: int | None = None) -> EnsembleResult:
-    """Run the ensemble of ``dem.repeats`` repeats (contracts.md: dem -> compare)."""
+                 mpiexec: str | None = None, repeats: int | None = None,
+                 indices=None, dask: str | None = None) -> EnsembleResult:
+    """Run the ensemble of ``dem.repeats`` repeats (contracts.md: dem -> compare).
+
+    ``indices``: run only these repeats (e.g. damaged ones); ``dask``: see the module.
+    """
     stages = _normalise_stages(stages)
+    check_time_step(case)  # before any LAMMPS starts
     ranks = ranks or case.dem.ranks
     n = repeats or case.dem.repeats
+    ks = list(range(n)) if indices is None else sorted(indices)
     out_dir = Path(out_dir)
-    lau = default_launcher(lmp, mpiexec)
-    workers = workers or min(n, default_workers(ranks))
+    address = dask_address(dask)
+    lau = None if address else default_launcher(lmp, mpiexec)
+    workers = workers or min(len(ks) or 1, default_workers(ranks))
     sch = schedule(case)
     procs: dict = {}
     done: list = []
     steps_of = {}
-    for k in range(n):
+    for k in ks:
         start = first_missing_stage(repeat_dir(out_dir, k), stages)
         steps_of[k] = 0 if start is None else sch.stage_end[stages[-1]] - sch.stage_start(start)
     todo_steps = sum(steps_of.values())
-    mon = _Progress(case, procs, todo_steps, n, done) if progress else None
+    mon = _Progress(case, procs, todo_steps, len(ks), done) if progress else None
     if mon:
-        print(f"dem: {n} repeats x {ranks} rank(s), {workers} at a time, {todo_steps:,} steps "
+        where = f"on Dask ({address})" if address else f"{workers} at a time"
+        print(f"dem: {len(ks)} repeats x {ranks} rank(s), {where}, {todo_steps:,} steps "
               f"to run -> {out_dir}", file=sys.stderr, flush=True)
         mon.start()
 
-    stopping = threading.Event()
-
-    def one(k):
-        r = run_repeat(case, k, out_dir, stages=stages, ranks=ranks, lau=lau, procs=procs)
-        if stopping.is_set():
-            return r
+    def report(r):
         done.append(r)
         if mon:
-            mon.finished_steps += steps_of[k]
+            mon.finished_steps += steps_of[r.index]
             msg = "ok" if r.ok else f"FAILED: {r.error}"
             print(f"dem: {r.dir.name} (seed {r.seed}) {msg}", file=sys.stderr, flush=True)
-        return r
 
-    ex = ThreadPoolExecutor(max_workers=workers)
-    futures = []
     try:
-        futures = [ex.submit(one, k) for k in range(n)]
-        results = [f.result() for f in futures]
-    except BaseException:  # Ctrl-C etc.: stop the running LAMMPS; a rerun resumes
-        stopping.set()
-        for f in futures:
-            f.cancel()
-        for p, *_ in list(procs.values()):
-            p.terminate()
-        raise
+        if address:
+            from dem.dask_runner import run_on_dask
+
+            results = run_on_dask(address, case, out_dir, ks, stages=stages, ranks=ranks,
+                                  lmp=lmp, mpiexec=mpiexec, workers=workers, procs=procs,
+                                  steps=(sch.stage_start, sch.stage_end, stages),
+                                  on_done=report)
+        else:
+            results = _run_threads(case, out_dir, ks, stages, ranks, lau, workers, procs,
+                                   report)
     finally:
-        ex.shutdown(wait=True)
         if mon:
             mon.stop.set()
     for r in results:
@@ -364,3 +451,31 @@ def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
             print(f"dem: warning: {r.dir.name} not steady by the plateau test "
                   f"({v.get('reason')}); consider a longer dem.steady_time", file=sys.stderr)
     return EnsembleResult(out_dir, results)
+
+
+def _run_threads(case, out_dir, ks, stages, ranks, lau, workers, procs, report):
+    """Repeats as local LAMMPS processes, ``workers`` at a time; Ctrl-C stops them all,
+    marks them interrupted and re-raises."""
+    stop = threading.Event()
+
+    def one(k):
+        if stop.is_set():
+            return None
+        r = run_repeat(case, k, out_dir, stages=stages, ranks=ranks, lau=lau, procs=procs,
+                       stop=stop)
+        if not stop.is_set():
+            report(r)
+        return r
+
+    ex = ThreadPoolExecutor(max_workers=workers)
+    futures = []
+    try:
+        futures = [ex.submit(one, k) for k in ks]
+        return [f.result() for f in futures]
+    except BaseException:  # Ctrl-C etc.: stop the running LAMMPS; a rerun resumes
+        stop.set()
+        for f in futures:
+            f.cancel()
+        raise
+    finally:
+        ex.shutdown(wait=True)  # the running repeats stop LAMMPS within 0.5 s

@@ -378,9 +378,17 @@ def _read_toml(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     if path in seen:
         raise CaseError(f"include cycle: {' -> '.join(str(p) for p in seen + (path,))}")
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise CaseError(f"case file {str(path)!r} does not exist") from None
+    except IsADirectoryError:
+        raise CaseError(f"case file {str(path)!r} is a directory; expected a TOML file "
+                        "or a packaged case name") from None
+    except UnicodeDecodeError as e:
+        raise CaseError(f"case file {str(path)!r} is not UTF-8 text (byte {e.start}): "
+                        "expected a TOML file") from None
+    except OSError as e:
+        raise CaseError(f"case file {str(path)!r} cannot be read: {e.strerror or e}") from None
     except tomllib.TOMLDecodeError as e:
         raise CaseError(f"case file {str(path)!r} is not valid TOML: {e}") from None
     includes = raw.pop("include", [])

@@ -1,13 +1,28 @@
-"""What every output carries (package versions) and atomic writes (a crash loses nothing)."""
+"""What every output carries (package versions), atomic writes (a crash loses nothing) that
+respect the umask, and the completion mark of a results directory.
+
+A results directory (``icidr validate/fit/paper/figures --out DIR``) is complete exactly
+when it holds ``COMPLETE``: :func:`begin_results` removes the mark when a run starts writing
+there and :func:`finish_results` writes it last (the files written, with sizes and SHA-256),
+so a crash or Ctrl-C leaves a directory that is visibly incomplete, never new CSVs beside an
+old ``report.md`` that look like one result.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import json
 import os
 import platform
 import tempfile
+import threading
+import time
 from importlib import metadata
 from pathlib import Path
+
+COMPLETE = "COMPLETE"
+_umask_lock = threading.Lock()
 
 _PACKAGES = ("icidr", "numpy", "scipy", "matplotlib", "lammps", "MDAnalysis", "mpich")
 
@@ -23,15 +38,33 @@ def versions() -> dict[str, str]:
     return out
 
 
+def umask() -> int:
+    """The process's umask (read from /proc where possible: no change of the process state)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    with _umask_lock:
+        m = os.umask(0o022)
+        os.umask(m)
+    return m
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike):
-    """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically."""
+    """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically,
+    with the mode an ordinary ``open(path, "w")`` gives (0666 less the umask; mkstemp's own
+    0600 would hide reports from collaborators)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     os.close(fd)
     try:
         yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~umask())
         os.replace(tmp, path)
     finally:
         with contextlib.suppress(FileNotFoundError):
@@ -46,3 +79,35 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
+
+
+def begin_results(out_dir: str | os.PathLike) -> Path:
+    """Start writing a results set into ``out_dir``: it becomes visibly incomplete (its
+    ``COMPLETE`` mark is removed) until :func:`finish_results`."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / COMPLETE).unlink(missing_ok=True)
+    return out
+
+
+def is_complete(out_dir: str | os.PathLike) -> bool:
+    return (Path(out_dir) / COMPLETE).is_file()
+
+
+def finish_results(out_dir: str | os.PathLike, files, command: str = "") -> None:
+    """Write ``out_dir/COMPLETE`` last: what was written (size, SHA-256) and when."""
+    out = Path(out_dir)
+    rows = {}
+    for f in files:
+        p = Path(f)
+        p = p if p.is_absolute() else out / p
+        if p.is_file() and not p.name.startswith(".") and p.name != COMPLETE:
+            h = hashlib.sha256()
+            with open(p, "rb") as fh:
+                for chunk in iter(lambda: fh.read(1 << 20), b""):
+                    h.update(chunk)
+            rel = os.path.relpath(p, out)
+            rows[rel] = {"bytes": p.stat().st_size, "sha256": h.hexdigest()}
+    write_text_atomic(out / COMPLETE, json.dumps(
+        {"command": command, "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+         "files": rows, "versions": versions()}, indent=1) + "\n")

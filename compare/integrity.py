@@ -1,0 +1,309 @@
+"""Damaged DEM repeats: found by file and frame, counted as failed, never silently cut.
+
+A repeat's ``<stage>.dump`` must hold exactly the frames its schedule writes
+(:func:`dem.deck.schedule`: one per output time of the case, or per steady dump interval),
+each with all ``dem.n_particles`` atom lines of the dump's columns, every value a finite
+number. :func:`check_repeat` reads the dump once and returns its frames together with the
+damage found:
+
+* the file is missing or cannot be read (permissions, not text);
+* a frame is structurally broken: a header line missing or not a number, fewer atom lines
+  than its ``NUMBER OF ATOMS`` (a truncated file), a line with the wrong number of columns;
+* a value is not a number (the line is named) or not finite;
+* frames at the wrong times: a frame whose step is not an output step, a repeated step, or
+  output times without a frame.
+
+:func:`intact_profiles` coarse-grains the intact repeats only: a damaged repeat is reported
+(:class:`Damage`, ``file: frame k (t = ...): what``) and left out, so the compared times of
+the others never change (before, MDAnalysis silently dropped a truncated last frame and the
+ensemble was cut to the shortest repeat for all).
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from compare.coarse_grain import bin_fields
+from compare.dump_reader import iter_dump
+from compare.frames import stack
+
+
+@dataclass(frozen=True)
+class Damage:
+    """One problem of one repeat's file: ``frame`` is 0-based, None for the whole file."""
+
+    file: str
+    what: str
+    frame: int | None = None
+    time: float | None = None
+
+    def __str__(self) -> str:
+        where = ""
+        if self.frame is not None:
+            where = f": frame {self.frame}" + (f" (t = {self.time:g})" if self.time is not None
+                                                 else "")
+        return f"{self.file}{where}: {self.what}"
+
+
+@dataclass
+class _FrameScan:
+    step: int | None
+    line: int  # 1-based line of its ITEM: TIMESTEP
+    problems: list
+
+
+def scan_dump(path: Path, n_atoms: int) -> tuple[list[_FrameScan], list[str]]:
+    """Structure of every frame (header lines, atom-line count and columns), no values.
+
+    Returns the frames and the problems of the file as a whole.
+    """
+    frames: list[_FrameScan] = []
+    with open(path, "rb") as fb:
+        raw = fb.read()
+    try:
+        text = raw.decode("ascii")
+    except UnicodeDecodeError as e:
+        return frames, [f"not a text dump (byte {e.start} is not ASCII)"]
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    i, n = 0, len(lines)
+
+    def expect(k, head):
+        return k < n and lines[k].startswith(head)
+
+    while i < n:
+        if not lines[i].startswith("ITEM: TIMESTEP"):
+            msg = f"line {i + 1}: expected 'ITEM: TIMESTEP', found {lines[i][:40]!r}"
+            if frames:
+                frames[-1].problems.append(msg)
+            else:
+                return frames, [msg]
+            break
+        fr = _FrameScan(None, i + 1, [])
+        frames.append(fr)
+        try:
+            fr.step = int(lines[i + 1])
+        except (IndexError, ValueError):
+            fr.problems.append(f"line {i + 2}: the timestep is not an integer "
+                               f"({lines[i + 1][:40] if i + 1 < n else 'end of file'!r})")
+            break
+        if not expect(i + 2, "ITEM: NUMBER OF ATOMS"):
+            fr.problems.append(f"truncated or broken header at line {i + 3}")
+            break
+        try:
+            na = int(lines[i + 3])
+        except (IndexError, ValueError):
+            fr.problems.append(f"line {i + 4}: the number of atoms is not an integer")
+            break
+        if na != n_atoms:
+            fr.problems.append(f"line {i + 4}: {na} atoms, the case has {n_atoms}")
+        if not expect(i + 4, "ITEM: BOX BOUNDS") or not expect(i + 8, "ITEM: ATOMS"):
+            fr.problems.append(f"truncated or broken header at line {i + 5}")
+            break
+        ncol = len(lines[i + 8].split()) - 2
+        first = i + 9
+        k = first
+        while k < n and k < first + na and not lines[k].startswith("ITEM:"):
+            if len(lines[k].split()) != ncol and len(fr.problems) < 3:
+                fr.problems.append(f"line {k + 1}: {len(lines[k].split())} columns, expected "
+                                   f"{ncol}")
+            k += 1
+        got = k - first
+        if got < na:
+            end = "the file ends" if k >= n else f"line {k + 1} starts a new frame"
+            fr.problems.append(f"truncated: {got} of {na} atom lines ({end})")
+        i = k
+    return frames, []
+
+
+def _bad_value_line(path: Path, fr: _FrameScan, n_atoms: int) -> str:
+    """The first atom line of a frame with a token that is not a number."""
+    with open(path) as f:
+        for k, line in enumerate(f, start=1):
+            if k < fr.line + 9:
+                continue
+            if k >= fr.line + 9 + n_atoms:
+                break
+            for tok in line.split():
+                try:
+                    float(tok)
+                except ValueError:
+                    return f"line {k}: {tok!r} is not a number"
+    return "a value cannot be read"
+
+
+def expected_steps(case, stage: str) -> list[int]:
+    """Absolute LAMMPS steps of the frames the deck writes for ``stage``."""
+    from dem.deck import schedule
+
+    sch = schedule(case)
+    return list(sch.transient_frames if stage == "transient" else sch.steady_frames)
+
+
+def check_repeat(rdir, case, stage: str = "transient"):
+    """(stacked Frame or None, [Damage]) of ``<rdir>/<stage>.dump`` (see the module)."""
+    rdir = Path(rdir)
+    name = f"{rdir.name}/{stage}.dump"
+    path = rdir / f"{stage}.dump"
+    n_atoms = case.dem.n_particles
+    try:
+        meta = json.loads((rdir / "run.json").read_text())
+        dt = float(meta["dt"])
+        step0 = (int(meta["transient_t0_step"]) if stage == "transient"
+                 else int(meta.get("stage_end_steps", {}).get("prepare", 0)))
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        return None, [Damage(f"{rdir.name}/run.json", f"cannot be read: {e}")]
+    try:
+        scans, file_problems = scan_dump(path, n_atoms)
+    except FileNotFoundError:
+        return None, [Damage(name, "missing")]
+    except OSError as e:
+        return None, [Damage(name, f"cannot be read: {e.strerror or e}")]
+    damage = [Damage(name, p) for p in file_problems]
+
+    def t_of(step):
+        return None if step is None else round((step - step0) * dt, 9)
+
+    for k, fr in enumerate(scans):
+        damage += [Damage(name, p, k, t_of(fr.step)) for p in fr.problems]
+    frames = []
+    if not damage:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                for f in iter_dump(path, dt=dt, step0=step0):
+                    frames.append(f)
+        except Exception as e:  # a value MDAnalysis cannot parse: name the line
+            k = len(frames)
+            what = _bad_value_line(path, scans[k], n_atoms) if k < len(scans) else str(e)
+            damage.append(Damage(name, what, k, t_of(scans[k].step) if k < len(scans)
+                                 else None))
+        for k, f in enumerate(frames):
+            arrays = [f.y, f.vx, f.vy, f.radius, f.mass] + ([f.stress] if f.stress is not None
+                                                           else [])
+            if not all(np.isfinite(a).all() for a in arrays):
+                damage.append(Damage(name, "non-finite value (nan or inf)", k,
+                                     t_of(scans[k].step)))
+    # times: exactly the scheduled frames
+    want = expected_steps(case, stage)
+    have = [fr.step for fr in scans if fr.step is not None]
+    for k, s in enumerate(have):
+        if s not in want:
+            damage.append(Damage(name, f"step {s} is not an output step (frame at the wrong "
+                                 "time)", k, t_of(s)))
+        elif s in have[:k]:
+            damage.append(Damage(name, f"step {s} repeated", k, t_of(s)))
+    missing = [s for s in want if s not in have]
+    if missing:
+        ts = ", ".join(f"{t_of(s):g}" for s in missing)
+        damage.append(Damage(name, f"no frame for t = {ts} ({len(have)} of {len(want)} "
+                               "frames in the file)"))
+    if damage:
+        return None, damage
+    return stack(frames), []
+
+
+@dataclass
+class IntactEnsemble:
+    """Profiles of the intact repeats and the damage of the others (by repeat directory)."""
+
+    profiles: list
+    used: list  # the RepeatResults whose profiles these are
+    damaged: dict  # repeat dir name -> [Damage]
+
+    def lines(self) -> list[str]:
+        return [str(d) for ds in self.damaged.values() for d in ds]
+
+
+def intact_profiles(case, repeats, stage: str = "transient", say=None) -> IntactEnsemble:
+    """Check and coarse-grain every finished repeat; damaged ones are left out (reported)."""
+    profiles, used, damaged = [], [], {}
+    for k, r in enumerate(repeats):
+        if not r.ok:
+            continue
+        if say:
+            say(f"checking and coarse-graining {r.dir.name} ({k + 1}/{len(repeats)})")
+        frames, dmg = check_repeat(r.dir, case, stage)
+        if dmg:
+            damaged[r.dir.name] = dmg
+            continue
+        profiles.append(bin_fields(frames, bin_height=case.compare.bin_height,
+                                   method=case.compare.phi_method))
+        used.append(r)
+    return IntactEnsemble(profiles, used, damaged)
+
+
+def damaged_summary(damaged: dict, limit: int = 3) -> str:
+    """One line per damaged repeat (its first ``limit`` problems)."""
+    out = []
+    for name, ds in damaged.items():
+        more = f"; +{len(ds) - limit} more" if len(ds) > limit else ""
+        out.append(f"{name}: " + "; ".join(str(d) for d in ds[:limit]) + more)
+    return "\n".join(out)
+
+
+
+
+@dataclass
+class CheckedEnsemble:
+    """The ensemble of the intact repeats after the integrity check (and optional rerun).
+
+    ``repeats``: the latest RepeatResult of every repeat; ``failed``: those that failed in
+    LAMMPS or were interrupted plus the damaged ones (as RepeatResults with status
+    ``"damaged"`` and the damage as their error); ``damaged``: repeat name -> [Damage];
+    ``rerun``: the repeats that were rerun because they were damaged.
+    """
+
+    ensemble: object
+    repeats: list
+    failed: list
+    damaged: dict
+    rerun: list
+
+
+def checked_ensemble(case, repeats, *, stage: str = "transient", rerun=None, say=None):
+    """EnsembleProfiles of the intact repeats; damaged ones reported and counted as failed.
+
+    ``rerun``: a callable ``rerun(indices) -> EnsembleResult`` that reruns the given repeats
+    (``--rerun-damaged``): their damaged stage is discarded (:func:`dem.ensemble.discard_stage`)
+    and run again, then they are checked again. Raises RunFailed if no repeat is intact.
+    """
+    from dataclasses import replace
+
+    from compare.ensemble import EnsembleProfiles
+    from dem.ensemble import discard_stage
+    from icidr.errors import RunFailed
+
+    repeats = list(repeats)
+    chk = intact_profiles(case, repeats, stage, say)
+    rerun_idx = []
+    if chk.damaged and rerun is not None:
+        by_name = {r.dir.name: r for r in repeats}
+        rerun_idx = sorted(by_name[n].index for n in chk.damaged)
+        for n in chk.damaged:
+            if say:
+                say(f"{n} is damaged: its {stage} stage is discarded and run again")
+            discard_stage(by_name[n].dir, stage)
+        again = {r.index: r for r in rerun(rerun_idx).repeats}
+        repeats = [again.get(r.index, r) for r in repeats]
+        chk = intact_profiles(case, repeats, stage, say)
+    failed = [r for r in repeats if not r.ok]
+    by_name = {r.dir.name: r for r in repeats}
+    for n, ds in chk.damaged.items():
+        failed.append(replace(by_name[n], ok=False, status="damaged",
+                              error="damaged: " + "; ".join(str(d) for d in ds[:3]) +
+                              (f"; +{len(ds) - 3} more" if len(ds) > 3 else "")))
+    failed.sort(key=lambda r: r.index)
+    if not chk.profiles:
+        lines = "; ".join(f"{r.dir.name}: {r.error}" for r in failed) or "no repeats"
+        raise RunFailed(f"no DEM repeat finished intact ({lines}); see the repeats' "
+                        "run.json / lammps.out" + ("" if rerun is not None else
+                                                   "; --rerun-damaged reruns damaged ones"))
+    return CheckedEnsemble(EnsembleProfiles.from_profiles(chk.profiles), repeats, failed,
+                           chk.damaged, rerun_idx)
