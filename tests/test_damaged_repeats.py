@@ -1,0 +1,198 @@
+"""Damaged DEM repeats in real runs: truncated, corrupted, unreadable, wrongly timed dumps are
+reported by file and frame, counted as failed, never change the compared times of the
+others, and ``--rerun-damaged`` reproduces the original bytes. Ctrl-C marks runs
+interrupted and a rerun finishes them (slow)."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+from compare.integrity import check_repeat
+from icidr.case import load_case, packaged_case
+from icidr.cli import main as icidr_main
+from icidr.provenance import is_complete
+
+from test_reliability import not_root, one_line
+
+SMALL = ["dem.n_particles=100", "cell.H=6.0", "dem.repeats=2", "dem.ranks=1",
+         "dem.steady_time=3.0", "dem.steady_window=2.0", "dem.prepare_time=1.0",
+         "continuum.t_end=2.0", "continuum.output_times=[0.0, 0.5, 1.0, 1.5, 2.0]",
+         "compare.validate_nz=[21]"]
+CASE = load_case(packaged_case("fig8_validate"), SMALL)
+FRAME_LINES = 9 + 100  # header + atoms of one transient.dump frame
+
+
+def validate(out, *extra):
+    args = ["validate", "fig8_validate", "--out", str(out), "--quiet", "--workers", "1"]
+    for s in SMALL:
+        args += ["--set", s]
+    return icidr_main(args + list(extra))
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    out = tmp_path_factory.mktemp("validate") / "v"
+    rc = validate(out)
+    assert rc in (0, 1)
+    assert is_complete(out)
+    return out
+
+
+def _copy(base, tmp_path) -> Path:
+    d = tmp_path / "v"
+    shutil.copytree(base, d)
+    return d
+
+
+def _times(out):
+    return [line.split(",")[0] for line in (out / "errors.csv").read_text().splitlines()]
+
+
+def test_truncated_repeat_is_reported_left_out_and_rerun_identically(base, tmp_path, capsys):
+    d = _copy(base, tmp_path)
+    dump = d / "dem/repeat_001/transient.dump"
+    original = dump.read_bytes()
+    lines = original.decode().splitlines(True)
+    dump.write_text("".join(lines[:3 * FRAME_LINES + 50])[:-7])  # mid-line, in frame 3
+    capsys.readouterr()
+    assert validate(d) == 3
+    err = capsys.readouterr().err
+    assert "repeat_001" in err and "--rerun-damaged" in err and "Traceback" not in err
+    report = (d / "report.md").read_text()
+    assert "repeat_001/transient.dump: frame 3 (t = 1.5): " in report
+    assert "truncated: 41 of 100 atom lines (the file ends)" in report
+    assert "no frame for t = 2.0001" in report
+    s = json.loads((d / "summary.json").read_text())
+    assert s["repeats_ok"] == 1 and s["repeats_failed"] == ["repeat_001"]
+    assert _times(d) == _times(base)  # the other repeat keeps every compared time
+    assert not is_complete(d)
+    # on request the damaged stage runs again from the stored steady state: the same bytes
+    assert validate(d, "--rerun-damaged") in (0, 1)
+    assert dump.read_bytes() == original
+    s = json.loads((d / "summary.json").read_text())
+    assert s["repeats_ok"] == 2 and s["repeats_rerun"] == ["repeat_001"]
+    assert (d / "errors.csv").read_bytes() == (base / "errors.csv").read_bytes()
+    assert is_complete(d)
+
+
+def test_corrupted_number_is_one_line_naming_file_frame_and_line(base, tmp_path, capsys):
+    d = _copy(base, tmp_path)
+    dump = d / "dem/repeat_000/transient.dump"
+    lines = dump.read_text().splitlines(True)
+    k = FRAME_LINES + 9 + 4  # the 5th atom line of frame 1 (line k + 1 of the file)
+    lines[k] = lines[k].replace(".", "x", 1)
+    dump.write_text("".join(lines))
+    capsys.readouterr()
+    assert validate(d) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "ValueError" not in err
+    assert "failed: 1 repeat(s) failed or damaged (repeat_000)" in err
+    report = (d / "report.md").read_text()
+    assert f"repeat_000/transient.dump: frame 1 (t = 0.5001): line {k + 1}: " in report
+    assert "is not a number" in report
+
+
+def test_wrong_times_missing_file_and_non_finite_values(base, tmp_path):
+    d = _copy(base, tmp_path)
+    r0, r1 = d / "dem/repeat_000", d / "dem/repeat_001"
+    text = (r0 / "transient.dump").read_text()
+    lines = text.splitlines(True)
+    step = int(lines[2 * FRAME_LINES + 1])
+    lines[2 * FRAME_LINES + 1] = f"{step + 7}\n"  # frame 2 written at another step
+    (r0 / "transient.dump").write_text("".join(lines))
+    _, dmg = check_repeat(r0, CASE)
+    msgs = [str(x) for x in dmg]
+    assert any(m.startswith("repeat_000/transient.dump: frame 2 (t = ") and
+               m.endswith(f"step {step + 7} is not an output step (frame at the wrong time)")
+               for m in msgs), msgs
+    assert any("no frame for t = 0.9999" in m for m in msgs), msgs
+    lines = (r1 / "transient.dump").read_text().splitlines(True)
+    cols = lines[FRAME_LINES + 9].split()
+    cols[6] = "nan"
+    lines[FRAME_LINES + 9] = " ".join(cols) + "\n"
+    (r1 / "transient.dump").write_text("".join(lines))
+    frames, dmg = check_repeat(r1, CASE)
+    assert frames is None and [str(x) for x in dmg] == [
+        "repeat_001/transient.dump: frame 1 (t = 0.5001): non-finite value (nan or inf)"]
+    (r1 / "transient.dump").unlink()
+    assert [str(x) for x in check_repeat(r1, CASE)[1]] == ["repeat_001/transient.dump: missing"]
+    frames, dmg = check_repeat(base / "dem/repeat_000", CASE)
+    assert dmg == [] and frames.n_frames == 5
+
+
+def test_unreadable_dump(base):
+    top = Path(tempfile.mkdtemp(prefix="icidr-chmod-"))
+    try:
+        top.chmod(0o755)
+        rdir = top / "repeat_000"
+        shutil.copytree(base / "dem/repeat_000", rdir)
+        (rdir / "transient.dump").chmod(0)
+        with not_root():
+            frames, dmg = check_repeat(rdir, CASE)
+        assert frames is None
+        assert [str(x) for x in dmg] == [
+            "repeat_000/transient.dump: cannot be read: Permission denied"]
+    finally:
+        shutil.rmtree(top)
+
+
+def _processes_in(d: Path) -> list[int]:
+    """Pids of the processes whose working directory is ``d`` (LAMMPS runs in its repeat's)."""
+    pids = []
+    for p in Path("/proc").iterdir():
+        try:
+            if p.name.isdigit() and Path(os.readlink(p / "cwd")) == d.resolve():
+                pids.append(int(p.name))
+        except OSError:
+            continue
+    return pids
+
+
+@pytest.mark.slow
+def test_ctrl_c_marks_the_run_interrupted_and_a_rerun_finishes_it(tmp_path):
+    """SIGINT to the process group of a real `icidr validate` (as a terminal's Ctrl-C does)
+    while LAMMPS runs: exit 130, the message, run.json 'interrupted', no LAMMPS left; the
+    same command then finishes, with dumps identical to an uninterrupted run."""
+    over = [s for s in SMALL if not s.startswith(("dem.steady_time", "dem.repeats"))]
+    over += ["dem.steady_time=20.0", "dem.repeats=1"]
+    args = [sys.executable, "-m", "icidr.cli", "validate", "fig8_validate", "--quiet"]
+    for s in over:
+        args += ["--set", s]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    out = tmp_path / "v"
+    p = subprocess.Popen(args + ["--out", str(out)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+    log = out / "dem/repeat_000/log.lammps"
+    t0 = time.time()
+    while time.time() - t0 < 120:  # until the steady stage runs
+        if log.exists() and "steady" in log.read_text(errors="replace"):
+            break
+        time.sleep(0.2)
+    time.sleep(1.0)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert one_line(err) == "icidr validate: interrupted; rerun the same command to resume"
+    meta = json.loads((out / "dem/repeat_000/run.json").read_text())
+    assert meta["status"] == "interrupted" and meta["error"] is None
+    assert not (out / "dem/repeat_000/steady.restart").exists()
+    assert _processes_in(out / "dem/repeat_000") == []  # no LAMMPS left behind
+    assert not is_complete(out)
+    r = subprocess.run(args + ["--out", str(out)], capture_output=True, text=True, env=env)
+    assert r.returncode in (0, 1), r.stderr
+    assert json.loads((out / "dem/repeat_000/run.json").read_text())["status"] == "finished"
+    assert is_complete(out)
+    ref = tmp_path / "ref"
+    r = subprocess.run(args + ["--out", str(ref)], capture_output=True, text=True, env=env)
+    assert r.returncode in (0, 1), r.stderr
+    for name in ("steady.dump", "transient.dump", "series.csv", "transient.restart"):
+        assert ((out / "dem/repeat_000" / name).read_bytes()
+                == (ref / "dem/repeat_000" / name).read_bytes()), name

@@ -1,0 +1,204 @@
+"""Errors a user can cause: one line naming the file, key or option, distinct exit codes;
+outputs that respect the umask; results directories that are complete or visibly not;
+the time step checked against the contact time before LAMMPS starts."""
+
+import contextlib
+import math
+import os
+import stat
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from icidr.case import CaseError, load_case
+from icidr.cli import main as icidr_main
+from icidr.provenance import (COMPLETE, begin_results, finish_results, is_complete,
+                              write_text_atomic)
+
+NOBODY = 65534
+
+
+def run_icidr(*args, cwd=None):
+    """``icidr ARGS`` in a fresh interpreter -> CompletedProcess."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, "-m", "icidr.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, env=env, timeout=300)
+
+
+def one_line(err: str) -> str:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+# -- the time step (before LAMMPS) ---------------------------------------------------------
+
+def test_contact_time_of_the_smallest_pair_and_the_default_margin():
+    from dem.contact import check_time_step, shortest_contact
+
+    case = load_case()
+    m = math.pi * 0.4 ** 2  # d = 0.8, rho_* = 1
+    m_eff = m / 2
+    tc = math.pi / math.sqrt(1e4 / m_eff - (4.2 / (2 * m_eff)) ** 2)
+    got, pair = shortest_contact(case)
+    assert pair == (0.8, 0.8) and got == pytest.approx(tc, rel=1e-12)
+    assert check_time_step(case) == pytest.approx(52.5, abs=0.1)  # README: about t_c/52
+    assert check_time_step(case.replace({"dem.dt": tc / 20})) == pytest.approx(20)
+    with pytest.raises(CaseError, match=r"dem.dt = 0.05: allowed is 0 < dt <= 0.000788"):
+        check_time_step(case.replace({"dem.dt": 0.05}))
+    # equal sizes of another diameter: the pair is that one
+    big = case.replace({"dem.diameters": [2.0], "dem.n_particles": 10})
+    assert shortest_contact(big)[1] == (2.0, 2.0)
+    with pytest.raises(CaseError, match="overdamped"):
+        check_time_step(case.replace({"dem.eta_n": 500.0}))
+
+
+def test_icidr_dem_refuses_a_large_time_step_before_lammps_starts(tmp_path, capsys):
+    rc = icidr_main(["dem", "fig8_validate", "--out", str(tmp_path / "d"), "--quiet",
+                     "--set", "dem.dt=0.05"])
+    assert rc == 2
+    line = one_line(capsys.readouterr().err)
+    assert "dem.dt = 0.05" in line and "allowed is 0 < dt <= 0.000788" in line
+    assert not list((tmp_path / "d").glob("repeat_*"))  # no LAMMPS was started
+
+
+# -- one-line errors and exit codes ---------------------------------------------------------
+
+def test_case_path_errors_are_one_line(tmp_path, capsys):
+    (tmp_path / "adir.toml").mkdir()
+    assert icidr_main(["continuum", str(tmp_path / "adir.toml"), "--out", str(tmp_path)]) == 2
+    assert "is a directory" in one_line(capsys.readouterr().err)
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes("[cell]\n# phi\xe9\nH = 30.0\n".encode("latin-1"))
+    assert icidr_main(["continuum", str(bad), "--out", str(tmp_path)]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert str(bad) in line and "not UTF-8" in line
+    assert icidr_main(["continuum", str(tmp_path), "--out", str(tmp_path)]) == 2
+    assert "is a directory" in one_line(capsys.readouterr().err)
+
+
+def test_bad_options_are_one_line_with_exit_2():
+    r = run_icidr("validate", "--workers", "-1")
+    assert r.returncode == 2
+    line = one_line(r.stderr)
+    assert "--workers" in line and "'-1'" in line and "integer >= 1" in line
+    r = run_icidr("dem", "fig8_validate", "--out", "/tmp/x", "--ranks", "two")
+    assert r.returncode == 2 and "--ranks" in one_line(r.stderr)
+
+
+@contextlib.contextmanager
+def not_root():
+    """Run the block with the permissions of user nobody when the tests run as root (root
+    may write anywhere, so chmod alone tests nothing); real uid 0 switches back after."""
+    if os.geteuid() != 0:
+        yield
+        return
+    os.setegid(NOBODY)
+    os.seteuid(NOBODY)
+    try:
+        yield
+    finally:
+        os.seteuid(0)
+        os.setegid(0)
+
+
+def test_unwritable_out_is_one_line(capsys):
+    import compare.table1  # noqa: F401  (imported before the permissions drop)
+
+    ro = Path(tempfile.mkdtemp(prefix="icidr-ro-"))
+    try:
+        ro.chmod(0o555)
+        with not_root():
+            rc = icidr_main(["fit", "fig8_validate", "--out", str(ro / "fit"), "--quiet"])
+        assert rc == 2
+        line = one_line(capsys.readouterr().err)
+        assert "--out" in line and str(ro / "fit") in line and "Permission denied" in line
+    finally:
+        ro.chmod(0o755)
+        ro.rmdir()
+
+
+def test_unexpected_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, capsys,
+                                                                    tmp_path):
+    import continuum.cli
+
+    monkeypatch.setattr(continuum.cli, "run_or_resume",
+                        lambda *a, **k: {}["no such key"])
+    args = ["continuum", "fig7_icidr", "--out", str(tmp_path)]
+    assert icidr_main(args) == 3
+    line = one_line(capsys.readouterr().err)
+    assert "internal error: KeyError" in line and "--debug" in line
+    assert icidr_main(["--debug", *args]) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "KeyError" in err
+    assert icidr_main([*args, "--debug"]) == 3  # anywhere on the line
+    assert "Traceback" in capsys.readouterr().err
+
+
+def test_paper_exits_3_when_a_section_failed_and_is_then_incomplete(tmp_path, monkeypatch,
+                                                                     capsys):
+    import types
+
+    import compare.table1
+    import compare.validate
+
+    fig = types.ModuleType("continuum.figures")
+    fig.make_figures = lambda out, quick=False: {"fig4a_t_star": 0.0105}
+    monkeypatch.setitem(sys.modules, "continuum.figures", fig)
+
+    def fake_fit(case, out, **kw):
+        (out / "table1.md").write_text("| mu_s | 0.25 |")
+        return {"params": {"mu_s": 0.25}, "errors": {"mu_s": 0.01}}
+
+    def disagrees(case, out, **kw):  # a disagreement is a result, not a failure
+        return {"verdict": "DOES NOT AGREE: largest relative error 9.00 %",
+                "worst_relative_error": 0.09, "worst_field": "u", "worst_time": 3.0}
+
+    monkeypatch.setattr(compare.table1, "run_fit", fake_fit)
+    monkeypatch.setattr(compare.validate, "validate", disagrees)
+    out = tmp_path / "paper"
+    assert icidr_main(["paper", "--out", str(out), "--quiet"]) == 0
+    assert is_complete(out) and is_complete(out / "fit")
+    monkeypatch.setattr(compare.validate, "validate", lambda *a, **k: 1 / 0)
+    capsys.readouterr()
+    assert icidr_main(["paper", "--out", str(out), "--quiet"]) == 3
+    err = capsys.readouterr().err
+    assert "section validate failed: ZeroDivisionError" in err and "Traceback" not in err
+    assert "failed: section(s) validate not produced" in err
+    assert not is_complete(out)  # the old mark went when the rerun started
+    assert "Not produced: ZeroDivisionError" in (out / "report.md").read_text()
+
+
+# -- files: umask, completion mark ----------------------------------------------------------
+
+@pytest.mark.parametrize("mask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_atomic_writes_respect_the_umask(tmp_path, mask, mode):
+    old = os.umask(mask)
+    try:
+        write_text_atomic(tmp_path / "report.md", "x")
+        from icidr.provenance import atomic_path
+
+        with atomic_path(tmp_path / "fig.png") as tmp:
+            tmp.write_bytes(b"png")
+    finally:
+        os.umask(old)
+    for name in ("report.md", "fig.png"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == mode, name
+    assert not list(tmp_path.glob(".*part"))
+
+
+def test_completion_mark_is_written_last_and_removed_when_a_rerun_starts(tmp_path):
+    import json
+
+    out = begin_results(tmp_path / "res")
+    assert not is_complete(out)
+    write_text_atomic(out / "a.csv", "1,2\n")
+    finish_results(out, ["a.csv"], "test")
+    mark = json.loads((out / COMPLETE).read_text())
+    assert mark["files"]["a.csv"]["bytes"] == 4 and len(mark["files"]["a.csv"]["sha256"]) == 64
+    begin_results(out)  # a rerun begins: the old set no longer counts as complete
+    assert not is_complete(out) and (out / "a.csv").exists()
