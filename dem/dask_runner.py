@@ -7,6 +7,7 @@ The task runs on a worker exactly what a local run does, in ``out_dir/repeat_NNN
 must therefore be on a file system the workers share with the client (on HPC: the cluster's
 shared file system). The case travels as its validated values; the LAMMPS launcher is
 resolved on the worker (``ICIDR_LMP``/``ICIDR_MPIEXEC`` or the worker's own environment).
+Connecting gives up after ``ICIDR_DASK_TIMEOUT`` seconds (default 30).
 
 Reuse and failure isolation are those of :func:`run_repeat`: a finished repeat is reused,
 a failed one is reported with its LAMMPS error and the others go on; a task lost with its
@@ -17,6 +18,7 @@ re-raised. Dask is the optional extra ``pip install 'icidr[dask]'``.
 
 from __future__ import annotations
 
+import os
 import time
 import uuid
 from pathlib import Path
@@ -65,10 +67,11 @@ def _client(address: str, workers: int):
                         "'icidr[dask]' (dask[distributed])") from None
     if address == "local":
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=":0")
         return Client(cluster), cluster
+    timeout = float(os.environ.get("ICIDR_DASK_TIMEOUT", "30"))
     try:
-        return Client(address, timeout=30), None
+        return Client(address, timeout=timeout), None
     except (OSError, TimeoutError, ValueError) as e:
         raise CaseError(f"--dask {address!r} (or ICIDR_DASK): cannot connect to a Dask "
                         f"scheduler there: {e}") from None

@@ -119,6 +119,7 @@ def main(argv=None) -> int:
     except ValueError:  # not the main thread (called from a library user's thread)
         pass
     prog = f"icidr {args.command}"
+    dask_env = os.environ.get("ICIDR_DASK")
     if getattr(args, "dask", None):  # every ensemble of this command goes to Dask
         os.environ["ICIDR_DASK"] = args.dask
     try:
@@ -147,6 +148,10 @@ def main(argv=None) -> int:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        if dask_env is None:
+            os.environ.pop("ICIDR_DASK", None)
+        else:
+            os.environ["ICIDR_DASK"] = dask_env
 
 
 def _debug_traceback() -> None:

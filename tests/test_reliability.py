@@ -6,7 +6,6 @@ import contextlib
 import math
 import os
 import stat
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -19,13 +18,6 @@ from icidr.provenance import (COMPLETE, begin_results, finish_results, is_comple
                               write_text_atomic)
 
 NOBODY = 65534
-
-
-def run_icidr(*args, cwd=None):
-    """``icidr ARGS`` in a fresh interpreter -> CompletedProcess."""
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, "-m", "icidr.cli", *args], capture_output=True,
-                          text=True, cwd=cwd, env=env, timeout=300)
 
 
 def one_line(err: str) -> str:
@@ -81,13 +73,20 @@ def test_case_path_errors_are_one_line(tmp_path, capsys):
     assert "is a directory" in one_line(capsys.readouterr().err)
 
 
-def test_bad_options_are_one_line_with_exit_2():
-    r = run_icidr("validate", "--workers", "-1")
-    assert r.returncode == 2
-    line = one_line(r.stderr)
+def _exit_of(argv):
+    with pytest.raises(SystemExit) as e:  # argparse exits by itself
+        icidr_main(argv)
+    return e.value.code
+
+
+def test_bad_options_are_one_line_with_exit_2(capsys):
+    assert _exit_of(["validate", "--workers", "-1"]) == 2
+    line = one_line(capsys.readouterr().err)
     assert "--workers" in line and "'-1'" in line and "integer >= 1" in line
-    r = run_icidr("dem", "fig8_validate", "--out", "/tmp/x", "--ranks", "two")
-    assert r.returncode == 2 and "--ranks" in one_line(r.stderr)
+    assert _exit_of(["dem", "fig8_validate", "--out", "/tmp/x", "--ranks", "two"]) == 2
+    assert "--ranks" in one_line(capsys.readouterr().err)
+    assert _exit_of(["validate", "--no-such-option"]) == 2
+    assert "--no-such-option" in one_line(capsys.readouterr().err)
 
 
 @contextlib.contextmanager

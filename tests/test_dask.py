@@ -1,0 +1,74 @@
+"""DEM repeats on a Dask cluster (a LocalCluster of 2 worker processes): every file a repeat
+writes is byte-identical to a local run; reuse and failure isolation are the same."""
+
+import json
+
+import pytest
+
+distributed = pytest.importorskip("distributed")  # the optional extra icidr[dask]
+
+from dem import run_ensemble  # noqa: E402
+from dem.smoke import smoke_case  # noqa: E402
+from icidr.cli import main as icidr_main  # noqa: E402
+
+CASE = smoke_case({"dem.n_particles": 100, "cell.H": 6.0, "dem.steady_time": 3.0,
+                   "dem.steady_window": 2.0, "dem.prepare_time": 1.0, "dem.ranks": 1,
+                   "dem.repeats": 2, "continuum.t_end": 1.0,
+                   "continuum.output_times": [0.0, 0.5, 1.0]})
+FILES = ("prepare.restart", "steady.restart", "transient.restart", "steady.dump",
+         "transient.dump", "series.csv", "series_steady.dat", "series_transient.dat",
+         "slabs_steady.dat", "slabs_transient.dat", "in.deck")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0") as c:
+        yield c
+
+
+@pytest.mark.slow
+def test_dask_repeats_are_byte_identical_reused_and_isolated(tmp_path, cluster):
+    local = run_ensemble(CASE, tmp_path / "local", progress=False, workers=2)
+    dask = run_ensemble(CASE, tmp_path / "dask", progress=False, dask=cluster.scheduler_address)
+    assert local.ok and dask.ok, [r.error for r in dask.repeats]
+    for k in range(2):
+        a, b = tmp_path / "local" / f"repeat_{k:03d}", tmp_path / "dask" / f"repeat_{k:03d}"
+        for name in FILES:
+            assert (a / name).read_bytes() == (b / name).read_bytes(), (k, name)
+        meta = json.loads((b / "run.json").read_text())
+        assert meta["status"] == "finished" and meta["seed"] == CASE.dem.seed + k
+    # reuse: a second submission launches no LAMMPS (files untouched)
+    r0, r1 = (tmp_path / "dask" / f"repeat_{k:03d}" for k in range(2))
+    mtimes = {p: p.stat().st_mtime_ns for p in r0.iterdir()}
+    again = run_ensemble(CASE, tmp_path / "dask", progress=False,
+                         dask=cluster.scheduler_address)
+    assert again.ok and {p: p.stat().st_mtime_ns for p in r0.iterdir()} == mtimes
+    # failure isolation: a broken restart fails its repeat only, with the LAMMPS error
+    for name in ("transient.restart", "transient.dump"):
+        (r1 / name).unlink()
+    (r1 / "steady.restart").write_bytes(b"not a restart file")
+    res = run_ensemble(CASE, tmp_path / "dask", progress=False,
+                       dask=cluster.scheduler_address)
+    assert [r.ok for r in res.repeats] == [True, False]
+    assert "ERROR" in res.repeats[1].error
+    assert json.loads((r1 / "run.json").read_text())["status"] == "failed"
+
+
+@pytest.mark.slow
+def test_dask_local_from_the_command_line(tmp_path, monkeypatch, capsys):
+    """`--dask local` starts (and closes) a LocalCluster; ICIDR_DASK does the same."""
+    args = ["dem", "fig8_validate", "--out", str(tmp_path), "--quiet", "--workers", "2",
+            "--stages", "prepare"]
+    for k, v in (("dem.n_particles", 100), ("cell.H", 6.0), ("dem.repeats", 2),
+                 ("dem.prepare_time", 1.0)):
+        args += ["--set", f"{k}={v}"]
+    monkeypatch.delenv("ICIDR_DASK", raising=False)
+    assert icidr_main(args + ["--dask", "local"]) == 0
+    assert "2/2 repeats finished" in capsys.readouterr().out
+    assert all((tmp_path / f"repeat_{k:03d}/prepare.restart").exists() for k in range(2))
+    monkeypatch.setenv("ICIDR_DASK", "tcp://127.0.0.1:1")  # nothing listens there
+    monkeypatch.setenv("ICIDR_DASK_TIMEOUT", "2")
+    assert icidr_main(args) == 2
+    err = capsys.readouterr().err
+    assert "cannot connect to a Dask scheduler" in err and "ICIDR_DASK" in err
