@@ -72,6 +72,16 @@ def _paper(args) -> int:
     return errors.OK
 
 
+def _movie(args) -> int:
+    from compare.movie import make_movie
+
+    n = make_movie(args.run_dir, args.out, fps=args.fps, repeat=args.repeat,
+                   max_frames=args.max_frames, progress=None if args.quiet else lambda m: print(f"movie: {m}",
+                                                                    file=sys.stderr))
+    print(f"icidr movie: {n} frames in {args.out}")
+    return errors.OK
+
+
 def _smoke(args) -> int:
     from compare.smoke import run_smoke
 
@@ -114,3 +124,17 @@ def register(sub) -> None:
                        "anything is off")
     s.add_argument("--out", default=None, help="keep the run in this directory")
     s.set_defaults(func=_smoke)
+    m = sub.add_parser("movie", help="movie of a validate run (particles beside the phi, u, "
+                       "w profiles, DEM vs iCIDR) or of a continuum run (profiles vs time)")
+    m.add_argument("run_dir", metavar="RUN_DIR", help="an `icidr validate --out` directory, "
+                   "an `icidr continuum --out` directory or a profiles .nc file")
+    m.add_argument("--out", required=True, metavar="FILE", help="movie file: .gif "
+                   "(Pillow) or .mp4 (ffmpeg: pip install 'icidr[mp4]')")
+    m.add_argument("--fps", type=float, default=None, help="frames per second (default 4 "
+                   "for validate runs, 8 for continuum runs)")
+    m.add_argument("--repeat", type=int, default=None, help="the repeat whose particles "
+                   "are shown (default: the first intact one)")
+    m.add_argument("--max-frames", type=positive_int, default=120, help="continuum runs: "
+                   "at most this many of the output times, evenly chosen (default 120)")
+    m.add_argument("--quiet", action="store_true")
+    m.set_defaults(func=_movie)

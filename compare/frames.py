@@ -107,7 +107,8 @@ def stack(frames: list[Frame]) -> Frame:
                  lx=np.array([float(f.lx) for f in frames]),
                  ly=np.array([float(f.ly) for f in frames]),
                  time=np.array([float(f.time) for f in frames]), V0=f0.V0,
-                 stress_bias=f0.stress_bias)
+                 stress_bias=f0.stress_bias,
+                 x=cat("x") if all(f.x is not None for f in frames) else None)
 
 
 def contact_stress(frame: Frame) -> np.ndarray | None:

@@ -54,13 +54,14 @@ def umask() -> int:
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike):
+def atomic_path(path: str | os.PathLike, suffix: str = ".part"):
     """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically,
     with the mode an ordinary ``open(path, "w")`` gives (0666 less the umask; mkstemp's own
-    0600 would hide reports from collaborators)."""
+    0600 would hide reports from collaborators). ``suffix``: of the temporary name (a
+    writer that picks the format by the extension needs e.g. ``".part.gif"``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
     os.close(fd)
     try:
         yield Path(tmp)

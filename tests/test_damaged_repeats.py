@@ -17,33 +17,19 @@ import pytest
 
 from compare.integrity import check_repeat
 from icidr.case import load_case, packaged_case
-from icidr.cli import main as icidr_main
 from icidr.provenance import is_complete
 
 from test_reliability import not_root, one_line
 
-SMALL = ["dem.n_particles=100", "cell.H=6.0", "dem.repeats=2", "dem.ranks=1",
-         "dem.steady_time=3.0", "dem.steady_window=2.0", "dem.prepare_time=1.0",
-         "continuum.t_end=2.0", "continuum.output_times=[0.0, 0.5, 1.0, 1.5, 2.0]",
-         "compare.validate_nz=[21]"]
+from conftest import SMALL, validate  # noqa: E402  (the small validate run: conftest.py)
+
 CASE = load_case(packaged_case("fig8_validate"), SMALL)
 FRAME_LINES = 9 + 100  # header + atoms of one transient.dump frame
 
 
-def validate(out, *extra):
-    args = ["validate", "fig8_validate", "--out", str(out), "--quiet", "--workers", "1"]
-    for s in SMALL:
-        args += ["--set", s]
-    return icidr_main(args + list(extra))
-
-
 @pytest.fixture(scope="module")
-def base(tmp_path_factory):
-    out = tmp_path_factory.mktemp("validate") / "v"
-    rc = validate(out)
-    assert rc in (0, 1)
-    assert is_complete(out)
-    return out
+def base(small_validate):
+    return small_validate
 
 
 def _copy(base, tmp_path) -> Path:

@@ -201,3 +201,24 @@ def test_completion_mark_is_written_last_and_removed_when_a_rerun_starts(tmp_pat
     assert mark["files"]["a.csv"]["bytes"] == 4 and len(mark["files"]["a.csv"]["sha256"]) == 64
     begin_results(out)  # a rerun begins: the old set no longer counts as complete
     assert not is_complete(out) and (out / "a.csv").exists()
+
+
+# -- DEM reuse is keyed on the deck protocol, not on package versions ----------------------
+
+def test_repeat_reuse_follows_the_deck_protocol_not_the_package_version(tmp_path,
+                                                                         monkeypatch):
+    import json
+
+    import dem.identity
+    from dem.ensemble import run_repeat
+    from test_dem_identity import NO_LAMMPS, _finished_repeat
+
+    case = load_case()
+    rdir = _finished_repeat(tmp_path, case)
+    meta = json.loads((rdir / "run.json").read_text())
+    meta["versions"] = {"icidr": "0.0.1", "lammps": "2020.1.1", "numpy": "1.0"}  # old code
+    (rdir / "run.json").write_text(json.dumps(meta))
+    assert run_repeat(case, 0, tmp_path, lau=NO_LAMMPS).ok  # reused: no LAMMPS launched
+    monkeypatch.setattr(dem.identity, "DECK_PROTOCOL", dem.identity.DECK_PROTOCOL + 1)
+    with pytest.raises(CaseError, match=r"prepare stage of another case \(protocol: 2 -> 3\)"):
+        run_repeat(case, 0, tmp_path, lau=NO_LAMMPS)

@@ -1,0 +1,211 @@
+"""``icidr movie RUN_DIR --out FILE``: the fields evolving, as the paper's supplementary movies.
+
+* A validate run (``RUN_DIR/dem/repeat_*/transient.dump`` and ``icidr_nz<N>.nc``): at every
+  transient dump frame, the disks of one repeat coloured by their velocity about the shear
+  profile, u_x - V0 z/H, beside the phi, u, w profiles: DEM mean ± std over the intact repeats
+  (:func:`compare.integrity.intact_profiles`, the coarse-graining of ``icidr validate``)
+  and iCIDR (the finest grid) at the same time.
+* A continuum run (``RUN_DIR/profiles.nc`` or a ``.nc`` file): phi, u, w against z at every
+  output time (at most ``max_frames``, evenly chosen).
+
+``FILE`` ending ``.gif`` is written with matplotlib's PillowWriter (no extra tools);
+``.mp4`` with matplotlib's FFMpegWriter and the ffmpeg of ``imageio-ffmpeg``
+(``pip install 'icidr[mp4]'``) or one on PATH. Written atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from icidr.case import Case, CaseError, validate
+from icidr.provenance import atomic_path
+
+FIELDS = (("phi", r"$\phi$"), ("u", r"$\hat u$"), ("w", r"$\hat w$"))
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _writer(path: Path, fps: float):
+    from matplotlib import animation, rcParams
+
+    suffix = path.suffix.lower()
+    if suffix == ".gif":
+        return animation.PillowWriter(fps=fps)
+    if suffix == ".mp4":
+        try:
+            import imageio_ffmpeg
+
+            rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+        except (ImportError, RuntimeError):
+            if shutil.which("ffmpeg") is None:
+                raise CaseError(f"--out {str(path)!r}: MP4 needs ffmpeg: pip install "
+                                "'icidr[mp4]' (imageio-ffmpeg), or write a .gif") from None
+        return animation.FFMpegWriter(fps=fps, codec="libx264",
+                                      extra_args=["-pix_fmt", "yuv420p"])
+    raise CaseError(f"--out {str(path)!r}: allowed are .gif or .mp4 files")
+
+
+def _save(fig, update, n_frames: int, path: Path, fps: float) -> int:
+    writer = _writer(path, fps)
+    with atomic_path(path, suffix=f".part{path.suffix}") as tmp:
+        with writer.saving(fig, str(tmp), dpi=fig.dpi):
+            for i in range(n_frames):
+                update(i)
+                writer.grab_frame()
+    return n_frames
+
+
+def _case_of_repeat(rdir: Path) -> Case:
+    meta = json.loads((rdir / "run.json").read_text())
+    return Case(validate(tomllib.loads(meta["case"])), str(rdir / "run.json"))
+
+
+def validate_movie(run_dir: Path, out: Path, *, fps: float = 4.0, repeat: int | None = None,
+                   progress=None) -> int:
+    """Particles and profiles at every transient frame of a validate run -> frames written."""
+    from compare.integrity import check_repeat, intact_profiles
+    from compare.ensemble import EnsembleProfiles
+    from continuum.io import read_profiles
+    from dem.ensemble import RepeatResult
+
+    reps = sorted((run_dir / "dem").glob("repeat_[0-9][0-9][0-9]"))
+    results = []
+    for d in reps:
+        try:
+            st = json.loads((d / "run.json").read_text()).get("status")
+        except (OSError, ValueError):
+            st = None
+        results.append(RepeatResult(int(d.name[-3:]), 0, d, st == "finished"))
+    ok = [r for r in results if r.ok]
+    if not ok:
+        raise CaseError(f"{run_dir}: no finished DEM repeat under dem/ (run icidr validate)")
+    case = _case_of_repeat(ok[0].dir)
+    chk = intact_profiles(case, results, say=progress)
+    if not chk.profiles:
+        raise CaseError(f"{run_dir}: every repeat is damaged: " +
+                        "; ".join(chk.lines()[:3]))
+    ens = EnsembleProfiles.from_profiles(chk.profiles)
+    pick = chk.used[0] if repeat is None else next(
+        (r for r in chk.used if r.index == repeat), None)
+    if pick is None:
+        raise CaseError(f"--repeat {repeat}: allowed are the intact repeats "
+                        f"{[r.index for r in chk.used]}")
+    frames, _ = check_repeat(pick.dir, case)
+    ncs = sorted(run_dir.glob("icidr_nz*.nc"), key=lambda p: int(p.stem[8:]))
+    sol = read_profiles(ncs[-1]) if ncs else None
+    H, V0 = case.cell.H, 1.0
+
+    plt = _plt()
+    from matplotlib.collections import EllipseCollection
+
+    fig = plt.figure(figsize=(13, 4.6), dpi=80)
+    gs = fig.add_gridspec(1, 5, width_ratios=[2.2, 1, 1, 1, 0.05])
+    axp = fig.add_subplot(gs[0, 0])
+    axs = [fig.add_subplot(gs[0, k + 1]) for k in range(3)]
+    cax = fig.add_subplot(gs[0, 4])
+    lx = float(np.atleast_1d(frames.lx)[0])
+    dv = [frames.vx[i] - V0 * frames.y[i] / H for i in range(frames.n_frames)]
+    vlim = float(np.percentile(np.abs(np.concatenate(dv)), 98)) or 1.0
+    r0 = frames.radius[0]
+    coll = EllipseCollection(2 * r0, 2 * r0, np.zeros_like(r0), units="xy",
+                             offsets=np.zeros((len(r0), 2)), offset_transform=axp.transData,
+                             cmap="coolwarm", clim=(-vlim, vlim), edgecolors="none")
+    axp.add_collection(coll)
+    axp.set(xlim=(0, lx), ylim=(0, H), aspect="equal", xlabel="x", ylabel=r"$\hat z$")
+    fig.colorbar(coll, cax=cax, label=r"$u_x - V_0 z/H$")
+    lims = {}
+    for name, _ in FIELDS:
+        lo = np.min(ens.mean[name] - ens.std[name])
+        hi = np.max(ens.mean[name] + ens.std[name])
+        if sol is not None:
+            v = getattr(sol, name)
+            lo, hi = min(lo, float(v.min())), max(hi, float(v.max()))
+        pad = 0.05 * (hi - lo or 1.0)
+        lims[name] = (lo - pad, hi + pad)
+
+    def update(i):
+        t = float(np.atleast_1d(frames.time)[i])
+        x = np.mod(frames.x[i], lx) if frames.x is not None else np.zeros_like(r0)
+        y = np.mod(frames.y[i], H)
+        coll.set_offsets(np.column_stack([x, y]))
+        coll.set_array(dv[i])
+        axp.set_title(f"{pick.dir.name}: t = {t:.2f}", fontsize=9)
+        k = int(np.argmin(np.abs(ens.t - t)))
+        for a, (name, label) in zip(axs, FIELDS):
+            a.cla()
+            a.errorbar(ens.mean[name][k], ens.z, xerr=ens.std[name][k], fmt="o", mfc="none",
+                       color="k", ms=4, label=f"DEM ({ens.n} repeats)")
+            if sol is not None:
+                j = int(np.argmin(np.abs(sol.t - t)))
+                a.plot(getattr(sol, name)[j], sol.z, "r-", label=f"iCIDR t = {sol.t[j]:.2f}")
+            a.set(xlim=lims[name], ylim=(0, H), xlabel=label)
+        axs[0].set_ylabel(r"$\hat z$")
+        axs[0].legend(fontsize=6, loc="lower left")
+        fig.suptitle(f"DEM vs iCIDR, phi0 = {case.cell.phi0:g}, H = {H:g}, t = {t:.2f}",
+                     fontsize=10)
+
+    fig.subplots_adjust(left=0.05, right=0.95, wspace=0.35, bottom=0.13)
+    n = _save(fig, update, frames.n_frames, out, fps)
+    plt.close(fig)
+    return n
+
+
+def continuum_movie(nc: Path, out: Path, *, fps: float = 8.0, max_frames: int = 120) -> int:
+    """phi, u, w against z at the output times of one continuum run -> frames written."""
+    from continuum.io import read_profiles
+
+    sol = read_profiles(nc)
+    idx = np.unique(np.linspace(0, len(sol.t) - 1, min(max_frames, len(sol.t))).round()
+                    .astype(int))
+    plt = _plt()
+    fig, axs = plt.subplots(1, 3, figsize=(10, 4), dpi=80)
+    lines = []
+    for a, (name, label) in zip(axs, FIELDS):
+        v = getattr(sol, name)
+        lo, hi = float(np.nanmin(v)), float(np.nanmax(v))
+        pad = 0.05 * (hi - lo or 1.0)
+        (ln,) = a.plot(v[0], sol.z, "r-")
+        a.set(xlim=(lo - pad, hi + pad), ylim=(sol.z[0], sol.z[-1]), xlabel=label)
+        lines.append(ln)
+    axs[0].set_ylabel(r"$\hat z$")
+    case = sol.case
+    what = f"{case.continuum.rheology}, {case.continuum.scheme}, Nz = {case.continuum.nz}" \
+        if case is not None else nc.name
+
+    def update(i):
+        k = idx[i]
+        for ln, (name, _) in zip(lines, FIELDS):
+            ln.set_xdata(getattr(sol, name)[k])
+        fig.suptitle(f"{what}: t = {sol.t[k]:.3g}", fontsize=10)
+
+    fig.tight_layout()
+    n = _save(fig, update, len(idx), out, fps)
+    plt.close(fig)
+    return n
+
+
+def make_movie(run_dir, out, *, fps: float | None = None, repeat: int | None = None,
+               max_frames: int = 120, progress=None) -> int:
+    """The movie of a validate or continuum run (see the module) -> number of frames."""
+    run_dir, out = Path(run_dir), Path(out)
+    if run_dir.is_file() and run_dir.suffix == ".nc":
+        return continuum_movie(run_dir, out, fps=fps or 8.0, max_frames=max_frames)
+    if (run_dir / "dem").is_dir():
+        return validate_movie(run_dir, out, fps=fps or 4.0, repeat=repeat, progress=progress)
+    if (run_dir / "profiles.nc").is_file():
+        return continuum_movie(run_dir / "profiles.nc", out, fps=fps or 8.0,
+                               max_frames=max_frames)
+    raise CaseError(f"RUN_DIR {str(run_dir)!r}: neither a validate output (dem/repeat_*/"
+                    "transient.dump, icidr_nz<N>.nc) nor a continuum output (profiles.nc)")

@@ -1,0 +1,28 @@
+"""A small real `icidr validate` run (100 disks, 2 repeats, LAMMPS + iCIDR nz = 21, ~6 s),
+shared by the tests of damaged repeats and of movies."""
+
+import pytest
+
+from icidr.cli import main as icidr_main
+from icidr.provenance import is_complete
+
+SMALL = ["dem.n_particles=100", "cell.H=6.0", "dem.repeats=2", "dem.ranks=1",
+         "dem.steady_time=3.0", "dem.steady_window=2.0", "dem.prepare_time=1.0",
+         "continuum.t_end=2.0", "continuum.output_times=[0.0, 0.5, 1.0, 1.5, 2.0]",
+         "compare.validate_nz=[21]"]
+
+
+def validate(out, *extra):
+    args = ["validate", "fig8_validate", "--out", str(out), "--quiet", "--workers", "1"]
+    for s in SMALL:
+        args += ["--set", s]
+    return icidr_main(args + list(extra))
+
+
+@pytest.fixture(scope="session")
+def small_validate(tmp_path_factory):
+    out = tmp_path_factory.mktemp("validate") / "v"
+    rc = validate(out)
+    assert rc in (0, 1)
+    assert is_complete(out)
+    return out
