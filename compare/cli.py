@@ -25,7 +25,8 @@ def _validate(args) -> int:
     case = case_from_args(args)
     out = writable_dir(args.out or "icidr_validate")
     s = validate(case, out, progress=not args.quiet, workers=args.workers,
-                 repeats=args.repeats, rerun_damaged=args.rerun_damaged)
+                 repeats=args.repeats, steady_from=args.steady_from,
+                 rerun_damaged=args.rerun_damaged)
     print(f"icidr validate: {s['verdict']}\nicidr validate: report in {out / 'report.md'}")
     if s["repeats_failed"]:  # the verdict is on the others; the run is not complete
         print(f"icidr validate: failed: {len(s['repeats_failed'])} repeat(s) failed or "
@@ -75,11 +76,46 @@ def _paper(args) -> int:
 def _movie(args) -> int:
     from compare.movie import make_movie
 
+    say = None if args.quiet else (lambda m: print(f"movie: {m}", file=sys.stderr))
     n = make_movie(args.run_dir, args.out, fps=args.fps, repeat=args.repeat,
-                   max_frames=args.max_frames, progress=None if args.quiet else lambda m: print(f"movie: {m}",
-                                                                    file=sys.stderr))
+                   max_frames=args.max_frames, progress=say)
     print(f"icidr movie: {n} frames in {args.out}")
     return errors.OK
+
+
+def _beyond(args) -> int:
+    from compare.beyond import PARTS, run_beyond
+
+    parts = [x.strip() for x in args.parts.split(",") if x.strip()]
+    bad = [x for x in parts if x not in PARTS]
+    if bad or not parts:
+        raise CaseError(f"--parts {args.parts!r}: allowed are {', '.join(PARTS)}")
+    out = writable_dir(args.out or "icidr_beyond")
+    try:
+        run_beyond(out, parts=parts, progress=not args.quiet, workers=args.workers)
+    except RuntimeError as e:
+        raise errors.RunFailed(str(e)) from e
+    print(f"icidr beyond: report in {out / 'report.md'}")
+    return 0
+
+
+def _map(args) -> int:
+    from compare.validation_map import run_map, states
+
+    case = case_from_args(args)
+    names = list(states(case))
+    only = [x.strip() for x in args.states.split(",") if x.strip()] if args.states else None
+    bad = [x for x in only or [] if x not in names]
+    if bad:
+        raise CaseError(f"--states {args.states!r}: allowed are {', '.join(names)}")
+    out = writable_dir(args.out or "icidr_map")
+    try:
+        run_map(case, out, only=only, steady_from=args.steady_from, progress=not args.quiet,
+                workers=args.workers)
+    except RuntimeError as e:
+        raise errors.RunFailed(str(e)) from e
+    print(f"icidr map: table in {out / 'map.md'}")
+    return 0
 
 
 def _smoke(args) -> int:
@@ -100,6 +136,8 @@ def register(sub) -> None:
     v = sub.add_parser("validate", help="transient DEM ensemble vs iCIDR (Figure 8): report, "
                        "errors, verdict vs the paper's 2.5 %%")
     add_case_args(v, optional=True, default="fig8_validate")
+    v.add_argument("--steady-from", default=None, help="an ensemble directory (e.g. an icidr "
+                   "fit's phi0_<phi0>/) whose steady states the repeats start from")
     _common(v)
     v.add_argument("--rerun-damaged", action="store_true", help="run damaged repeats "
                    "(truncated, unreadable or wrongly timed dump frames) again instead of "
@@ -120,6 +158,22 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true")
     add_dask_arg(p)
     p.set_defaults(func=_paper)
+    b = sub.add_parser("beyond", help="results beyond the paper: precision Figure 8 (phi, "
+                       "stresses), the slow phi mode to t = 150")
+    b.add_argument("--out", default=None, help="output directory (default icidr_beyond)")
+    b.add_argument("--parts", default="precision,slow", help="comma-separated: precision, slow")
+    b.add_argument("--workers", type=positive_int, default=None)
+    b.add_argument("--quiet", action="store_true")
+    add_dask_arg(b)
+    b.set_defaults(func=_beyond)
+    m = sub.add_parser("map", help="validation map: the transient comparison at phi0 0.76, "
+                       "0.78, 0.80 x two amplitudes and a cell with H = 60")
+    add_case_args(m, optional=True, default="fig8_validate")
+    m.add_argument("--states", default=None, help="comma-separated subset of the states")
+    m.add_argument("--steady-from", default=None, help="an icidr fit directory whose "
+                   "phi0_<phi0>/ steady states the H = 30 states start from")
+    _common(m)
+    m.set_defaults(func=_map)
     s = sub.add_parser("smoke", help="small-N DEM run on 2 MPI ranks; non-zero exit if "
                        "anything is off")
     s.add_argument("--out", default=None, help="keep the run in this directory")

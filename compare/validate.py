@@ -254,11 +254,13 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
 
 
 def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
-             rerun_damaged=False, dask=None) -> dict:
+             steady_from=None, rerun_damaged=False, dask=None) -> dict:
     """Run (or resume) the whole comparison; return the summary (also in summary.json).
 
-    Damaged repeats (:mod:`compare.integrity`) are reported and counted as failed, or,
-    with ``rerun_damaged``, run again. ``out_dir/COMPLETE`` is written last.
+    ``steady_from``: an ensemble directory whose steady states the repeats start from
+    (e.g. ``icidr fit``'s ``phi0_<phi0>/``; :func:`dem.ensemble.adopt_steady`). Damaged
+    repeats (:mod:`compare.integrity`) are reported and counted as failed, or, with
+    ``rerun_damaged``, run again. ``out_dir/COMPLETE`` is written last.
     """
     from dem import run_ensemble
 
@@ -267,7 +269,7 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
     def ensemble(indices=None):
         return run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
                             workers=workers, progress=progress, repeats=repeats,
-                            indices=indices, dask=dask)
+                            steady_from=steady_from, indices=indices, dask=dask)
 
     timings = {}
     t0 = time.perf_counter()

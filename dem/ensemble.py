@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -232,6 +233,27 @@ def _reuse_or_refuse(rdir: Path, meta: dict, ids: dict, stages) -> None:
                         "use another --out or remove it")
 
 
+def adopt_steady(rdir: Path, src: Path, ids: dict) -> bool:
+    """Start the empty repeat ``rdir`` from the prepare and steady stages of ``src`` (the
+    repeat with the same seed of another ensemble) if their identity is this case's; the
+    files are copied, so the two ensembles share their steady states (their transients are
+    then correlated with each other, each ensemble's repeats still independent)."""
+    if (rdir / "steady.restart").exists() or (rdir / "run.json").exists():
+        return False
+    sm = _read_json(src / "run.json")
+    if not (src / "steady.restart").exists() or \
+            sm.get("identity", {}).get("steady") != ids["steady"]:
+        return False
+    for name in STAGE_FILES["prepare"] + STAGE_FILES["steady"]:
+        if (src / name).exists():
+            shutil.copy2(src / name, rdir / name)
+    meta = {"identity": {s: sm["identity"][s] for s in ("prepare", "steady")},
+            "steady_from": str(src), "status": "running",
+            "stage_ranks": {s: sm.get("stage_ranks", {}).get(s) for s in ("prepare", "steady")}}
+    write_text_atomic(rdir / "run.json", json.dumps(meta, indent=1))
+    return True
+
+
 def _run_lammps(cmd, rdir: Path, stop, procs, index, progress_info) -> int | None:
     """Run LAMMPS in ``rdir`` in its own session; its exit code, or None if ``stop`` was set
     (then the whole process group was terminated)."""
@@ -270,9 +292,10 @@ def _stop_process(p: subprocess.Popen) -> None:
 
 def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | None = None,
                lau: Launcher | None = None, procs: dict | None = None,
-               stop=None) -> RepeatResult:
+               steady_from: Path | None = None, stop=None) -> RepeatResult:
     """Run (or resume, or skip) one repeat; never raises for a LAMMPS failure.
 
+    ``steady_from``: an ensemble directory whose steady states to reuse (:func:`adopt_steady`);
     ``stop``: an object with ``is_set()`` (a ``threading.Event``, a Dask ``Event``); when it
     is set LAMMPS is stopped and the repeat is marked interrupted.
     """
@@ -282,10 +305,12 @@ def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | N
     ranks = ranks or case.dem.ranks
     rdir = repeat_dir(out_dir, index)
     rdir.mkdir(parents=True, exist_ok=True)
+    ids = identity.identities(case, seed)
+    if steady_from is not None:
+        adopt_steady(rdir, repeat_dir(steady_from, index), ids)
     meta_path = rdir / "run.json"
     meta = _read_json(meta_path)
     toml = case.to_toml()
-    ids = identity.identities(case, seed)
     _reuse_or_refuse(rdir, meta, ids, stages)
     try:
         start = first_missing_stage(rdir, stages)
@@ -395,9 +420,10 @@ def dask_address(dask: str | None = None) -> str | None:
 def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
                  ranks: int | None = None, lmp: str | None = None,
                  mpiexec: str | None = None, repeats: int | None = None,
-                 indices=None, dask: str | None = None) -> EnsembleResult:
-    """Run the ensemble of ``dem.repeats`` repeats (contracts.md: dem -> compare).
+                 steady_from=None, indices=None, dask: str | None = None) -> EnsembleResult:
+    """Run the ensemble of ``dem.repeats`` repeats (read by compare.ensemble).
 
+    ``steady_from``: an ensemble directory whose steady states the repeats start from;
     ``indices``: run only these repeats (e.g. damaged ones); ``dask``: see the module.
     """
     stages = _normalise_stages(stages)
@@ -414,6 +440,10 @@ def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
     done: list = []
     steps_of = {}
     for k in ks:
+        if steady_from is not None:
+            repeat_dir(out_dir, k).mkdir(parents=True, exist_ok=True)
+            adopt_steady(repeat_dir(out_dir, k), repeat_dir(steady_from, k),
+                         identity.identities(case, case.dem.seed + k))
         start = first_missing_stage(repeat_dir(out_dir, k), stages)
         steps_of[k] = 0 if start is None else sch.stage_end[stages[-1]] - sch.stage_start(start)
     todo_steps = sum(steps_of.values())
@@ -441,7 +471,7 @@ def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
                                   on_done=report)
         else:
             results = _run_threads(case, out_dir, ks, stages, ranks, lau, workers, procs,
-                                   report)
+                                   report, steady_from)
     finally:
         if mon:
             mon.stop.set()
@@ -453,7 +483,8 @@ def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
     return EnsembleResult(out_dir, results)
 
 
-def _run_threads(case, out_dir, ks, stages, ranks, lau, workers, procs, report):
+def _run_threads(case, out_dir, ks, stages, ranks, lau, workers, procs, report,
+                 steady_from=None):
     """Repeats as local LAMMPS processes, ``workers`` at a time; Ctrl-C stops them all,
     marks them interrupted and re-raises."""
     stop = threading.Event()
@@ -462,7 +493,7 @@ def _run_threads(case, out_dir, ks, stages, ranks, lau, workers, procs, report):
         if stop.is_set():
             return None
         r = run_repeat(case, k, out_dir, stages=stages, ranks=ranks, lau=lau, procs=procs,
-                       stop=stop)
+                       steady_from=steady_from, stop=stop)
         if not stop.is_set():
             report(r)
         return r
