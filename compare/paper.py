@@ -2,9 +2,12 @@
 
 Figures 2, 3, 4a, 4b, 6, 7 come from ``continuum.figures.make_figures`` (with the numbers
 it measured); Table 1 and Figure 1 from :mod:`compare.table1` (steady DEM fit); Figure 8
-and its errors from :mod:`compare.validate`. Each item is shown beside the paper's
-published value where the text gives one. ``quick``: the continuum's quick figures and
-DEM ensembles of 2 repeats (numbers then only indicative).
+and its errors from :mod:`compare.validate`. Each item is a row of a table
+(:mod:`compare.report_rows`): the quantity in words, our value rounded to its precision
+with its error or tolerance, the paper's value, agrees / disagrees. A section that fails is
+reported and the others go on; ``icidr paper`` then exits 3 and writes no ``COMPLETE``.
+``quick``: the continuum's quick figures and DEM ensembles of 2 repeats (numbers then only
+indicative).
 """
 
 from __future__ import annotations
@@ -15,19 +18,10 @@ import time
 import traceback
 from pathlib import Path
 
+from compare import report_rows as rows
 from icidr import errors
 from icidr.case import load_case, packaged_case
 from icidr.provenance import begin_results, finish_results, versions, write_text_atomic
-
-PAPER_CLAIMS = {
-    "Figure 1 / Table 1": "mu_s = 0.248, mu_d = 0.588, I0 = 0.145, phi_c = 0.817, a = 0.314 "
-                          "(steady DEM, phi0 in 0.76-0.80)",
-    "Figure 4a": "Chebyshev Nz = 201 mu(I),Phi(I) run blows up at t* = 0.01052",
-    "Figure 4b": "t* decreases as Nz grows (ill-posed)",
-    "Figures 6, 7": "iCIDR Nz = 47 and 201 on top of each other; steady by t ~ 10; "
-                    "fig. 7 |w|max has a local maximum near t = 3",
-    "Figure 8": "iCIDR and DEM (10 repeats) differ by < 2.5 % relative error",
-}
 
 
 def _rel(path: Path, base: Path) -> str:
@@ -41,15 +35,10 @@ def _continuum_section(out: Path, quick: bool, case, progress, workers):
     from continuum.figures import make_figures
 
     res = make_figures(out / "continuum", quick=quick)
-    lines = ["| item | this suite |", "|---|---|"]
-    for k, v in res.items():
-        if isinstance(v, (str, Path)) and str(v).endswith(".png"):
-            lines.append(f"| {k} | ![{k}]({_rel(Path(v), out)}) |")
-        else:
-            lines.append(f"| {k} | {v} |")
-    lines += ["", "Paper: " + "; ".join(f"{k}: {PAPER_CLAIMS[k]}" for k in
-                                        ("Figure 4a", "Figure 4b", "Figures 6, 7")), ""]
-    return {k: str(v) for k, v in res.items()}, lines
+    pics = [f"![{k}]({_rel(Path(v), out)})" for k, v in res.items()
+            if isinstance(v, (str, Path)) and str(v).endswith(".png")]
+    return ({k: v for k, v in res.items()}, rows.continuum_rows(res),
+            ["", " ".join(pics), ""] if pics else [])
 
 
 def _fit_section(out: Path, quick: bool, case, progress, workers):
@@ -59,22 +48,27 @@ def _fit_section(out: Path, quick: bool, case, progress, workers):
     fit_dir = begin_results(out / "fit")
     s = run_fit(case, fit_dir, progress=progress, workers=workers)
     finish_results(fit_dir, [p for p in fit_dir.iterdir() if p.is_file()], "icidr fit")
-    return ({"params": s["params"], "errors": s["errors"]},
-            [(out / "fit" / "table1.md").read_text(), "", "![Figure 1](fit/fig1.png)", "",
-             f"Paper: {PAPER_CLAIMS['Figure 1 / Table 1']}", ""])
+    return ({"params": s["params"], "errors": s["errors"]}, rows.fit_rows(s),
+            ["", f"Agrees: within {rows.N_SIGMA:g} standard errors of the paper's value. "
+             "Full table with profile intervals: [fit/table1.md](fit/table1.md).", "",
+             "![Figure 1](fit/fig1.png)", ""])
 
 
 def _validate_section(out: Path, quick: bool, case, progress, workers):
     from compare.validate import validate
 
     s = validate(case, out / "validate", progress=progress, workers=workers)
-    return ({k: s[k] for k in ("verdict", "worst_relative_error", "worst_field", "worst_time")},
-            [f"**{s['verdict']}**", "", "![Figure 8](validate/fig8.png)", "",
-             "Full error table: [validate/report.md](validate/report.md)", "",
-             f"Paper: {PAPER_CLAIMS['Figure 8']}", ""])
+    keep = {k: s[k] for k in ("verdict", "worst_relative_error", "worst_field", "worst_time")
+            if k in s}
+    if s.get("repeats_failed"):  # the verdict stands on the others; the run is incomplete
+        keep["failed"] = (f"{len(s['repeats_failed'])} DEM repeat(s) failed or damaged: "
+                          f"{', '.join(s['repeats_failed'])}")
+    return (keep, rows.validate_rows(s),
+            ["", "![Figure 8](validate/fig8.png)", "",
+             "Full error table: [validate/report.md](validate/report.md)", ""])
 
 
-SECTIONS = (  # (summary key, heading, builder -> (summary value, Markdown lines))
+SECTIONS = (  # (summary key, heading, builder -> (summary value, rows, Markdown lines))
     ("continuum", "Figures 2, 3, 4a, 4b, 6, 7 (continuum)", _continuum_section),
     ("fit", "Table 1 and Figure 1 (steady DEM fit of (2.10), (2.11))", _fit_section),
     ("validate", "Figure 8 (transient DEM vs iCIDR)", _validate_section),
@@ -86,15 +80,20 @@ def make_paper(out_dir, *, quick=False, progress=True, workers=None) -> dict:
     ``summary[<section>_error]``); ``COMPLETE`` only when every section was produced."""
     out = begin_results(out_dir)
     lines = ["# icidr paper: the figures and tables of Schaeffer et al. (2019) the suite covers",
-             "", "Each item beside the paper's published value (the text's numbers).", ""]
-    summary = {}
+             "", "Each quantity beside the paper's value, with the tolerance or error it is "
+             "judged by.", ""]
+    summary = {"rows": []}
     t0 = time.perf_counter()
     case = load_case(packaged_case("fig8_validate"), {"dem.repeats": 2} if quick else {})
     for key, heading, build in SECTIONS:
         lines += [f"## {heading}", ""]
         try:
-            summary[key], body = build(out, quick, case, progress, workers)
-            lines += body
+            summary[key], sec_rows, body = build(out, quick, case, progress, workers)
+            lines += rows.table(sec_rows) + body
+            summary["rows"] += [dict(r.__dict__, section=key) for r in sec_rows]
+            if isinstance(summary[key], dict) and summary[key].get("failed"):
+                summary[f"{key}_error"] = summary[key]["failed"]
+                lines += [f"**Incomplete: {summary[key]['failed']}**", ""]
         except Exception as e:  # report it and go on with the other sections
             summary[f"{key}_error"] = f"{type(e).__name__}: {e}"
             lines += [f"**Not produced: {type(e).__name__}: {e}**", ""]

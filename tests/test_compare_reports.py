@@ -121,26 +121,55 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     def fake_fit(case, out, **kw):
         out.mkdir(parents=True, exist_ok=True)
         (out / "table1.md").write_text("| mu_s | 0.25 |")
-        return {"params": {"mu_s": 0.25}, "errors": {"mu_s": 0.01}}
+        return {"params": {"mu_s": 0.3021, "mu_d": None, "phi_c": 0.81591},
+                "errors": {"mu_s": 0.0213, "mu_d": None, "phi_c": 0.00071},
+                "paper": {"mu_s": 0.248, "mu_d": 0.588, "phi_c": 0.817}}
 
     def fake_validate(case, out, **kw):
         assert case.dem.repeats == 10 and case.cell.phi0 == 0.78  # the paper's fig. 8 case
         return {"verdict": "AGREES: largest relative error 1.00 %", "worst_relative_error":
-                0.01, "worst_field": "u", "worst_time": 3.0}
+                0.0192, "worst_field": "u", "worst_time": 3.0001, "tolerance": 0.025,
+                "repeats_ok": 10, "repeats_failed": [],
+                "noise_floor": {"u": [0.003, 0.009]}}
 
     fig = types.ModuleType("continuum.figures")
-    fig.make_figures = lambda out, quick=False: {"fig4a_png": str(out / "fig4a.png"),
-                                                 "fig4a_t_star": 0.0105}
+    fig.make_figures = lambda out, quick=False: {
+        "fig2": str(out / "fig2.png"), "fig2_chi_positive_range": [14.450000000000001, 15.55],
+        "fig4a_t_star": 0.010581, "fig4a_t_star_paper": 0.01052,
+        "fig4a_status": {"fd_47": ("finished", 0.5), "fd_201": ("blew_up", 0.01488239702626447)},
+        "fig4b_t_star": {81: 0.0607, 101: 0.0332, 151: 0.0148, 201: 0.0106, 47: None},
+        "fig7_max_diff_47_vs_201": {"phi": 2.9e-3, "u": 2.1e-4, "w": 1.6e-3},
+        "fig7_status": ("finished", "finished"), "fig7_w_max_local_max_t": [2.8],
+        "fig7_w_max_end": 3e-4}
     monkeypatch.setitem(sys.modules, "continuum.figures", fig)
     monkeypatch.setattr(compare.table1, "run_fit", fake_fit)
     monkeypatch.setattr(compare.validate, "validate", fake_validate)
     make_paper(tmp_path, progress=False)
     md = (tmp_path / "report.md").read_text()
-    for s in ("0.01052", "fig4a_t_star | 0.0105", "| mu_s | 0.25 |", "AGREES", "0.248",
-              "< 2.5 %"):
-        assert s in md, s
+    for row in (
+            "| 2d | where mu(I),Phi(I) from IC (3.16) is ill-posed (chi > 0) | 14.45 ≤ z ≤ "
+            "15.55 | the centre of the domain (z = 15) | agrees |",
+            "| 4a | blow-up time t* of Chebyshev Nz = 201, mu(I),Phi(I) | 0.01058 (+0.6 %; "
+            "tolerance ± 5 %) | 0.01052 | agrees |",
+            "| 4a | FD Nz = 47 mu(I),Phi(I) (numerical diffusion) | finished at t = 0.5 | no "
+            "blow-up | agrees |",
+            "| 4b | t* of Chebyshev mu(I),Phi(I) as Nz grows | 0.0607, 0.0332, 0.0148, 0.0106 "
+            "at Nz = 81, 101, 151, 201 | decreases (ill-posed) | agrees |",
+            "| 7 | largest |Nz = 47 − Nz = 201| of phi, u, w | phi 2.9e-03, u 2.1e-04, w "
+            "1.6e-03 (tolerance 5e-03, 2e-03, 2e-03) | on top of one another | agrees |",
+            "| 7e | time of the local maximum of |w|max | t = 2.8 | near t = 3 | agrees |",
+            "| Table 1 | static friction coefficient mu_s (2.10) | 0.302 ± 0.021 | 0.248 | "
+            "disagrees |",
+            "| Table 1 | dynamic friction coefficient mu_d (2.10) | not constrained | 0.588 | — |",
+            "| Table 1 | critical solids fraction phi_c (2.11) | 0.81591 ± 0.00071 | 0.817 | "
+            "agrees |",
+            "| 8 | largest relative error DEM vs iCIDR (u at t = 3) | 1.92 %; DEM noise floor "
+            "up to 0.90 % | < 2.5 % | agrees |"):
+        assert row in md, row
+    for repr_like in ("[14.4", "{'", "('", "0.01488239702626447", "None"):
+        assert repr_like not in md, repr_like
+    assert json.loads((tmp_path / "summary.json").read_text())["rows"][0]["verdict"] == "agrees"
     monkeypatch.setattr(compare.validate, "validate", lambda *a, **k: 1 / 0)
     make_paper(tmp_path, progress=False)
     md = (tmp_path / "report.md").read_text()
-    assert "Not produced: ZeroDivisionError" in md and "| mu_s | 0.25 |" in md
-
+    assert "Not produced: ZeroDivisionError" in md and "0.302 ± 0.021" in md
