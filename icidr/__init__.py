@@ -7,3 +7,7 @@ writes (:mod:`icidr.provenance`), and the thin command line (:mod:`icidr.cli`).
 """
 
 __version__ = "0.1.0"
+
+from icidr.case import Case, CaseError, load_case, packaged_case  # noqa: E402  (public API)
+
+__all__ = ["load_case", "packaged_case", "Case", "CaseError", "__version__"]
