@@ -4,14 +4,20 @@ Variables ``t(t)``, ``z(z)``, ``phi(t, z)``, ``u(t, z)``, ``w(t, z)``, one ``(t)
 per diagnostic, and the last good state ``phi_last(z)``, ``u_last(z)``, ``w_last(z)`` at
 ``t_end``. Global attributes: ``status`` ("finished" | "blew_up"), ``t_end`` (time reached,
 t* on blow-up), ``message``, ``integrator`` (the backend that ran: "cvode" | "scipy"),
-``case`` (the case as run, TOML), ``versions`` (JSON), ``stats``.
-Readable by ``xarray.open_dataset``.
+``case`` (the case as run, TOML), ``versions`` (JSON), ``stats``, ``code`` (:func:`code_hash`
+of the sources that computed it). Readable by ``xarray.open_dataset``.
+
+:func:`solve_cached` reuses a file only when the case, the integrator and the code are the
+ones that would run now, so a change of the solver's code never silently reuses an old
+result, and a change elsewhere (command line, figures, DEM, comparison) never recomputes.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import tomllib
+from pathlib import Path
 
 import numpy as np
 from scipy.io import netcdf_file
@@ -19,6 +25,38 @@ from scipy.io import netcdf_file
 from continuum.solver import Solution
 from icidr.case import Case, validate
 from icidr.provenance import atomic_path, versions
+
+
+# continuum modules that do not change a solution (everything else in continuum/ does)
+NOT_NUMERICS = ("__init__.py", "cli.py", "convergence.py", "figures.py", "io.py",
+                "stability.py")
+
+
+def code_files(root: Path | None = None) -> list[Path]:
+    """The sources a solution depends on: continuum/*.py but :data:`NOT_NUMERICS`, and the
+    initial fields (icidr/initial.py)."""
+    root = Path(root) if root is not None else Path(__file__).resolve().parents[1]
+    files = sorted(p for p in (root / "continuum").glob("*.py") if p.name not in NOT_NUMERICS)
+    return files + [root / "icidr" / "initial.py"]
+
+
+def code_hash(root: Path | None = None) -> str:
+    """SHA-256 (first 16 hex digits) of :func:`code_files`, names and contents."""
+    h = hashlib.sha256()
+    base = Path(root) if root is not None else Path(__file__).resolve().parents[1]
+    for p in code_files(root):
+        h.update(str(p.relative_to(base)).encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
+def stored_code(path) -> str:
+    """The ``code`` attribute of a profiles file ("" if it has none: an older file)."""
+    f = netcdf_file(str(path), "r", mmap=False)
+    try:
+        v = getattr(f, "code", b"")
+        return v.decode() if isinstance(v, bytes) else str(v)
+    finally:
+        f.close()
 
 
 def write_profiles(solution: Solution, path) -> None:
@@ -35,6 +73,7 @@ def write_profiles(solution: Solution, path) -> None:
             f.integrator = s.integrator or ""
             f.case = s.case.to_toml() if s.case is not None else ""
             f.versions = json.dumps(versions())
+            f.code = code_hash()
             f.stats = json.dumps({k: float(v) for k, v in s.stats.items()})
             f.title = "icidr continuum shear-cell profiles (Schaeffer et al. 2019)"
 
@@ -87,12 +126,12 @@ def read_profiles(path) -> Solution:
 
 def solve_cached(case, path, *, progress=None, force=False, log=print) -> Solution:
     """Solve ``case`` into ``path`` unless ``path`` already holds a run of the same case
-    with the same integrator (then it is read back): reruns resume a sweep or a figure set
-    where it stopped. The integrator is the one that runs now (``continuum.integrator``
-    resolved by :func:`continuum.integrators.resolve`), so a 'cvode' case computed with
-    the scipy fallback is recomputed once scikit-sundae is installed."""
-    from pathlib import Path
-
+    with the same integrator and the same code (then it is read back): reruns resume a sweep
+    or a figure set where it stopped. The integrator is the one that runs now
+    (``continuum.integrator`` resolved by :func:`continuum.integrators.resolve`), so a
+    'cvode' case computed with the scipy fallback is recomputed once scikit-sundae is
+    installed; the code is :func:`code_hash`, so a changed solver recomputes (said in
+    the log)."""
     from continuum.integrators import resolve
     from continuum.solver import solve
 
@@ -105,9 +144,13 @@ def solve_cached(case, path, *, progress=None, force=False, log=print) -> Soluti
             old = None
         if (old is not None and old.case is not None and old.case.to_dict() == case.to_dict()
                 and old.integrator == integrator):
+            if stored_code(path) == code_hash():
+                if log:
+                    log(f"  {path}: already computed (status {old.status}, t_end "
+                        f"{old.t_end:.6g})")
+                return old
             if log:
-                log(f"  {path}: already computed (status {old.status}, t_end {old.t_end:.6g})")
-            return old
+                log(f"  {path}: computed by other continuum code; recomputing")
     sol = solve(case, progress=progress, integrator=integrator)
     write_profiles(sol, path)
     return sol

@@ -1,5 +1,7 @@
 """profiles.nc round trip, xarray readability, the command line."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -104,3 +106,38 @@ def test_cache_key_is_the_integrator_that_runs(tmp_path, monkeypatch, capsys):
     b = solve_cached(case, path, log=print)
     assert b.integrator == "cvode" and "already computed" not in capsys.readouterr().out
     assert read_profiles(path).integrator == "cvode"
+
+
+def test_cache_key_is_the_code_of_the_solver(tmp_path, monkeypatch, capsys):
+    """A changed numerical source recomputes; a changed CLI/figure module does not; the
+    file records the hash of the code that computed it."""
+    import shutil
+
+    import continuum.io as cio
+
+    root = tmp_path / "src"
+    for pkg in ("continuum", "icidr"):
+        shutil.copytree(Path(cio.__file__).resolve().parents[1] / pkg, root / pkg,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    h0 = cio.code_hash(root)
+    assert h0 == cio.code_hash()  # the copy is the running code
+    names = {p.name for p in cio.code_files(root)}
+    assert {"solver.py", "model.py", "fd.py", "rheology.py", "initial.py"} <= names
+    assert not names & {"cli.py", "figures.py", "io.py"}
+    (root / "continuum/figures.py").write_text("# figures changed\n")
+    assert cio.code_hash(root) == h0  # drawing code: no recompute
+    for f in ("continuum/model.py", "icidr/initial.py"):
+        p = root / f
+        p.write_text(p.read_text() + "\n# changed\n")
+        assert cio.code_hash(root) != h0, f
+        h0 = cio.code_hash(root)
+    case, path = small("continuum.integrator=scipy"), tmp_path / "p.nc"
+    solve_cached(case, path, log=None)
+    assert cio.stored_code(path) == cio.code_hash()
+    assert solve_cached(case, path, log=print) is not None
+    assert "already computed" in capsys.readouterr().out
+    monkeypatch.setattr(cio, "code_hash", lambda root=None: "0123456789abcdef")  # new code
+    solve_cached(case, path, log=print)
+    out = capsys.readouterr().out
+    assert "computed by other continuum code; recomputing" in out
+    assert cio.stored_code(path) == "0123456789abcdef"
