@@ -39,6 +39,7 @@ def _validate(args) -> int:
 
 
 def _fit(args) -> int:
+    from compare.integrity import unfinished_fit_repeats
     from compare.table1 import run_fit
 
     case = case_from_args(args)
@@ -50,13 +51,19 @@ def _fit(args) -> int:
                     repeats=args.repeats)
     except RuntimeError as e:  # e.g. too few steady points for the fit
         raise errors.RunFailed(str(e)) from e
-    finish_results(out, [p for p in out.iterdir() if p.is_file()], "icidr fit")
+    bad = unfinished_fit_repeats(out, case, args.repeats)
+    if bad:  # the fit is on the others; the set is incomplete
+        print(f"icidr fit: failed: {len(bad)} repeat(s) did not finish ({', '.join(bad)}); "
+              "the fit is on the others; see their run.json", file=sys.stderr)
+    else:
+        finish_results(out, [p for p in out.iterdir() if p.is_file()], "icidr fit")
     p, e = s["params"], s["errors"]
     print("icidr fit: " + ", ".join(
         (f"{k} = {p[k]:.4f} +- {e[k]:.4f}" if p[k] is not None else f"{k} not constrained") +
         f" (paper {s['paper'][k]})" for k in p))
     print(f"icidr fit: Table 1 in {out / 'table1.md'}, [material] in {out / 'material.toml'}")
-    return 0
+    return errors.FAILED if bad else errors.OK
+
 
 
 def _paper(args) -> int:

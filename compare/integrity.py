@@ -307,3 +307,21 @@ def checked_ensemble(case, repeats, *, stage: str = "transient", rerun=None, say
                                                    "; --rerun-damaged reruns damaged ones"))
     return CheckedEnsemble(EnsembleProfiles.from_profiles(chk.profiles), repeats, failed,
                            chk.damaged, rerun_idx)
+
+
+def unfinished_fit_repeats(out_dir, case, repeats: int | None = None) -> list[str]:
+    """The repeats of an ``icidr fit`` directory (``phi0_<phi0>/repeat_NNN``) whose
+    run.json does not say finished: the fit is then on the others and incomplete."""
+    out = Path(out_dir)
+    n = repeats or case.dem.repeats
+    bad = []
+    for phi0 in case.compare.fit_phi0:
+        for k in range(n):
+            name = f"phi0_{phi0:.4f}/repeat_{k:03d}"
+            try:
+                st = json.loads((out / name / "run.json").read_text()).get("status")
+            except (OSError, ValueError):
+                st = None
+            if st != "finished":
+                bad.append(name)
+    return bad

@@ -42,13 +42,19 @@ def _continuum_section(out: Path, quick: bool, case, progress, workers):
 
 
 def _fit_section(out: Path, quick: bool, case, progress, workers):
+    from compare.integrity import unfinished_fit_repeats
     from compare.table1 import run_fit
 
     # the DEM of Figure 8's case (the steady stage does not depend on [initial])
     fit_dir = begin_results(out / "fit")
     s = run_fit(case, fit_dir, progress=progress, workers=workers)
-    finish_results(fit_dir, [p for p in fit_dir.iterdir() if p.is_file()], "icidr fit")
-    return ({"params": s["params"], "errors": s["errors"]}, rows.fit_rows(s),
+    keep = {"params": s["params"], "errors": s["errors"]}
+    bad = unfinished_fit_repeats(fit_dir, case)
+    if bad:
+        keep["failed"] = f"{len(bad)} steady DEM repeat(s) did not finish: {', '.join(bad)}"
+    else:
+        finish_results(fit_dir, [p for p in fit_dir.iterdir() if p.is_file()], "icidr fit")
+    return (keep, rows.fit_rows(s),
             ["", f"Agrees: within {rows.N_SIGMA:g} standard errors of the paper's value. "
              "Full table with profile intervals: [fit/table1.md](fit/table1.md).", "",
              "![Figure 1](fit/fig1.png)", ""])

@@ -244,7 +244,7 @@ def run_smoke(out: str | Path | None = None, overrides=()) -> int:
         case, r = run_smoke_ensemble(out_dir, overrides)
         if not r.ok:
             print(f"icidr smoke: FAILED: repeat failed: {r.error}", file=sys.stderr)
-            return 1
+            return 3  # icidr.errors.FAILED
         problems = series_problems(r.dir)
         lin: dict = {}
         problems += check_chain(out_dir, case, summary=lin)
@@ -258,6 +258,6 @@ def run_smoke(out: str | Path | None = None, overrides=()) -> int:
     if problems:
         for p in problems:
             print(f"icidr smoke: FAILED: {p}", file=sys.stderr)
-        return 1
+        return 3  # icidr.errors.FAILED
     print("icidr smoke: passed")
     return 0

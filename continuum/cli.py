@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from icidr.case import CaseError
-from icidr.cli import add_case_args, case_from_args
-from icidr.provenance import write_text_atomic
+from icidr.cli import add_case_args, case_from_args, writable_dir
+from icidr.provenance import begin_results, finish_results, write_text_atomic
 
 
 def _out(args, default: str) -> Path:
-    return Path(args.out or default)
+    return writable_dir(args.out or default)
 
 
 def _nz_list(args, case):
@@ -88,7 +88,7 @@ def cmd_converge(args) -> int:
     table = format_table(res)
     print(table)
     if args.out:
-        out = Path(args.out)
+        out = writable_dir(args.out)
         write_text_atomic(out / "converge.csv", _csv(res["rows"]))
         write_text_atomic(out / "converge.txt", table + "\n")
         print(f"wrote {out / 'converge.csv'}")
@@ -110,7 +110,7 @@ def cmd_stability(args) -> int:
           f"growth); max Re lambda over xi in [{tab['xi'][0]:g}, {tab['xi'][-1]:g}]: "
           f"{gi.max():.3g}")
     if args.out:
-        out = Path(args.out)
+        out = writable_dir(args.out)
         rows = [{"z": float(z), "chi": float(a), "Lambda_muI": float(b),
                  "Lambda_icidr": float(c), "max_growth_icidr": float(d)}
                 for z, a, b, c, d in zip(tab["z"], chi, Lm, Li, gi)]
@@ -122,10 +122,11 @@ def cmd_stability(args) -> int:
 def cmd_figures(args) -> int:
     from continuum.figures import make_figures
 
-    out = Path(args.out or "runs/figures")
+    out = begin_results(writable_dir(args.out or "runs/figures"))
     res = make_figures(out, quick=args.quick)
     for k, v in res.items():
         print(f"{k}: {v}")
+    finish_results(out, sorted(out.glob("*.png")), "icidr figures")
     return 0
 
 

@@ -114,6 +114,7 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     import sys
     import types
 
+    import compare.integrity
     import compare.table1
     import compare.validate
     from compare.paper import make_paper
@@ -144,6 +145,7 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     monkeypatch.setitem(sys.modules, "continuum.figures", fig)
     monkeypatch.setattr(compare.table1, "run_fit", fake_fit)
     monkeypatch.setattr(compare.validate, "validate", fake_validate)
+    monkeypatch.setattr(compare.integrity, "unfinished_fit_repeats", lambda *a: [])
     make_paper(tmp_path, progress=False)
     md = (tmp_path / "report.md").read_text()
     for row in (

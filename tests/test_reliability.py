@@ -142,6 +142,7 @@ def test_paper_exits_3_when_a_section_failed_and_is_then_incomplete(tmp_path, mo
                                                                      capsys):
     import types
 
+    import compare.integrity
     import compare.table1
     import compare.validate
 
@@ -159,6 +160,7 @@ def test_paper_exits_3_when_a_section_failed_and_is_then_incomplete(tmp_path, mo
 
     monkeypatch.setattr(compare.table1, "run_fit", fake_fit)
     monkeypatch.setattr(compare.validate, "validate", disagrees)
+    monkeypatch.setattr(compare.integrity, "unfinished_fit_repeats", lambda *a: [])
     out = tmp_path / "paper"
     assert icidr_main(["paper", "--out", str(out), "--quiet"]) == 0
     assert is_complete(out) and is_complete(out / "fit")
@@ -222,3 +224,20 @@ def test_repeat_reuse_follows_the_deck_protocol_not_the_package_version(tmp_path
     monkeypatch.setattr(dem.identity, "DECK_PROTOCOL", dem.identity.DECK_PROTOCOL + 1)
     with pytest.raises(CaseError, match=r"prepare stage of another case \(protocol: 2 -> 3\)"):
         run_repeat(case, 0, tmp_path, lau=NO_LAMMPS)
+
+
+def test_unfinished_fit_repeats_are_named(tmp_path):
+    import json
+
+    from compare.integrity import unfinished_fit_repeats
+
+    case = load_case(None, {"compare.fit_phi0": [0.76, 0.78], "dem.repeats": 2})
+    for phi0 in (0.76, 0.78):
+        for k in range(2):
+            d = tmp_path / f"phi0_{phi0:.4f}" / f"repeat_{k:03d}"
+            d.mkdir(parents=True)
+            st = "failed" if (phi0, k) == (0.78, 1) else "finished"
+            (d / "run.json").write_text(json.dumps({"status": st}))
+    assert unfinished_fit_repeats(tmp_path, case) == ["phi0_0.7800/repeat_001"]
+    assert unfinished_fit_repeats(tmp_path, case, 3) == [
+        "phi0_0.7600/repeat_002", "phi0_0.7800/repeat_001", "phi0_0.7800/repeat_002"]
