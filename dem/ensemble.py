@@ -77,10 +77,6 @@ class EnsembleResult:
     def failed(self) -> list[RepeatResult]:
         return [r for r in self.repeats if not r.ok]
 
-    @property
-    def interrupted(self) -> bool:
-        return any(r.status in ("interrupted", "not started") for r in self.repeats)
-
 
 def repeat_dir(out_dir: Path, index: int) -> Path:
     return Path(out_dir) / f"repeat_{index:03d}"
