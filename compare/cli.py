@@ -27,7 +27,9 @@ def _validate(args) -> int:
     s = validate(case, out, progress=not args.quiet, workers=args.workers,
                  repeats=args.repeats, steady_from=args.steady_from,
                  rerun_damaged=args.rerun_damaged)
-    print(f"icidr validate: {s['verdict']}\nicidr validate: report in {out / 'report.md'}")
+    print(f"icidr validate: {s['verdict']}\nicidr validate: statistical verdict "
+          f"{s['statistical_verdict']} (T = {s['statistic']:.1f}, p = {s['p_value']:.4f}, "
+          f"alpha = {s['alpha']:g})\nicidr validate: report in {out / 'report.md'}")
     if s["repeats_failed"]:  # the verdict is on the others; the run is not complete
         print(f"icidr validate: failed: {len(s['repeats_failed'])} repeat(s) failed or "
               f"damaged ({', '.join(s['repeats_failed'])}), the verdict is on the other "
@@ -35,6 +37,8 @@ def _validate(args) -> int:
               ("" if args.rerun_damaged or not s["repeats_damaged"] else
                "; --rerun-damaged runs damaged repeats again"), file=sys.stderr)
         return errors.FAILED
+    if args.strict:
+        return errors.OK if s["statistical_verdict"] == "consistent" else errors.DISAGREES
     return errors.OK if s["agrees"] else errors.DISAGREES
 
 
@@ -64,6 +68,40 @@ def _fit(args) -> int:
     print(f"icidr fit: Table 1 in {out / 'table1.md'}, [material] in {out / 'material.toml'}")
     return errors.FAILED if bad else errors.OK
 
+
+
+def _invert(args) -> int:
+    from compare.invert import run_invert
+
+    case = case_from_args(args)
+    out = writable_dir(args.out or "icidr_validate")
+    try:
+        s = run_invert(case, out, fit_dir=args.fit, n_boot=args.bootstrap, also=args.also,
+                       progress=not args.quiet, workers=args.workers, repeats=args.repeats)
+    except RuntimeError as e:
+        raise errors.RunFailed(str(e)) from e
+    print(f"icidr invert: {s['statistical_verdict']} at the inverted material (T = "
+          f"{s['statistic']:.1f}, p = {s['p_value']:.4f}); not constrained: "
+          f"{', '.join(s['not_constrained']) or 'none'}\nicidr invert: report in "
+          f"{out / 'invert.md'}")
+    return 0
+
+
+def _loop(args) -> int:
+    from compare.loop import run_loop
+
+    case = case_from_args(args)
+    out = writable_dir(args.out or "icidr_loop")
+    try:
+        s = run_loop(case, out, progress=not args.quiet, workers=args.workers,
+                     repeats=args.repeats)
+    except RuntimeError as e:
+        raise errors.RunFailed(str(e)) from e
+    for lab, st in s["statistics"].items():
+        print(f"icidr loop: {lab}: {s['paper_criterion'][lab]}; statistical verdict "
+              f"{st['verdict']} (T = {st['statistic']:.1f}, p = {st['p_value']:.4f})")
+    print(f"icidr loop: report in {out / 'loop.md'}")
+    return 0
 
 
 def _paper(args) -> int:
@@ -149,6 +187,8 @@ def register(sub) -> None:
     v.add_argument("--rerun-damaged", action="store_true", help="run damaged repeats "
                    "(truncated, unreadable or wrongly timed dump frames) again instead of "
                    "leaving them out")
+    v.add_argument("--strict", action="store_true", help="exit code follows the statistical "
+                   "verdict (0 only if 'consistent') instead of the paper's 2.5 %% criterion")
     v.set_defaults(func=_validate)
     f = sub.add_parser("fit", help="steady DEM at several phi0 -> fit of mu(I), Phi(I) "
                        "(Table 1, Figure 1, [material] TOML)")
@@ -157,6 +197,22 @@ def register(sub) -> None:
                    "compare.fit_phi0 = 0.76..0.80)")
     _common(f)
     f.set_defaults(func=_fit)
+    i = sub.add_parser("invert", help="fit the material to the transient DEM with iCIDR as "
+                       "forward model (reuses the repeats of `icidr validate --out DIR`)")
+    add_case_args(i, optional=True, default="fig8_validate")
+    _common(i)
+    i.add_argument("--bootstrap", type=int, default=0, metavar="N", help="N refits over "
+                   "repeats resampled with replacement (errors beside the jackknife's)")
+    i.add_argument("--fit", default=None, metavar="DIR", help="an `icidr fit` output: its "
+                   "material is the 'steady fit' column")
+    i.add_argument("--also", action="append", default=[], metavar="K=V[,K=V]",
+                   help="another material to test, Table 1 with these changes, e.g. a=0.2")
+    i.set_defaults(func=_invert)
+    lp = sub.add_parser("loop", help="closed loop: steady DEM fit -> fitted [material] -> "
+                        "iCIDR -> transient comparison, Table 1 and fitted side by side")
+    add_case_args(lp, optional=True, default="fig8_validate")
+    _common(lp)
+    lp.set_defaults(func=_loop)
     p = sub.add_parser("paper", help="regenerate Figures 1-4, 6-8 and Table 1 in one report")
     p.add_argument("--out", default=None, help="output directory (default icidr_paper)")
     p.add_argument("--quick", action="store_true", help="reduced runs (fewer repeats, "

@@ -64,14 +64,16 @@ def _validate_section(out: Path, quick: bool, case, progress, workers):
     from compare.validate import validate
 
     s = validate(case, out / "validate", progress=progress, workers=workers)
-    keep = {k: s[k] for k in ("verdict", "worst_relative_error", "worst_field", "worst_time")
-            if k in s}
+    keys = ("verdict", "worst_relative_error", "worst_field", "worst_time",
+            "statistical_verdict", "statistic", "p_value", "alpha")
+    keep = {k: s[k] for k in keys if k in s}
     if s.get("repeats_failed"):  # the verdict stands on the others; the run is incomplete
         keep["failed"] = (f"{len(s['repeats_failed'])} DEM repeat(s) failed or damaged: "
                           f"{', '.join(s['repeats_failed'])}")
     return (keep, rows.validate_rows(s),
             ["", "![Figure 8](validate/fig8.png)", "",
-             "Full error table: [validate/report.md](validate/report.md)", ""])
+             "Full error table and the statistical test: "
+             "[validate/report.md](validate/report.md)", ""])
 
 
 SECTIONS = (  # (summary key, heading, builder -> (summary value, rows, Markdown lines))

@@ -172,6 +172,11 @@ def validate_rows(s: dict) -> list[Row]:
     elif worst is not None:
         rows.append(Row("8", "relative error DEM vs iCIDR", "no common output times",
                         f"< {100 * tol:g} %", NO_VERDICT))
+    if s.get("statistical_verdict") is not None and s.get("statistic") is not None:
+        rows.append(Row("8", "statistical test of DEM mean = iCIDR over the repeats "
+                        "(sign-flip null)", f"T = {s['statistic']:.1f}, p = {s['p_value']:.3g} "
+                        f"at alpha = {s['alpha']:g}", "— (not in the paper)",
+                        str(s["statistical_verdict"])))
     if "repeats_ok" in s:
         bad = s.get("repeats_failed", [])
         rows.append(Row("8", "DEM repeats compared", f"{s['repeats_ok']}" +
