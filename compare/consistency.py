@@ -159,11 +159,11 @@ def consistency_test(E: np.ndarray, *, alpha: float = 0.01, min_repeats: int = 8
     keep = np.std(E, axis=0) > 0
     E = E[:, keep]
     m = E.shape[1]
-    t_obs, lam = hotelling_shrunk(E)
-    chi = naive_chi2(E) / max(m, 1) if R > 1 else float("nan")
-    if R < 3:
+    if R < 3:  # (before the statistic: its shrinkage divides by R - 1)
         return Consistency(float("nan"), float("nan"), alpha, TOO_FEW, R, m, float("nan"),
                            float("nan"), 0, f"{R} repeat(s): no covariance")
+    t_obs, lam = hotelling_shrunk(E)
+    chi = naive_chi2(E) / max(m, 1)
     eps = sign_patterns(R, rng)
     Ts = np.concatenate([hotelling_shrunk(eps[i:i + chunk, :, None] * E[None])[0]
                          for i in range(0, len(eps), chunk)])

@@ -230,6 +230,10 @@ def statistical_section(case, data, model, sol, out: Path, *, sens=True):
                "p_value": res["p_value"], "alpha": res["alpha"],
                "statistical": {k: v for k, v in res.items() if k != "residuals_se"},
                "residuals_se": res["residuals_se"]}
+    if sens and data.n < 2:  # the shrunk covariance needs 2 repeats
+        return summary, lines + ["## What Figure 8 constrains", "",
+                                 f"Not computed: {data.n} repeat, the covariance of the "
+                                 "DEM mean needs at least 2.", ""]
     if sens:
         try:
             s = sn.sensitivity(data, model)
