@@ -148,7 +148,7 @@ def test_ctrl_c_marks_the_run_interrupted_and_a_rerun_finishes_it(tmp_path):
     while LAMMPS runs: exit 130, the message, run.json 'interrupted', no LAMMPS left; the
     same command then finishes, with dumps identical to an uninterrupted run."""
     over = [s for s in SMALL if not s.startswith(("dem.steady_time", "dem.repeats"))]
-    over += ["dem.steady_time=20.0", "dem.repeats=1"]
+    over += ["dem.steady_time=60.0", "dem.repeats=1"]  # ~200k steps: seconds of steady shear
     args = [sys.executable, "-m", "icidr.cli", "validate", "fig8_validate", "--quiet"]
     for s in over:
         args += ["--set", s]
@@ -156,13 +156,13 @@ def test_ctrl_c_marks_the_run_interrupted_and_a_rerun_finishes_it(tmp_path):
     out = tmp_path / "v"
     p = subprocess.Popen(args + ["--out", str(out)], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
-    log = out / "dem/repeat_000/log.lammps"
+    rdir = out / "dem/repeat_000"
     t0 = time.time()
-    while time.time() - t0 < 120:  # until the steady stage runs
-        if log.exists() and "steady" in log.read_text(errors="replace"):
+    while time.time() - t0 < 120:  # until LAMMPS runs the steady stage
+        if (rdir / "prepare.restart").exists() and _processes_in(rdir):
             break
-        time.sleep(0.2)
-    time.sleep(1.0)
+        time.sleep(0.1)
+    time.sleep(0.5)
     os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
