@@ -5,8 +5,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from icidr import errors
 from icidr.case import CaseError
-from icidr.cli import add_case_args, case_from_args
+from icidr.cli import add_case_args, add_dask_arg, case_from_args, positive_int, writable_dir
+from icidr.provenance import begin_results, finish_results
 
 
 def _float_list(text: str, name: str) -> list[float]:
@@ -21,53 +23,63 @@ def _validate(args) -> int:
     from compare.validate import validate
 
     case = case_from_args(args)
-    out = Path(args.out or "icidr_validate")
-    try:
-        s = validate(case, out, progress=not args.quiet, workers=args.workers,
-                     repeats=args.repeats, steady_from=args.steady_from)
-    except RuntimeError as e:  # e.g. no DEM repeat finished: one line, not a traceback
-        print(f"icidr validate: error: {e}", file=sys.stderr)
-        return 1
+    out = writable_dir(args.out or "icidr_validate")
+    s = validate(case, out, progress=not args.quiet, workers=args.workers,
+                 repeats=args.repeats, steady_from=args.steady_from,
+                 rerun_damaged=args.rerun_damaged)
     print(f"icidr validate: {s['verdict']}\nicidr validate: statistical verdict "
           f"{s['statistical_verdict']} (T = {s['statistic']:.1f}, p = {s['p_value']:.4f}, "
           f"alpha = {s['alpha']:g})\nicidr validate: report in {out / 'report.md'}")
+    if s["repeats_failed"]:  # the verdict is on the others; the run is not complete
+        print(f"icidr validate: failed: {len(s['repeats_failed'])} repeat(s) failed or "
+              f"damaged ({', '.join(s['repeats_failed'])}), the verdict is on the other "
+              f"{s['repeats_ok']}; see the report" +
+              ("" if args.rerun_damaged or not s["repeats_damaged"] else
+               "; --rerun-damaged runs damaged repeats again"), file=sys.stderr)
+        return errors.FAILED
     if args.strict:
-        return 0 if s["statistical_verdict"] == "consistent" else 1
-    return 0 if s["agrees"] else 1
+        return errors.OK if s["statistical_verdict"] == "consistent" else errors.DISAGREES
+    return errors.OK if s["agrees"] else errors.DISAGREES
 
 
 def _fit(args) -> int:
+    from compare.integrity import unfinished_fit_repeats
     from compare.table1 import run_fit
 
     case = case_from_args(args)
     if args.phi0:
         case = case.replace({"compare.fit_phi0": _float_list(args.phi0, "--phi0")})
-    out = Path(args.out or "icidr_fit")
-    try:
+    out = begin_results(writable_dir(args.out or "icidr_fit"))
+    try:  # (--dask reaches the ensembles through $ICIDR_DASK, set by icidr.cli.main)
         s = run_fit(case, out, progress=not args.quiet, workers=args.workers,
                     repeats=args.repeats)
     except RuntimeError as e:  # e.g. too few steady points for the fit
-        print(f"icidr fit: error: {e}", file=sys.stderr)
-        return 1
+        raise errors.RunFailed(str(e)) from e
+    bad = unfinished_fit_repeats(out, case, args.repeats)
+    if bad:  # the fit is on the others; the set is incomplete
+        print(f"icidr fit: failed: {len(bad)} repeat(s) did not finish ({', '.join(bad)}); "
+              "the fit is on the others; see their run.json", file=sys.stderr)
+    else:
+        finish_results(out, [p for p in out.iterdir() if p.is_file()], "icidr fit")
     p, e = s["params"], s["errors"]
     print("icidr fit: " + ", ".join(
         (f"{k} = {p[k]:.4f} +- {e[k]:.4f}" if p[k] is not None else f"{k} not constrained") +
         f" (paper {s['paper'][k]})" for k in p))
     print(f"icidr fit: Table 1 in {out / 'table1.md'}, [material] in {out / 'material.toml'}")
-    return 0
+    return errors.FAILED if bad else errors.OK
+
 
 
 def _invert(args) -> int:
     from compare.invert import run_invert
 
     case = case_from_args(args)
-    out = Path(args.out or "icidr_validate")
+    out = writable_dir(args.out or "icidr_validate")
     try:
         s = run_invert(case, out, fit_dir=args.fit, n_boot=args.bootstrap, also=args.also,
                        progress=not args.quiet, workers=args.workers, repeats=args.repeats)
     except RuntimeError as e:
-        print(f"icidr invert: error: {e}", file=sys.stderr)
-        return 1
+        raise errors.RunFailed(str(e)) from e
     print(f"icidr invert: {s['statistical_verdict']} at the inverted material (T = "
           f"{s['statistic']:.1f}, p = {s['p_value']:.4f}); not constrained: "
           f"{', '.join(s['not_constrained']) or 'none'}\nicidr invert: report in "
@@ -79,13 +91,12 @@ def _loop(args) -> int:
     from compare.loop import run_loop
 
     case = case_from_args(args)
-    out = Path(args.out or "icidr_loop")
+    out = writable_dir(args.out or "icidr_loop")
     try:
         s = run_loop(case, out, progress=not args.quiet, workers=args.workers,
                      repeats=args.repeats)
     except RuntimeError as e:
-        print(f"icidr loop: error: {e}", file=sys.stderr)
-        return 1
+        raise errors.RunFailed(str(e)) from e
     for lab, st in s["statistics"].items():
         print(f"icidr loop: {lab}: {s['paper_criterion'][lab]}; statistical verdict "
               f"{st['verdict']} (T = {st['statistic']:.1f}, p = {st['p_value']:.4f})")
@@ -96,10 +107,25 @@ def _loop(args) -> int:
 def _paper(args) -> int:
     from compare.paper import make_paper
 
-    out = Path(args.out or "icidr_paper")
-    make_paper(out, quick=args.quick, progress=not args.quiet, workers=args.workers)
+    out = writable_dir(args.out or "icidr_paper")
+    s = make_paper(out, quick=args.quick, progress=not args.quiet, workers=args.workers)
     print(f"icidr paper: report in {out / 'report.md'}")
-    return 0
+    bad = [k.removesuffix("_error") for k in s if k.endswith("_error")]
+    if bad:  # a disagreement is a result; a section that could not be made is a failure
+        print(f"icidr paper: failed: section(s) {', '.join(bad)} not produced; see the "
+              "report", file=sys.stderr)
+        return errors.FAILED
+    return errors.OK
+
+
+def _movie(args) -> int:
+    from compare.movie import make_movie
+
+    say = None if args.quiet else (lambda m: print(f"movie: {m}", file=sys.stderr))
+    n = make_movie(args.run_dir, args.out, fps=args.fps, repeat=args.repeat,
+                   max_frames=args.max_frames, progress=say)
+    print(f"icidr movie: {n} frames in {args.out}")
+    return errors.OK
 
 
 def _beyond(args) -> int:
@@ -109,13 +135,12 @@ def _beyond(args) -> int:
     bad = [x for x in parts if x not in PARTS]
     if bad or not parts:
         raise CaseError(f"--parts {args.parts!r}: allowed are {', '.join(PARTS)}")
-    out = Path(args.out or "icidr_beyond")
+    out = writable_dir(args.out or "icidr_beyond")
     try:
         run_beyond(out, parts=parts, progress=not args.quiet, workers=args.workers,
                    fit_dir=args.fit)
     except RuntimeError as e:
-        print(f"icidr beyond: error: {e}", file=sys.stderr)
-        return 1
+        raise errors.RunFailed(str(e)) from e
     print(f"icidr beyond: report in {out / 'report.md'}")
     return 0
 
@@ -129,13 +154,12 @@ def _map(args) -> int:
     bad = [x for x in only or [] if x not in names]
     if bad:
         raise CaseError(f"--states {args.states!r}: allowed are {', '.join(names)}")
-    out = Path(args.out or "icidr_map")
+    out = writable_dir(args.out or "icidr_map")
     try:
         run_map(case, out, only=only, steady_from=args.steady_from, progress=not args.quiet,
                 workers=args.workers)
     except RuntimeError as e:
-        print(f"icidr map: error: {e}", file=sys.stderr)
-        return 1
+        raise errors.RunFailed(str(e)) from e
     print(f"icidr map: table in {out / 'map.md'}")
     return 0
 
@@ -147,10 +171,11 @@ def _smoke(args) -> int:
 
 
 def _common(p):
-    p.add_argument("--workers", type=int, default=None, help="DEM repeats run at once "
-                   "(default: cores // dem.ranks)")
-    p.add_argument("--repeats", type=int, default=None, help="override dem.repeats")
+    p.add_argument("--workers", type=positive_int, default=None, help="DEM repeats run at "
+                   "once (default: cores // dem.ranks; with --dask local: worker processes)")
+    p.add_argument("--repeats", type=positive_int, default=None, help="override dem.repeats")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_dask_arg(p)
 
 
 def register(sub) -> None:
@@ -160,6 +185,9 @@ def register(sub) -> None:
     v.add_argument("--steady-from", default=None, help="an ensemble directory (e.g. an icidr "
                    "fit's phi0_<phi0>/) whose steady states the repeats start from")
     _common(v)
+    v.add_argument("--rerun-damaged", action="store_true", help="run damaged repeats "
+                   "(truncated, unreadable or wrongly timed dump frames) again instead of "
+                   "leaving them out")
     v.add_argument("--strict", action="store_true", help="exit code follows the statistical "
                    "verdict (0 only if 'consistent') instead of the paper's 2.5 %% criterion")
     v.set_defaults(func=_validate)
@@ -190,8 +218,9 @@ def register(sub) -> None:
     p.add_argument("--out", default=None, help="output directory (default icidr_paper)")
     p.add_argument("--quick", action="store_true", help="reduced runs (fewer repeats, "
                    "shorter continuum figures) for a fast look")
-    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--workers", type=positive_int, default=None)
     p.add_argument("--quiet", action="store_true")
+    add_dask_arg(p)
     p.set_defaults(func=_paper)
     b = sub.add_parser("beyond", help="results beyond the paper: precision Figure 8 (phi, "
                        "stresses), the slow phi mode to t = 150")
@@ -200,8 +229,9 @@ def register(sub) -> None:
                    "slow, residual")
     b.add_argument("--fit", default=None, help="an icidr fit directory: the residual part "
                    "also compares with its material.toml")
-    b.add_argument("--workers", type=int, default=None)
+    b.add_argument("--workers", type=positive_int, default=None)
     b.add_argument("--quiet", action="store_true")
+    add_dask_arg(b)
     b.set_defaults(func=_beyond)
     m = sub.add_parser("map", help="validation map: the transient comparison at phi0 0.76, "
                        "0.78, 0.80 x two amplitudes and a cell with H = 60")
@@ -215,3 +245,17 @@ def register(sub) -> None:
                        "anything is off")
     s.add_argument("--out", default=None, help="keep the run in this directory")
     s.set_defaults(func=_smoke)
+    m = sub.add_parser("movie", help="movie of a validate run (particles beside the phi, u, "
+                       "w profiles, DEM vs iCIDR) or of a continuum run (profiles vs time)")
+    m.add_argument("run_dir", metavar="RUN_DIR", help="an `icidr validate --out` directory, "
+                   "an `icidr continuum --out` directory or a profiles .nc file")
+    m.add_argument("--out", required=True, metavar="FILE", help="movie file: .gif "
+                   "(Pillow) or .mp4 (ffmpeg: pip install 'icidr[mp4]')")
+    m.add_argument("--fps", type=float, default=None, help="frames per second (default 4 "
+                   "for validate runs, 8 for continuum runs)")
+    m.add_argument("--repeat", type=int, default=None, help="the repeat whose particles "
+                   "are shown (default: the first intact one)")
+    m.add_argument("--max-frames", type=positive_int, default=120, help="continuum runs: "
+                   "at most this many of the output times, evenly chosen (default 120)")
+    m.add_argument("--quiet", action="store_true")
+    m.set_defaults(func=_movie)
