@@ -3,8 +3,9 @@
 Every run is compared with the finest one at the case's output times, on the nodes of the
 coarser grid, the finer solution sampled by its grid's own ``interpolate``
 (:mod:`continuum.grid`: linear for FD, exact on nested grids with Nz - 1 doubling;
-barycentric polynomial for Chebyshev). The error of a field is max over (t, z) of |f_Nz - f_finest|; the observed order
-between successive grids is log(e_1/e_2)/log(h_1/h_2) with h = H/(Nz - 1).
+barycentric polynomial for Chebyshev). The error of a field is max over (t, z) of
+|f_Nz - f_finest|; the observed order between successive grids is
+log(e_1/e_2)/log(h_1/h_2) with h = H/(Nz - 1).
 """
 
 from __future__ import annotations

@@ -41,10 +41,10 @@ class Material:
     I0: float = forms.PARAMS["I0"].default
     phi_c: float = forms.PARAMS["phi_c"].default
     a: float = forms.PARAMS["a"].default
-    phi_form: str = "linear"
+    phi_form: str = forms.FORM_KEYS["phi_form"][2]
     phi_min: float = forms.PARAMS["phi_min"].default
     I_star: float = forms.PARAMS["I_star"].default
-    mu_form: str = "monotonic"
+    mu_form: str = forms.FORM_KEYS["mu_form"][2]
     mu_w: float = forms.PARAMS["mu_w"].default
     I_w: float = forms.PARAMS["I_w"].default
 
@@ -61,7 +61,8 @@ class Material:
         return cls(**{f.name: getattr(m, f.name) for f in fields(cls)})
 
     def mu(self, I):
-        """Friction coefficient mu(I): (2.10) or the form ``mu_form`` (:data:`icidr.forms.MU_FORMS`)."""
+        """Friction coefficient mu(I): (2.10) or the form ``mu_form``
+        (:data:`icidr.forms.MU_FORMS`)."""
         return forms.MU_FORMS[self.mu_form].f(I, self)
 
     def Phi(self, I):

@@ -55,26 +55,21 @@ def _frac(x) -> bool:
 FLOAT = (int, float)
 
 
-def _form_choice(kind: str, forms) -> str:
-    return f"functional form of {kind}: " + "; ".join(f"'{n}' {f.doc}" for n, f in forms.items())
-
-
 def _material_section() -> dict[str, Key]:
-    """The [material] keys from the rheology registry (:mod:`icidr.forms`): every parameter,
-    then the form choices after the parameters they had beside them."""
-    keys = {k: Key(p.default, FLOAT, p.doc, p.ref, check=p.check, allowed=p.allowed)
-            for k, p in forms.PARAMS.items()}
+    """The [material] keys from the rheology registry (:mod:`icidr.forms`): the parameters
+    and the form choices, in the order of :data:`icidr.forms.MATERIAL_KEYS`."""
     out: dict[str, Key] = {}
-    for k, key in keys.items():
-        if k == "phi_min":
-            out["phi_form"] = Key("linear", str, _form_choice("Phi(I)", forms.PHI_FORMS),
-                                  "(2.11) and the text below it",
-                                  choices=tuple(forms.PHI_FORMS))
-        if k == "mu_w":
-            out["mu_form"] = Key("monotonic", str, _form_choice("mu(I)", forms.MU_FORMS),
-                                 "(2.10), sec. 7.3", choices=tuple(forms.MU_FORMS))
-        out[k] = key
+    for k in forms.MATERIAL_KEYS:
+        if k in forms.FORM_KEYS:
+            what, registry, default, ref = forms.FORM_KEYS[k]
+            doc = f"functional form of {what}: " + "; ".join(
+                f"'{n}' {f.doc}" for n, f in registry.items())
+            out[k] = Key(default, str, doc, ref, choices=tuple(registry))
+        else:
+            p = forms.PARAMS[k]
+            out[k] = Key(p.default, FLOAT, p.doc, p.ref, check=p.check, allowed=p.allowed)
     return out
+
 
 SCHEMA: dict[str, dict[str, Key]] = {
     "material": _material_section(),

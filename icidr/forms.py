@@ -14,8 +14,9 @@ One place for everything a case may choose about the material and the model:
 A form is a pure function of I (or phi) and a parameter mapping ``p`` (a
 :class:`continuum.rheology.Material` or anything with the attributes it names). Adding a
 form: write the function, add a :class:`Form` entry and the :class:`Param` rows of any new
-parameter here, a field per new parameter in :class:`continuum.rheology.Material`, and
-regenerate the README key table (``icidr keys``). Nothing else reads the form names.
+parameter (and its place in :data:`MATERIAL_KEYS`) here, a field per new parameter in
+:class:`continuum.rheology.Material`, and regenerate the README key table (``icidr keys``).
+Nothing else reads the form names.
 
 This module is part of the neutral core: it imports numpy only.
 """
@@ -140,12 +141,22 @@ PARAMS: dict[str, Param] = {
 }
 
 
+# -- the form choices and the order of the [material] keys ------------------------------------
+FORM_KEYS: dict[str, tuple] = {   # key: (what it chooses, registry, default, paper reference)
+    "phi_form": ("Phi(I)", PHI_FORMS, "linear", "(2.11) and the text below it"),
+    "mu_form": ("mu(I)", MU_FORMS, "monotonic", "(2.10), sec. 7.3"),
+}
+MATERIAL_KEYS = ("mu_s", "mu_d", "I0", "phi_c", "a", "phi_form", "phi_min", "I_star",
+                 "mu_form", "mu_w", "I_w")
+
+
 # -- the continuum models (flux functions in continuum.rheology) --------------------------------
 RHEOLOGIES: dict[str, str] = {
     "muI": "mu(I),Phi(I), 3.13-3.15",
     "icidr": "iCIDR, 5.3-5.6",
 }
 
+assert set(MATERIAL_KEYS) == set(PARAMS) | set(FORM_KEYS)
 for _forms in (MU_FORMS, PHI_FORMS):
     for _name, _form in _forms.items():
         assert set(_form.params) <= set(PARAMS), (_name, _form.params)
