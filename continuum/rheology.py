@@ -54,6 +54,10 @@ class Material:
             if name not in reg:
                 raise ValueError(f"material.{kind} = {name!r}: allowed "
                                  f"{', '.join(map(repr, reg))}")
+        # the chosen forms' functions, looked up once (mu and Psi run in every rhs call)
+        object.__setattr__(self, "_mu", forms.MU_FORMS[self.mu_form].f)
+        object.__setattr__(self, "_Phi", forms.PHI_FORMS[self.phi_form].f)
+        object.__setattr__(self, "_Psi", forms.PHI_FORMS[self.phi_form].inverse)
 
     @classmethod
     def from_case(cls, case) -> "Material":
@@ -63,15 +67,15 @@ class Material:
     def mu(self, I):
         """Friction coefficient mu(I): (2.10) or the form ``mu_form``
         (:data:`icidr.forms.MU_FORMS`)."""
-        return forms.MU_FORMS[self.mu_form].f(I, self)
+        return self._mu(I, self)
 
     def Phi(self, I):
         """Steady solids fraction Phi(I): phi_c - a I (2.11) or the form ``phi_form``."""
-        return forms.PHI_FORMS[self.phi_form].f(I, self)
+        return self._Phi(I, self)
 
     def Psi(self, phi):
         """Inverse of Phi: (phi_c - phi)/a (2.13) or the inverse of the form ``phi_form``."""
-        return forms.PHI_FORMS[self.phi_form].inverse(phi, self)
+        return self._Psi(phi, self)
 
     def M(self, phi):
         """M(phi) = mu(Psi(phi)) (A 11a)."""

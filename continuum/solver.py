@@ -73,18 +73,23 @@ def solve(case, *, progress=None, jacobian: str | None = None, model=None,
         w.start(run)
 
     def notify(t, y, failure=None):
-        return any([w.handle(run, t, y, failure) for w in watchers])
+        stop = False
+        for w in watchers:
+            stop = w.handle(run, t, y, failure) or stop
+        return stop
 
     for t in t_out[t_out <= 0.0]:
-        notify(t, y0.copy())
-    for t in np.unique(np.append(t_out[t_out > 0.0], c.t_end)):
+        notify(float(t), y0.copy())
+    times, counts = np.unique(t_out[t_out > 0.0], return_counts=True)
+    repeats = dict(zip(times.tolist(), counts.tolist()))          # output times may repeat
+    for t in sorted(set(repeats) | {float(c.t_end)}):
         with np.errstate(all="ignore"):
             y, failure = stepper.advance(t)
         if failure is not None:
             if notify(t, None, failure):
                 break
             continue
-        if any([notify(t, y) for _ in range(int(np.sum(t_out == t)))]):
+        if any([notify(t, y) for _ in range(repeats.get(t, 0))]):
             break
     elapsed = time.perf_counter() - run.start
     p, u, w = model.unpack(stepper.y_good)
