@@ -13,8 +13,9 @@ advection. The state is ``y = [phi (N), u (N-2 interior), w (N-2 interior)]``.
 The Jacobian is assembled by the chain rule from those operators and the exact
 (complex-step) derivatives of T and S, e.g. d(T_z/phi)/du = diag(1/phi) Div diag(dT/du_z) G.
 FD: every equation at node i depends on nodes i-1, i, i+1 only, so J is 27 diagonals,
-scattered into a fixed CSC pattern (:meth:`jacobian`) or into LAPACK band storage in the
-node-major order (:meth:`jacobian_band`, half-bandwidth 5). Chebyshev: dense and exact
+scattered into a fixed CSC pattern (:meth:`jacobian`) or into the band of a dense array in
+the node-major order (:meth:`jacobian_node_major`, half-bandwidth 5, for CVODE's band LU).
+Chebyshev: dense and exact
 (column scalings of D and one matrix product). :meth:`jacobian_operators` is the generic
 operator-algebra version both are tested against. The upwind choice is frozen at the
 current state (the exact derivative away from w = 0).
@@ -48,6 +49,8 @@ class ShearCellModel:
         # indices of the unknowns in the full (phi, u, w) vector of length 3n
         self.unknown = np.concatenate([np.arange(n), n + np.arange(1, n - 1),
                                        2 * n + np.arange(1, n - 1)])
+        self._full = np.zeros((3, n))                    # (phi, u, w) on all nodes; walls (3.9)
+        self._full[1, -1] = self.u_top
         if not grid.dense:
             self._build_fd_pattern()
 
@@ -70,21 +73,42 @@ class ShearCellModel:
         w[1:-1] = y[2 * n - 2:]
         return phi, u, w
 
+    def in_domain(self, y) -> bool:
+        """The state is finite and 0 < phi < phi_c everywhere (else the run has blown up)."""
+        phi = y[:self.n]
+        return bool(np.all(np.isfinite(y)) and phi.min() > 0
+                    and phi.max() < self.rheo.mat.phi_c)
+
     def initial_state(self, field):
         z = self.grid.z
         return self.pack(field.phi(z), field.u(z), field.w(z))
 
     # -- right-hand side --------------------------------------------------------------------
-    def rhs(self, t, y):
+    def rhs(self, t, y, out=None, index=None):
+        """dy/dt of (3.13)-(3.15) / (5.3)-(5.5).
+
+        ``index`` places the entries of ``y`` (and of the result) in the flat
+        (phi, u, w) x node array; default :attr:`unknown`, the block order of :meth:`pack`
+        (the CVODE backend passes the node-major order). All fields are processed
+        stacked, so a call costs a few dozen array operations whatever the grid."""
+        idx = self.unknown if index is None else index
+        Y = self._full
+        Y.reshape(-1)[idx] = y
+        return np.take(self._rates(Y).reshape(-1), idx, out=out)
+
+    def _rates(self, Y):
+        """(phi_t, u_t, w_t) at all nodes from the full fields Y = (phi, u, w) (3, N)."""
         g = self.grid
-        phi, u, w = self.unpack(y)
-        phis, uz, wz = g.at_stress_points(phi, u, w)
-        T, S = self.rheo.stresses(phis, uz, wz)
-        dphi = -g.div(g.mass_flux(phi, w))
-        adv_u, adv_w = g.advect(w, u, w)
-        du = g.div(T) / phi - adv_u
-        dw = g.div(S) / phi - adv_w
-        return np.concatenate([dphi, du[1:-1], dw[1:-1]])
+        phi, w = Y[0], Y[2]
+        Z = g.gradient(Y[1:])                                   # (u_z, w_z) at stress points
+        F = np.empty((3, Z.shape[1]))
+        F[0] = g.mass_flux(phi, w)
+        F[1], F[2] = self.rheo.stresses(g.to_stress_points(phi), Z[0], Z[1])
+        R = g.div(F)                                            # (F_z, T_z, S_z) at nodes
+        R[0] *= -1.0
+        R[1:] /= phi
+        R[1:] -= w * g.nodal_from_gradient(w, Z)                # advection w u_z, w w_z
+        return R
 
     # -- Jacobian ---------------------------------------------------------------------------
     def _build_fd_pattern(self):
@@ -112,11 +136,9 @@ class ShearCellModel:
         self.band_order = np.lexsort((var, node))
         pos = np.empty(self.size, dtype=int)
         pos[self.band_order] = np.arange(self.size)
-        self.bandwidth = k = int(np.max(np.abs(pos[rows] - pos[cols])))
-        # LAPACK gbtrf layout (3k+1, size): entry (r, c) of the permuted matrix at [2k+r-c, c]
-        pr, pc = pos[rows], pos[cols]
-        self._band_dst = (2 * k + pr - pc) * self.size + pc
+        self.bandwidth = int(np.max(np.abs(pos[rows] - pos[cols])))
         self._band_src = src
+        self._node_major_rc = pos[rows], pos[cols]       # entries of the node-major matrix
 
     def _fd_diagonals(self, y):
         """The 27 diagonals Jd[equation, variable, offset + 1, row node] of the FD Jacobian
@@ -146,12 +168,10 @@ class ShearCellModel:
         Jd[2, 2, 1] -= w_z
         return Jd
 
-    def jacobian_band(self, t, y):
-        """FD Jacobian in LAPACK band storage of the node-major order ``band_order``."""
-        k = self.bandwidth
-        band = np.zeros((3 * k + 1) * self.size)
-        band[self._band_dst] = self._fd_diagonals(y).ravel()[self._band_src]
-        return band.reshape(3 * k + 1, self.size)
+    def jacobian_node_major(self, t, y, out):
+        """Write the FD Jacobian, rows and columns in the node-major order ``band_order``,
+        into the band of the dense array ``out`` (entries outside the pattern untouched)."""
+        out[self._node_major_rc] = self._fd_diagonals(y).ravel()[self._band_src]
 
     def jacobian(self, t, y):
         """Exact Jacobian: CSC (FD, assembled from its 27 diagonals) or dense (Chebyshev)."""
