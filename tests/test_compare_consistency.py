@@ -132,3 +132,18 @@ def test_a_parameter_the_data_do_not_see_is_not_constrained():
                        bounds={"mu_s": (0, 1), "mu_d": (0, 1), "I0": (0, 1)})
     assert not inv.result.constrained("I0") and inv.result.constrained("mu_s")
     assert inv.result.formatted("I0") == "not constrained"
+
+
+@pytest.mark.parametrize("strict, agrees, verdict, code", [
+    (False, True, INCONSISTENT, 0), (True, True, INCONSISTENT, 1),
+    (True, False, CONSISTENT, 0), (False, False, CONSISTENT, 1), (True, True, TOO_FEW, 1)])
+def test_strict_exit_code_follows_the_statistical_verdict(monkeypatch, tmp_path, strict, agrees,
+                                                          verdict, code):
+    import compare.validate
+    from icidr.cli import main
+
+    monkeypatch.setattr(compare.validate, "validate", lambda *a, **k: {
+        "verdict": "x", "agrees": agrees, "statistical_verdict": verdict, "statistic": 1.0,
+        "p_value": 0.5, "alpha": 0.01})
+    args = ["validate", "--out", str(tmp_path), "--quiet"] + (["--strict"] if strict else [])
+    assert main(args) == code
