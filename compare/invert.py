@@ -435,6 +435,8 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
     for i, n in enumerate(honest.names):
         lines.append(f"| {n} | " + " | ".join(f"{cc[i, j]:+.2f}" for j in
                                              range(len(honest.names))) + " |")
+    lines += ["", "At the inverted material. " + vd.per_field_markdown(
+        stats["transient inversion"])[0], *vd.per_field_markdown(stats["transient inversion"])[1:]]
     lines += ["", *vd.explanation(stats["transient inversion"]), "",
               f"Gauss-Newton: {inv.n_iter} iterations, converged: {inv.converged}; "
               f"{n_fit} iCIDR solves (nz = {model.case.continuum.nz}) in {t_fit:.1f} s wall"

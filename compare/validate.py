@@ -225,6 +225,7 @@ def statistical_section(case, data, model, sol, out: Path, *, sens=True):
              f"p = {res['p_value']:.4f} at alpha = {res['alpha']:g}"
              + (f" ({res['reason']})" if res["reason"] else "") + ".", "",
              *vd.explanation(res), "",
+             *vd.per_field_markdown(res), "",
              "Residuals DEM mean - iCIDR in units of their standard error (std/sqrt(R)):", "",
              *vd.residual_markdown(res), ""]
     summary = {"statistical_verdict": res["verdict"], "statistic": res["statistic"],

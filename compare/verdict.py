@@ -49,8 +49,31 @@ def compare_materials(data, predictions: dict, case, *, n_boot: int = N_BOOT) ->
         res = residual_table(data, mus[k])
         r["residuals_se"] = {"t": res["t"], "max_abs": res["max_abs"],
                              "mean_sq": res["mean_sq"]}
+        r["per_field"] = per_field(data, mus[k], case)
         out[lab] = r
     return out
+
+
+def per_field(data, mu, case) -> dict:
+    """The same test on each field's values alone (a diagnostic of which field departs; the
+    verdict is the joint test, these are not corrected for being three)."""
+    E = data.Y - np.asarray(mu, float).reshape(data.Y.shape[1:])[None]
+    out = {}
+    for k, f in enumerate(data.fields):
+        c = consistency_test(E[:, k].reshape(data.n, -1), alpha=case.compare.alpha,
+                             min_repeats=case.compare.min_repeats)
+        out[f] = {"statistic": c.statistic, "p_value": c.p_value, "verdict": c.verdict,
+                  "n_values": c.n_values, "naive_chi2_per_value": c.naive_chi2_per_value}
+    return out
+
+
+def per_field_markdown(result: dict) -> list[str]:
+    rows = ["Each field alone (diagnostic, same test; not corrected for three tests):", "",
+            "| field | values | T | mean t^2 | p-value | verdict |", "|---|---|---|---|---|---|"]
+    for f, r in result["per_field"].items():
+        rows.append(f"| {f} | {r['n_values']} | {r['statistic']:.1f} | "
+                    f"{r['naive_chi2_per_value']:.2f} | {r['p_value']:.4f} | {r['verdict']} |")
+    return rows
 
 
 def residual_markdown(result: dict, fields=("phi", "u", "w")) -> list[str]:
