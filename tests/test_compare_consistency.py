@@ -147,3 +147,19 @@ def test_strict_exit_code_follows_the_statistical_verdict(monkeypatch, tmp_path,
         "p_value": 0.5, "alpha": 0.01})
     args = ["validate", "--out", str(tmp_path), "--quiet"] + (["--strict"] if strict else [])
     assert main(args) == code
+
+
+def test_per_field_diagnostic_finds_the_field_that_departs():
+    from compare.verdict import compare_materials
+
+    rng = np.random.default_rng(9)
+    R, nt, nb = 10, 3, 8
+    E = np.stack([_correlated(rng, R, nt * nb)[0].reshape(R, nt, nb) for _ in range(3)], 1)
+    data = TransientData(0.01 * E, np.arange(1.0, nt + 1), np.arange(1.0, nt + 1),
+                         np.arange(nb) + 0.5, np.arange(nb + 1.0))
+    mu = np.zeros((3, nt, nb))
+    mu[2] -= 0.05  # w predicted 5 SD of a repeat too low everywhere
+    r = compare_materials(data, {"m": mu}, load_case(None))["m"]
+    assert r["verdict"] == INCONSISTENT and r["per_field"]["w"]["verdict"] == INCONSISTENT
+    assert r["per_field"]["phi"]["verdict"] == CONSISTENT
+    assert r["per_field"]["u"]["verdict"] == CONSISTENT
