@@ -144,7 +144,8 @@ def test_strict_exit_code_follows_the_statistical_verdict(monkeypatch, tmp_path,
 
     monkeypatch.setattr(compare.validate, "validate", lambda *a, **k: {
         "verdict": "x", "agrees": agrees, "statistical_verdict": verdict, "statistic": 1.0,
-        "p_value": 0.5, "alpha": 0.01})
+        "p_value": 0.5, "alpha": 0.01, "repeats_failed": [], "repeats_ok": 10,
+        "repeats_damaged": []})
     args = ["validate", "--out", str(tmp_path), "--quiet"] + (["--strict"] if strict else [])
     assert main(args) == code
 
