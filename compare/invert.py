@@ -22,7 +22,7 @@ of the Gauss-Newton (linearised) residuals around the best fit.
 
 **Errors.** The Fisher errors (the covariance of that fit, (J^T C^-1 J)^-1 with the shrunk C)
 are optimistic: C is estimated from the same R repeats. On synthetic ensembles
-(tests/test_compare_calibration.py) their 95 % intervals cover the truth in only 64-71 % of
+(bench/calibration.py) their 95 % intervals cover the truth in only 64-71 % of
 ensembles. The errors the report quotes are therefore the delete-one **jackknife over
 repeats** of the whole estimate (covariance re-estimated without each repeat; linearised
 refits with the best fit's J, no extra solves), with Student t_{R-1} quantiles: 92-98.5 %
