@@ -76,7 +76,12 @@ def test_validate_end_to_end_on_a_tiny_case_writes_every_report_file(tmp_path):
     from compare.smoke import check_chain
     from compare.validate import validate
 
-    case = load_case(None, TINY | {"initial.kind": "sine"})
+    # check_chain asserts a linear steady u profile within its block errors: that needs the
+    # smoke's steady window (40 time units, frames every 0.5; dem/smoke.py), not TINY's 5
+    # (one repeat's u - z/H then carries a k = 1 mode of 0.04 that 5 blocks of 3 frames miss)
+    case = load_case(None, TINY | {"initial.kind": "sine", "dem.steady_time": 50.0,
+                                   "dem.steady_window": 40.0,
+                                   "dem.steady_dump_interval": 0.5})
     s = validate(case, tmp_path, progress=False, workers=1)
     for f in ("report.md", "fig8.png", "errors.csv", "dem_profiles.csv", "summary.json",
               "icidr_nz21.nc", "icidr_nz41.nc"):
