@@ -22,7 +22,7 @@ of the Gauss-Newton (linearised) residuals around the best fit.
 
 **Errors.** The Fisher errors (the covariance of that fit, (J^T C^-1 J)^-1 with the shrunk C)
 are optimistic: C is estimated from the same R repeats. On synthetic ensembles
-(tests/test_compare_calibration.py) their 95 % intervals cover the truth in only 64-71 % of
+(bench/calibration.py) their 95 % intervals cover the truth in only 64-71 % of
 ensembles. The errors the report quotes are therefore the delete-one **jackknife over
 repeats** of the whole estimate (covariance re-estimated without each repeat; linearised
 refits with the best fit's J, no extra solves), with Student t_{R-1} quantiles: 92-98.5 %
@@ -435,6 +435,8 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
     for i, n in enumerate(honest.names):
         lines.append(f"| {n} | " + " | ".join(f"{cc[i, j]:+.2f}" for j in
                                              range(len(honest.names))) + " |")
+    lines += ["", "At the inverted material. " + vd.per_field_markdown(
+        stats["transient inversion"])[0], *vd.per_field_markdown(stats["transient inversion"])[1:]]
     lines += ["", *vd.explanation(stats["transient inversion"]), "",
               f"Gauss-Newton: {inv.n_iter} iterations, converged: {inv.converged}; "
               f"{n_fit} iCIDR solves (nz = {model.case.continuum.nz}) in {t_fit:.1f} s wall"
