@@ -29,7 +29,7 @@ import numpy as np
 from compare import slow_mode
 from compare.coarse_grain import Profiles, bin_fields
 from compare.ensemble import repeat_frames, repeat_profiles
-from compare.errors import bin_average
+from compare.errors import bin_average, bin_edges
 from icidr.provenance import atomic_path, versions, write_text_atomic
 
 
@@ -169,7 +169,7 @@ def _compare(case, runs, sol) -> dict:
     the k = 1 residual modes."""
     z, t, R = runs[0].z, runs[0].t, len(runs)
     h = runs[0].bin_height
-    edges = np.concatenate([z - h / 2, [z[-1] + h / 2]])
+    edges = bin_edges(z, h)
     i = _at(sol.t, t)
     phi0 = case.cell.phi0
     cv = phi_control_variate(runs, phi0)
@@ -295,7 +295,7 @@ def slow(case, out: Path, *, progress=True, workers=None, t_min: float | None = 
     if np.sum(t >= t_min - 1e-9) < 3:
         raise RuntimeError(f"the slow-mode fit needs >= 3 output times t >= {t_min:g}; the "
                            f"DEM has {t.tolist()}")
-    edges = np.concatenate([z - h / 2, [z[-1] + h / 2]])
+    edges = bin_edges(z, h)
     phi0 = case.cell.phi0
     phi_m = bin_average(sol.z, np.asarray(sol.phi)[_at(sol.t, t)], edges)
     e = slow_mode.mode_shape(phi_m[np.argmin(np.abs(t - t_min))], phi0)
