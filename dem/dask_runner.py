@@ -18,7 +18,9 @@ re-raised. Dask is the optional extra ``pip install 'icidr[dask]'``.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import time
 import uuid
 from pathlib import Path
@@ -40,8 +42,20 @@ class _StopFlag:
             from distributed import Event
 
             self._last = now
-            self._set = Event(self.name).is_set()
+            try:
+                self._set = Event(self.name).is_set()
+            except Exception:  # no answer: stop only if this worker itself is going down
+                self._set = _worker_closing()
         return self._set
+
+
+def _worker_closing() -> bool:
+    try:
+        from distributed import get_worker
+
+        return get_worker().status.name not in ("running", "paused", "init")
+    except Exception:
+        return True
 
 
 def _task(values: dict, source: str, index: int, out_dir: str, stages, ranks, lmp, mpiexec,
@@ -59,6 +73,19 @@ def _task(values: dict, source: str, index: int, out_dir: str, stages, ranks, lm
                       lau=launcher(lmp, mpiexec), stop=stop)
 
 
+@contextlib.contextmanager
+def _sigint_ignored():
+    try:
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def _client(address: str, workers: int):
     try:
         from distributed import Client, LocalCluster
@@ -66,8 +93,12 @@ def _client(address: str, workers: int):
         raise CaseError(f"--dask {address!r}: Dask is not installed; pip install "
                         "'icidr[dask]' (dask[distributed])") from None
     if address == "local":
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0")
+        # the workers are children of this process: keep the terminal's Ctrl-C from them
+        # (they inherit an ignored SIGINT), so that they stop their LAMMPS through the stop
+        # event and mark the repeats interrupted instead of dying mid-task
+        with _sigint_ignored():
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0")
         return Client(cluster), cluster
     timeout = float(os.environ.get("ICIDR_DASK_TIMEOUT", "30"))
     try:

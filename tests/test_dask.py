@@ -72,3 +72,39 @@ def test_dask_local_from_the_command_line(tmp_path, monkeypatch, capsys):
     assert icidr_main(args) == 2
     err = capsys.readouterr().err
     assert "cannot connect to a Dask scheduler" in err and "ICIDR_DASK" in err
+
+
+@pytest.mark.slow
+def test_ctrl_c_on_a_local_dask_cluster_marks_the_repeats_interrupted(tmp_path):
+    """SIGINT to the process group (a terminal's Ctrl-C) of `icidr dem --dask local`: the
+    workers do not die mid-task, their LAMMPS stop, both repeats are 'interrupted'."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from test_damaged_repeats import _processes_in
+    from test_reliability import one_line
+
+    args = [sys.executable, "-m", "icidr.cli", "dem", "fig8_validate", "--out", str(tmp_path),
+            "--quiet", "--dask", "local", "--workers", "2"]
+    for s in ("dem.n_particles=100", "cell.H=6.0", "dem.repeats=2", "dem.ranks=1",
+              "dem.steady_time=60.0", "dem.steady_window=2.0", "dem.prepare_time=1.0",
+              "continuum.t_end=1.0", "continuum.output_times=[0.0, 1.0]"):
+        args += ["--set", s]
+    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, "OMP_NUM_THREADS": "1"}, start_new_session=True)
+    dirs = [tmp_path / f"repeat_{k:03d}" for k in range(2)]
+    t0 = time.time()
+    while time.time() - t0 < 120:  # both repeats in their steady stage
+        if all((d / "prepare.restart").exists() and _processes_in(d) for d in dirs):
+            break
+        time.sleep(0.1)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130
+    assert one_line(err) == "icidr dem: interrupted; rerun the same command to resume"
+    for d in dirs:
+        assert json.loads((d / "run.json").read_text())["status"] == "interrupted"
+        assert not (d / "steady.restart").exists() and _processes_in(d) == []
