@@ -297,7 +297,7 @@ def checked_ensemble(case, repeats, *, stage: str = "transient", rerun=None, say
     by_name = {r.dir.name: r for r in repeats}
     for n, ds in chk.damaged.items():
         failed.append(replace(by_name[n], ok=False, status="damaged",
-                              error="damaged: " + "; ".join(str(d) for d in ds[:3]) +
+                              error="; ".join(str(d) for d in ds[:3]) +
                               (f"; +{len(ds) - 3} more" if len(ds) > 3 else "")))
     failed.sort(key=lambda r: r.index)
     if not chk.profiles:

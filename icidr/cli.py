@@ -16,6 +16,7 @@ import os
 import signal
 import sys
 import traceback
+import warnings
 from pathlib import Path
 
 from icidr import errors
@@ -123,7 +124,10 @@ def main(argv=None) -> int:
     if getattr(args, "dask", None):  # every ensemble of this command goes to Dask
         os.environ["ICIDR_DASK"] = args.dask
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            if not errors.DEBUG:  # numerical warnings of edge cases (1 repeat: no std)
+                warnings.simplefilter("ignore", RuntimeWarning)
+            return int(args.func(args) or 0)
     except CaseError as e:
         _debug_traceback()
         print(f"{prog}: error: {e}", file=sys.stderr)
