@@ -1,6 +1,7 @@
 """Beyond the paper: a Figure 8 precise enough to see phi, the stresses, the slow phi mode.
 
-``icidr beyond --out DIR`` (parts ``precision``, ``slow``; each resumable, DEM reused):
+``icidr beyond --out DIR`` (parts ``precision``, ``slow``, ``residual``; each resumable, DEM
+reused):
 
 * **precision** (case ``fig8_precision``: N = 3600 at H = 30, 10 repeats): the DEM phi
   bin means with each repeat's own phi(z, 0) as a control variate
@@ -12,6 +13,8 @@
   projected on iCIDR's late-time shape against time, the fitted DEM and iCIDR decay rates
   (:mod:`compare.slow_mode`) and the quasi-static rate of the linear analysis
   (:func:`continuum.stability.quasi_static_rate`).
+* **residual** (:func:`residual`): the coherent part of the departure against the cell
+  width, the perturbation amplitude and the material.
 """
 
 from __future__ import annotations
@@ -109,8 +112,12 @@ def icidr_bin_stresses(sol, case, edges, t) -> dict:
 
 
 def strip_uniformity(rdirs, case, n_strips: int = 4) -> dict:
-    """Largest difference between x-strips of the mean u, w and phi (centre-counted), in
-    units of its standard error over repeats, per field (all output times t > 0)."""
+    """Uniformity in x: per field (phi, u, w; centre-counted) the strip-minus-cell means of
+    ``n_strips`` x-strips in units of their standard error over the R repeats (a t with
+    R - 1 dof under uniformity), at all output times t > 0 and bins: the largest |t|, and
+    the fraction of |t| > 3 beside its expectation under the null (two-sided t tail)."""
+    from scipy import stats
+
     per = []
     for rd in rdirs:
         f = repeat_frames(rd, "transient").stacked()
@@ -127,8 +134,13 @@ def strip_uniformity(rdirs, case, n_strips: int = 4) -> dict:
         per.append(np.stack(strips))  # (n_strips, 3, nt, nb)
     a = np.stack(per)[:, :, :, 1:, :]  # repeats, strips, field, t > 0, bins
     d = a - a.mean(axis=1, keepdims=True)
-    z = d.mean(axis=0) / (d.std(axis=0, ddof=1) / np.sqrt(len(per)))
-    return {k: float(np.nanmax(np.abs(z[:, j]))) for j, k in enumerate(("phi", "u", "w"))}
+    R = len(per)
+    z = d.mean(axis=0) / (d.std(axis=0, ddof=1) / np.sqrt(R))
+    out = {k: float(np.nanmax(np.abs(z[:, j]))) for j, k in enumerate(("phi", "u", "w"))}
+    out.update({f"{k} frac |t|>3": float(np.mean(np.abs(z[:, j]) > 3))
+                for j, k in enumerate(("phi", "u", "w"))})
+    out["expected frac |t|>3"] = float(2 * stats.t.sf(3, R - 1))
+    return out
 
 
 def _dem(case, out: Path, progress, workers):
@@ -151,10 +163,10 @@ def _icidr(case, out: Path, progress):
     return run_continuum(case, out, case.compare.validate_nz[-1], progress=progress)
 
 
-def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, list[str]]:
-    """The precision Figure 8 (module doc) -> (summary, Markdown lines)."""
-    ok, runs = _dem(case, out, progress, workers)
-    sol = _icidr(case, out, progress)
+def _compare(case, runs, sol) -> dict:
+    """DEM repeats against an iCIDR solution at the DEM's times and bins: the bin-averaged
+    model, the DEM means and SEs (phi with its control variate), the per-repeat fields and
+    the k = 1 residual modes."""
     z, t, R = runs[0].z, runs[0].t, len(runs)
     h = runs[0].bin_height
     edges = np.concatenate([z - h / 2, [z[-1] + h / 2]])
@@ -168,20 +180,38 @@ def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, li
     for k in ("u", "w", "p", "shear_stress"):
         a = np.stack([getattr(r, k) for r in runs])
         dem[k] = (a.mean(axis=0), a.std(axis=0, ddof=1) / np.sqrt(R))
+    per = {k: np.stack([getattr(r, k) for r in runs]) for k in ("u", "w")}
+    X = np.stack([r.phi for r in runs])
+    per["phi"] = X - cv["beta"][None, :, None] * (X[:, :1, :] - phi0)
+    return {"z": z, "t": t, "R": R, "cv": cv, "model": model, "dem": dem,
+            "modes": residual_modes(per, model, z, case.cell.H, t)}
+
+
+def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, list[str]]:
+    """The precision Figure 8 (module doc) -> (summary, Markdown lines)."""
+    ok, runs = _dem(case, out, progress, workers)
+    sol = _icidr(case, out, progress)
+    c = _compare(case, runs, sol)
+    z, t, R, cv, model, dem, modes = (c[k] for k in ("z", "t", "R", "cv", "model", "dem",
+                                                     "modes"))
+    phi0 = case.cell.phi0
     late = t >= 1.0 - 1e-9
     amp = float(np.max(np.abs(np.asarray(sol.phi) - phi0)))
     rows = ["| t | max SE phi (plain) | max SE phi (control variate) | beta | "
             "max abs(phi resid)/SE | max abs(phi resid)/amp | max abs(u resid)/SE | "
-            "max abs(w resid)/SE | max abs(p resid)/SE | p resid/p | "
-            "max abs(tau resid)/SE | tau resid/tau |", "|---" * 12 + "|"]
+            "max abs(w resid)/SE | max abs(p resid)/SE | max abs(p resid)/max p | "
+            "max abs(tau resid)/SE | max abs(tau resid)/max tau |", "|---" * 12 + "|"]
     stats = {}
     for j, tj in enumerate(t):
         if tj <= 0:
             continue
         res = {k: (dem[k][0][j] - model[k][j], dem[k][1][j]) for k in dem}
         zs = {k: float(np.max(np.abs(r / s))) for k, (r, s) in res.items()}
-        rel_p = float(np.max(np.abs(res["p"][0]) / np.abs(model["p"][j])))
-        rel_t = float(np.max(np.abs(res["shear_stress"][0]) / np.abs(model["shear_stress"][j])))
+        # relative to the largest iCIDR value at that time (iCIDR's p vanishes in the
+        # dilating core, so a per-bin ratio would be meaningless there)
+        rel_p = float(np.max(np.abs(res["p"][0])) / np.max(np.abs(model["p"][j])))
+        rel_t = float(np.max(np.abs(res["shear_stress"][0])) /
+                      np.max(np.abs(model["shear_stress"][j])))
         stats[f"{tj:g}"] = {"z_max": zs, "phi_resid_over_amp":
                             float(np.max(np.abs(res["phi"][0])) / amp),
                             "se_phi_cv": float(cv["se"][j].max()),
@@ -194,10 +224,6 @@ def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, li
                     f"{rel_t:.2f} |")
     chi2 = {k: float(np.mean(((dem[k][0][late] - model[k][late]) / dem[k][1][late]) ** 2))
             for k in dem}
-    per = {k: np.stack([getattr(r, k) for r in runs]) for k in ("u", "w")}
-    per["phi"] = np.stack([r.phi for r in runs]) - cv["beta"][None, :, None] * (
-        np.stack([r.phi for r in runs])[:, :1, :] - phi0)
-    modes = residual_modes(per, model, z, case.cell.H, t)
     uni = strip_uniformity([r.dir for r in ok], case)
     se_cv_max = float(cv["se"][late].max())
     summary = {"repeats": R, "n_particles": case.dem.n_particles, "per_time": stats,
@@ -220,8 +246,9 @@ def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, li
              "The coherent part of the residual: its k = 1 Fourier amplitudes (mean ± SE "
              "over repeats; phi with the control variate):", "",
              *residual_mode_rows(modes, (1.0, 3.0, 10.0, 20.0)), "",
-             "Uniformity in x (4 strips of the cell): largest |strip mean - cell mean|/SE: " +
-             ", ".join(f"{k} {v:.1f}" for k, v in uni.items()), "",
+             "Uniformity in x (4 strips of the cell; strip mean - cell mean in SE units, "
+             "a t with R - 1 dof if uniform): " +
+             ", ".join(f"{k} {v:.3g}" for k, v in uni.items()), "",
              "![precision Figure 8](precision.png)", ""]
     return summary, lines
 
@@ -327,11 +354,56 @@ def _slow_figure(path, t, a_dem, a_icidr, r_dem, r_icidr, t_min):
     plt.close(fig)
 
 
-PARTS = {"precision": ("fig8_precision", precision), "slow": ("fig8_slow", slow)}
+RESIDUAL_TIMES = (1.0, 3.0, 10.0, 20.0)
+
+
+def residual(case, out: Path, *, progress=True, workers=None, fit_dir=None):
+    """What the departure beyond noise is not: the k = 1 residual modes of u, w, phi at a
+    few times against the cell width (the case's N and 4 N: ``fig8_validate`` and
+    ``fig8_precision``), the perturbation amplitude (the case's, half) and the material
+    (the case's, and with ``fit_dir`` the steady-DEM fit's ``material.toml``). DEM
+    ensembles: ``out/n``, ``out/half``, ``out/../precision`` (run or reused; any may be a
+    link to an existing ensemble directory)."""
+    from icidr.case import load_case
+
+    n = case.dem.n_particles
+    variants = [(f"N = {n}", case, out / "n"),
+                (f"N = {n}, half amplitude", case.replace({
+                    "initial.u_amplitude": 0.5 * case.initial.u_amplitude,
+                    "initial.w_amplitude": 0.5 * case.initial.w_amplitude}), out / "half"),
+                (f"N = {4 * n}", case.replace({"dem.n_particles": 4 * n}),
+                 out.parent / "precision")]
+    materials = [("case material", {})]
+    if fit_dir is not None:
+        fitted = load_case(Path(fit_dir) / "material.toml").material.to_dict()
+        materials.append(("steady-DEM fit", {f"material.{k}": v for k, v in fitted.items()}))
+    rows = ["| DEM | material | field | t | sin(2 pi z/H) amplitude | cos(2 pi z/H) amplitude |",
+            "|---|---|---|---|---|---|"]
+    summary = []
+    for label, c, sub in variants:
+        _, runs = _dem(c, sub, progress, workers)
+        for mlabel, over in materials:
+            cm = c.replace(over)
+            sol = _icidr(cm, sub / ("icidr_fitted" if over else "."), progress)
+            modes = _compare(cm, runs, sol)["modes"]
+            summary.append({"dem": label, "material": mlabel, "modes": modes})
+            for f in ("u", "w", "phi"):
+                for r in modes[f]:
+                    if any(abs(r["t"] - x) < 1e-3 for x in RESIDUAL_TIMES):
+                        rows.append(f"| {label} | {mlabel} | {f} | {r['t']:g} | "
+                                    f"{r['sin']:+.4f} ± {r['sin_se']:.4f} | "
+                                    f"{r['cos']:+.4f} ± {r['cos_se']:.4f} |")
+    lines = ["The coherent part of the departure, k = 1 Fourier amplitudes of DEM - iCIDR "
+             "(mean ± SE over repeats; phi with its control variate):", "", *rows, ""]
+    return {"rows": summary}, lines
+
+
+PARTS = {"precision": ("fig8_precision", precision), "slow": ("fig8_slow", slow),
+         "residual": ("fig8_validate", residual)}
 
 
 def run_beyond(out_dir, *, parts=("precision", "slow"), progress=True, workers=None,
-               cases=None) -> dict:
+               cases=None, fit_dir=None) -> dict:
     """Run the parts (module doc) into ``out_dir/<part>/``; report.md, summary.json."""
     from icidr.case import load_case, packaged_case
 
@@ -341,7 +413,8 @@ def run_beyond(out_dir, *, parts=("precision", "slow"), progress=True, workers=N
         case_name, fn = PARTS[name]
         case = (cases or {}).get(name) or load_case(packaged_case(case_name))
         _say(f"{name}: case {case_name} -> {out / name}", progress)
-        summary[name], body = fn(case, out / name, progress=progress, workers=workers)
+        kw = {"fit_dir": fit_dir} if name == "residual" else {}
+        summary[name], body = fn(case, out / name, progress=progress, workers=workers, **kw)
         write_text_atomic(out / name / "summary.json", json.dumps(summary[name], indent=1))
         lines += [f"## {name} (case `{case_name}`)", "", *body]
     lines += ["Versions: " + ", ".join(f"{k} {v}" for k, v in versions().items()), ""]
