@@ -10,6 +10,7 @@ the key, option or file (exit 2), never a traceback; ``--debug`` shows the trace
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import importlib.util
 import os
@@ -67,7 +68,8 @@ def add_dask_arg(p: argparse.ArgumentParser) -> None:
 def case_from_args(args):
     """The case named by ``args.case`` with ``args.overrides`` applied."""
     path = args.case
-    if path and not path.endswith(".toml") and not Path(path).exists():
+    if path and not path.endswith(".toml") and not Path(path).is_file() and "/" not in path \
+            and os.sep not in path:  # a bare name is a packaged case (even beside a dir of it)
         path = packaged_case(path)
     return load_case(path or None, args.overrides)
 
@@ -140,6 +142,10 @@ def main(argv=None) -> int:
         _debug_traceback()
         print(f"{prog}: {errors.INTERRUPTED_MESSAGE}", file=sys.stderr)
         return errors.INTERRUPTED
+    except BrokenPipeError:  # `icidr ... | head`: the reader has what it wanted
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return errors.OK
     except OSError as e:  # a file the user named or a full disk
         _debug_traceback()
         print(f"{prog}: error: {errors.os_error_line(e)}", file=sys.stderr)
