@@ -241,3 +241,13 @@ def test_unfinished_fit_repeats_are_named(tmp_path):
     assert unfinished_fit_repeats(tmp_path, case) == ["phi0_0.7800/repeat_001"]
     assert unfinished_fit_repeats(tmp_path, case, 3) == [
         "phi0_0.7600/repeat_002", "phi0_0.7800/repeat_001", "phi0_0.7800/repeat_002"]
+
+
+def test_a_bare_case_name_is_packaged_even_beside_a_directory_of_that_name(tmp_path,
+                                                                          monkeypatch, capsys):
+    (tmp_path / "fig7_icidr").mkdir()  # e.g. an earlier --out fig7_icidr
+    monkeypatch.chdir(tmp_path)
+    assert icidr_main(["stability", "fig7_icidr"]) == 0
+    assert "chi > 0 at" in capsys.readouterr().out
+    assert icidr_main(["stability", "./fig7_icidr"]) == 2  # a path: that directory
+    assert "is a directory" in one_line(capsys.readouterr().err)
