@@ -50,11 +50,9 @@ def _fit(args) -> int:
     if args.phi0:
         case = case.replace({"compare.fit_phi0": _float_list(args.phi0, "--phi0")})
     out = begin_results(writable_dir(args.out or "icidr_fit"))
-    try:  # (--dask reaches the ensembles through $ICIDR_DASK, set by icidr.cli.main)
+    with errors.run_failures():  # --dask reaches the ensembles as $ICIDR_DASK
         s = run_fit(case, out, progress=not args.quiet, workers=args.workers,
                     repeats=args.repeats)
-    except RuntimeError as e:  # e.g. too few steady points for the fit
-        raise errors.RunFailed(str(e)) from e
     bad = unfinished_fit_repeats(out, case, args.repeats)
     if bad:  # the fit is on the others; the set is incomplete
         print(f"icidr fit: failed: {len(bad)} repeat(s) did not finish ({', '.join(bad)}); "
@@ -75,11 +73,9 @@ def _invert(args) -> int:
 
     case = case_from_args(args)
     out = writable_dir(args.out or "icidr_validate")
-    try:
+    with errors.run_failures():
         s = run_invert(case, out, fit_dir=args.fit, n_boot=args.bootstrap, also=args.also,
                        progress=not args.quiet, workers=args.workers, repeats=args.repeats)
-    except RuntimeError as e:
-        raise errors.RunFailed(str(e)) from e
     print(f"icidr invert: {s['statistical_verdict']} at the inverted material (T = "
           f"{s['statistic']:.1f}, p = {s['p_value']:.4f}); not constrained: "
           f"{', '.join(s['not_constrained']) or 'none'}\nicidr invert: report in "
@@ -92,11 +88,9 @@ def _loop(args) -> int:
 
     case = case_from_args(args)
     out = writable_dir(args.out or "icidr_loop")
-    try:
+    with errors.run_failures():
         s = run_loop(case, out, progress=not args.quiet, workers=args.workers,
                      repeats=args.repeats)
-    except RuntimeError as e:
-        raise errors.RunFailed(str(e)) from e
     for lab, st in s["statistics"].items():
         print(f"icidr loop: {lab}: {s['paper_criterion'][lab]}; statistical verdict "
               f"{st['verdict']} (T = {st['statistic']:.1f}, p = {st['p_value']:.4f})")
@@ -136,11 +130,9 @@ def _beyond(args) -> int:
     if bad or not parts:
         raise CaseError(f"--parts {args.parts!r}: allowed are {', '.join(PARTS)}")
     out = writable_dir(args.out or "icidr_beyond")
-    try:
+    with errors.run_failures():
         run_beyond(out, parts=parts, progress=not args.quiet, workers=args.workers,
                    fit_dir=args.fit)
-    except RuntimeError as e:
-        raise errors.RunFailed(str(e)) from e
     print(f"icidr beyond: report in {out / 'report.md'}")
     return 0
 
@@ -155,11 +147,9 @@ def _map(args) -> int:
     if bad:
         raise CaseError(f"--states {args.states!r}: allowed are {', '.join(names)}")
     out = writable_dir(args.out or "icidr_map")
-    try:
+    with errors.run_failures():
         run_map(case, out, only=only, steady_from=args.steady_from, progress=not args.quiet,
                 workers=args.workers)
-    except RuntimeError as e:
-        raise errors.RunFailed(str(e)) from e
     print(f"icidr map: table in {out / 'map.md'}")
     return 0
 

@@ -1,18 +1,20 @@
 """Exit codes of every ``icidr`` command and the errors that map to them.
 
-| code | meaning |
-|---|---|
-| 0 | done (for ``validate``: DEM and iCIDR agree) |
-| 1 | done, and DEM and iCIDR disagree (a result, not a failure) |
-| 2 | bad case, option or input path (:class:`icidr.case.CaseError`, bad arguments) |
-| 3 | a run or a section failed (:class:`RunFailed`: a DEM repeat failed or its files are damaged, no repeat finished, a section of ``icidr paper`` failed, an unexpected error) |
-| 130 | interrupted (Ctrl-C, SIGTERM, SIGHUP): runs are marked interrupted; rerun the same command to resume |
+* 0: done (for ``validate``: DEM and iCIDR agree);
+* 1: done, and DEM and iCIDR disagree (a result, not a failure);
+* 2: bad case, option or input path (:class:`icidr.case.CaseError`, bad arguments);
+* 3: a run or a section failed (:class:`RunFailed`): a DEM repeat failed or its files are
+  damaged, no repeat finished, a section of ``icidr paper`` failed, an unexpected error;
+* 130: interrupted (Ctrl-C, SIGTERM, SIGHUP): runs are marked interrupted; rerun the same
+  command to resume.
 
 Every error a user can cause is printed as one line naming the file, key or option;
 ``icidr --debug ...`` (or ``--debug`` anywhere on the line) adds the traceback.
 """
 
 from __future__ import annotations
+
+import contextlib
 
 OK = 0
 DISAGREES = 1
@@ -27,6 +29,18 @@ DEBUG = False  # set by ``icidr --debug``; code that reports and goes on prints 
 
 class RunFailed(RuntimeError):
     """A run could not produce its result (exit code 3): the message says which and why."""
+
+
+@contextlib.contextmanager
+def run_failures():
+    """A RuntimeError of a run (no repeat finished, too few steady points, ...) becomes
+    :class:`RunFailed`: one line and exit code 3."""
+    try:
+        yield
+    except RunFailed:
+        raise
+    except RuntimeError as e:
+        raise RunFailed(str(e)) from e
 
 
 def os_error_line(e: OSError) -> str:
