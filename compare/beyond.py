@@ -187,16 +187,11 @@ def _compare(case, runs, sol) -> dict:
             "modes": residual_modes(per, model, z, case.cell.H, t)}
 
 
-def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, list[str]]:
-    """The precision Figure 8 (module doc) -> (summary, Markdown lines)."""
-    ok, runs = _dem(case, out, progress, workers)
-    sol = _icidr(case, out, progress)
-    c = _compare(case, runs, sol)
-    z, t, R, cv, model, dem, modes = (c[k] for k in ("z", "t", "R", "cv", "model", "dem",
-                                                     "modes"))
-    phi0 = case.cell.phi0
-    late = t >= 1.0 - 1e-9
-    amp = float(np.max(np.abs(np.asarray(sol.phi) - phi0)))
+def residual_table(t, cv, dem, model, amp: float) -> tuple[list[str], dict]:
+    """Per output time t > 0: SEs of phi (plain, control variate), beta, the largest
+    |residual|/SE per field, phi residual / amp, p and tau residuals relative to iCIDR's
+    largest value at that time (its p vanishes in the dilating core, so a per-bin ratio
+    would be meaningless there) -> (Markdown rows, per-time dict)."""
     rows = ["| t | max SE phi (plain) | max SE phi (control variate) | beta | "
             "max abs(phi resid)/SE | max abs(phi resid)/amp | max abs(u resid)/SE | "
             "max abs(w resid)/SE | max abs(p resid)/SE | max abs(p resid)/max p | "
@@ -207,21 +202,31 @@ def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, li
             continue
         res = {k: (dem[k][0][j] - model[k][j], dem[k][1][j]) for k in dem}
         zs = {k: float(np.max(np.abs(r / s))) for k, (r, s) in res.items()}
-        # relative to the largest iCIDR value at that time (iCIDR's p vanishes in the
-        # dilating core, so a per-bin ratio would be meaningless there)
-        rel_p = float(np.max(np.abs(res["p"][0])) / np.max(np.abs(model["p"][j])))
-        rel_t = float(np.max(np.abs(res["shear_stress"][0])) /
-                      np.max(np.abs(model["shear_stress"][j])))
-        stats[f"{tj:g}"] = {"z_max": zs, "phi_resid_over_amp":
-                            float(np.max(np.abs(res["phi"][0])) / amp),
-                            "se_phi_cv": float(cv["se"][j].max()),
-                            "se_phi_plain": float(cv["se_plain"][j].max()),
-                            "beta": float(cv["beta"][j]), "p_rel": rel_p, "tau_rel": rel_t}
-        rows.append(f"| {tj:g} | {cv['se_plain'][j].max():.4f} | {cv['se'][j].max():.4f} | "
-                    f"{cv['beta'][j]:.2f} | {zs['phi']:.1f} | "
-                    f"{stats[f'{tj:g}']['phi_resid_over_amp']:.2f} | {zs['u']:.1f} | "
-                    f"{zs['w']:.1f} | {zs['p']:.1f} | {rel_p:.2f} | {zs['shear_stress']:.1f} | "
-                    f"{rel_t:.2f} |")
+        rel = {k: float(np.max(np.abs(res[k][0])) / np.max(np.abs(model[k][j])))
+               for k in ("p", "shear_stress")}
+        st = {"z_max": zs, "phi_resid_over_amp": float(np.max(np.abs(res["phi"][0])) / amp),
+              "se_phi_cv": float(cv["se"][j].max()),
+              "se_phi_plain": float(cv["se_plain"][j].max()), "beta": float(cv["beta"][j]),
+              "p_rel": rel["p"], "tau_rel": rel["shear_stress"]}
+        stats[f"{tj:g}"] = st
+        rows.append(f"| {tj:g} | {st['se_phi_plain']:.4f} | {st['se_phi_cv']:.4f} | "
+                    f"{st['beta']:.2f} | {zs['phi']:.1f} | {st['phi_resid_over_amp']:.2f} | "
+                    f"{zs['u']:.1f} | {zs['w']:.1f} | {zs['p']:.1f} | {rel['p']:.2f} | "
+                    f"{zs['shear_stress']:.1f} | {rel['shear_stress']:.2f} |")
+    return rows, stats
+
+
+def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, list[str]]:
+    """The precision Figure 8 (module doc) -> (summary, Markdown lines)."""
+    ok, runs = _dem(case, out, progress, workers)
+    sol = _icidr(case, out, progress)
+    c = _compare(case, runs, sol)
+    z, t, R, cv, model, dem, modes = (c[k] for k in ("z", "t", "R", "cv", "model", "dem",
+                                                     "modes"))
+    phi0 = case.cell.phi0
+    late = t >= 1.0 - 1e-9
+    amp = float(np.max(np.abs(np.asarray(sol.phi) - phi0)))
+    rows, stats = residual_table(t, cv, dem, model, amp)
     chi2 = {k: float(np.mean(((dem[k][0][late] - model[k][late]) / dem[k][1][late]) ** 2))
             for k in dem}
     uni = strip_uniformity([r.dir for r in ok], case)

@@ -84,28 +84,18 @@ def steadiness(points, alpha: float) -> tuple[list[str], bool]:
     return rows, ok_all
 
 
-def write_fit(points, out_dir, *, case=None, timings=None) -> dict:
-    """Fit and write every output file; return the summary."""
-    out = Path(out_dir)
-    if len(points) < 3:
-        raise RuntimeError(f"only {len(points)} steady point(s): the mu(I) fit needs >= 3")
-    fit = fit_points(points)
-    table = table_1_markdown(fit)
-    write_text_atomic(out / "table1.md", table + "\n")
-    write_text_atomic(out / "table1.csv", table_1_csv(fit))
-    write_text_atomic(out / "points.csv", points_csv(points))
-    write_text_atomic(out / "repeat_points.csv", repeat_points_csv(points))
-    figure_1(fit, out / "fig1.png")
-    mat_params = fit.material()
+def material_toml(fit) -> str:
+    """``material.toml``: the fitted [material] (the mu_d-held fit where the free one leaves
+    mu_d or I0 unconstrained, said so in the file)."""
     held = "" if all(fit.mu.constrained(k) for k in MU_NAMES) else (
         "# mu(I) from the fit with mu_d held at Table 1's 0.588: the free fit does not "
         "constrain " + ", ".join(k for k in MU_NAMES if not fit.mu.constrained(k)) + ".\n")
-    mat = ("# Fitted by `icidr fit` from steady DEM (Table 1 keys, (2.10), (2.11)).\n" + held +
-           "# Use with: include = \"material.toml\" at the top of a case file.\n"
-           + to_toml({"material": mat_params}))
-    write_text_atomic(out / "material.toml", mat)
-    alpha = case.compare.drift_alpha if case is not None else 0.01
-    steady_rows, steady_ok = steadiness(points, alpha)
+    return ("# Fitted by `icidr fit` from steady DEM (Table 1 keys, (2.10), (2.11)).\n" + held +
+            "# Use with: include = \"material.toml\" at the top of a case file.\n"
+            + to_toml({"material": fit.material()}))
+
+
+def report_markdown(fit, table: str, points, steady_rows, timings) -> str:
     report = ["# icidr fit: mu(I), Phi(I) from steady DEM (Table 1, Figure 1)", "",
               table, "", "![Figure 1](fig1.png)", "", *steady_rows, "",
               "Steady points: stresses averaged by LAMMPS (fix ave/time), mu = |<tau>|/<p>, "
@@ -119,28 +109,48 @@ def write_fit(points, out_dir, *, case=None, timings=None) -> dict:
                          "constrained; add phi0 values.**\n")
     if timings:
         report += ["Time: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()), ""]
-    write_text_atomic(out / "report.md", "\n".join(report))
+    return "\n".join(report)
 
-    def block(f):
-        return {"params": {k: (f.params[k] if f.constrained(k) else None) for k in f.params},
-                "errors": {k: (f.errors.get(k) if f.constrained(k) and k not in f.fixed
-                               else None) for k in f.params},
-                "best_fit": f.params, "fixed": f.fixed,
-                "profile_intervals": {k: [iv.lo, iv.hi] for k, iv in f.intervals.items()},
-                "constrained": {k: f.constrained(k) for k in f.params},
-                "chi2": f.chi2, "dof": f.dof, "correlation": f.corr.tolist(),
-                "names": list(f.names)}
 
-    free = {**block(fit.mu)["params"], **block(fit.phi)["params"]}
-    errs = {**block(fit.mu)["errors"], **block(fit.phi)["errors"]}
-    summary = {"params": {k: free[k] for k in PAPER_TABLE_1},
-               "errors": {k: errs[k] for k in PAPER_TABLE_1}, "paper": PAPER_TABLE_1,
-               "chi2_mu": fit.mu.chi2, "dof_mu": fit.mu.dof, "chi2_phi": fit.phi.chi2,
-               "dof_phi": fit.phi.dof, "mu_fit": block(fit.mu),
-               "mu_fit_mu_d_fixed": block(fit.mu_fixed), "phi_fit": block(fit.phi),
+def fit_block(f) -> dict:
+    """One fit in summary.json: values and errors null where not constrained."""
+    return {"params": {k: (f.params[k] if f.constrained(k) else None) for k in f.params},
+            "errors": {k: (f.errors.get(k) if f.constrained(k) and k not in f.fixed
+                           else None) for k in f.params},
+            "best_fit": f.params, "fixed": f.fixed,
+            "profile_intervals": {k: [iv.lo, iv.hi] for k, iv in f.intervals.items()},
+            "constrained": {k: f.constrained(k) for k in f.params},
+            "chi2": f.chi2, "dof": f.dof, "correlation": f.corr.tolist(),
+            "names": list(f.names)}
+
+
+def write_fit(points, out_dir, *, case=None, timings=None) -> dict:
+    """Fit and write every output file; return the summary."""
+    out = Path(out_dir)
+    if len(points) < 3:
+        raise RuntimeError(f"only {len(points)} steady point(s): the mu(I) fit needs >= 3")
+    fit = fit_points(points)
+    table = table_1_markdown(fit)
+    write_text_atomic(out / "table1.md", table + "\n")
+    write_text_atomic(out / "table1.csv", table_1_csv(fit))
+    write_text_atomic(out / "points.csv", points_csv(points))
+    write_text_atomic(out / "repeat_points.csv", repeat_points_csv(points))
+    figure_1(fit, out / "fig1.png")
+    write_text_atomic(out / "material.toml", material_toml(fit))
+    alpha = case.compare.drift_alpha if case is not None else 0.01
+    steady_rows, steady_ok = steadiness(points, alpha)
+    write_text_atomic(out / "report.md", report_markdown(fit, table, points, steady_rows,
+                                                          timings))
+    mu, phi = fit_block(fit.mu), fit_block(fit.phi)
+    summary = {"params": {k: {**mu["params"], **phi["params"]}[k] for k in PAPER_TABLE_1},
+               "errors": {k: {**mu["errors"], **phi["errors"]}[k] for k in PAPER_TABLE_1},
+               "paper": PAPER_TABLE_1, "chi2_mu": fit.mu.chi2, "dof_mu": fit.mu.dof,
+               "chi2_phi": fit.phi.chi2, "dof_phi": fit.phi.dof, "mu_fit": mu,
+               "mu_fit_mu_d_fixed": fit_block(fit.mu_fixed), "phi_fit": phi,
                "phi_linear_phi0": [p.phi0 for p in fit.linear_points],
-               "phi_fit_saturating": block(fit.phi_saturating) if fit.phi_saturating else None,
-               "material": mat_params, "steady": steady_ok,
+               "phi_fit_saturating": fit_block(fit.phi_saturating) if fit.phi_saturating
+               else None,
+               "material": fit.material(), "steady": steady_ok,
                "points": [{k: v for k, v in p.__dict__.items() if k != "repeats"}
                           for p in points],
                "timings_s": timings or {}, "versions": versions(),
