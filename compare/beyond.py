@@ -3,7 +3,7 @@
 ``icidr beyond --out DIR`` (parts ``precision``, ``slow``, ``residual``; each resumable, DEM
 reused):
 
-* **precision** (case ``fig8_precision``: N = 3600 at H = 30, 10 repeats): the DEM phi
+* **precision** (case ``fig8_precision``: N = 3600 at H = 30, 40 repeats): the DEM phi
   bin means with each repeat's own phi(z, 0) as a control variate
   (:func:`phi_control_variate`), their residuals against iCIDR in units of their standard
   error and relative to max over t, z of |phi_iCIDR - phi0|; u, w residuals; the slab
