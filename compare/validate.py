@@ -262,15 +262,56 @@ def verdict(table: ErrorTable, tolerance: float) -> str:
             f"the paper's claim < {100 * tolerance:g} %")
 
 
+def noise_rows(ens, tab) -> list[str]:
+    """The DEM noise floor (standard error of the mean, same scale as the errors) per time."""
+    noise = noise_floor(ens, tab)
+    rows = ["| t | " + " | ".join(noise) + " |", "|---|" + "---|" * len(noise)]
+    for k, t in enumerate(tab.t):
+        rows.append(f"| {t:g} | " + " | ".join(f"{100 * noise[n][k]:.2f} %" for n in noise) +
+                    " |")
+    return rows
+
+
+def time_rows(timings: dict, lammps_s: float) -> list[str]:
+    """The report's time section: LAMMPS as run, and this invocation's parts."""
+    tot = sum(timings.values())
+    ana = timings.get("analysis (coarse-graining, errors)", 0.0)
+    lines = ["", "## Time", "",
+             f"LAMMPS wall time of the repeats as they were run (run.json): {lammps_s:.1f} s; "
+             f"analysis (coarse-graining, errors) {ana:.2f} s = {100 * ana / lammps_s:.2f} % "
+             "of it." if lammps_s > 0 else "", "",
+             "This invocation:", "",
+             "| part | seconds | share |", "|---|---|---|"]
+    for k, v in timings.items():
+        lines.append(f"| {k} | {v:.1f} | {100 * v / tot:.1f} % |" if tot > 0 else
+                     f"| {k} | {v:.1f} | |")
+    return lines
+
+
+def other_sections(tables: dict, sols: dict, failed) -> list[str]:
+    """Coarser iCIDR grids, DEM times iCIDR did not reach, failed and damaged repeats."""
+    nz_fine = max(sols)
+    tab = tables[nz_fine]
+    lines = []
+    for nz, t in sorted(tables.items()):
+        if nz != nz_fine:
+            lines += ["", f"## Relative errors vs iCIDR nz = {nz}", "", t.markdown()]
+    if tab.missing_times:
+        lines += ["", f"DEM times without an iCIDR profile (solver stopped at "
+                      f"t = {sols[nz_fine].t_end:g}, status {sols[nz_fine].status}): "
+                      f"{tab.missing_times}"]
+    if failed:
+        lines += ["", "## Failed and damaged repeats", "",
+                  "Left out of the ensemble and counted as failed (the compared times of the "
+                  "others are unchanged); `--rerun-damaged` runs damaged ones again:", "",
+                  *(f"- {r.dir.name} ({r.status}): {r.error}" for r in failed)]
+    return lines
+
+
 def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
                     lammps_s: float = 0.0, extra=(), pert=None, stat=None) -> str:
     nz_fine = max(sols)
     tab = tables[nz_fine]
-    noise = noise_floor(ens, tab)
-    noise_rows = ["| t | " + " | ".join(noise) + " |", "|---|" + "---|" * len(noise)]
-    for k, t in enumerate(tab.t):
-        noise_rows.append(f"| {t:g} | " + " | ".join(f"{100 * noise[n][k]:.2f} %"
-                                                     for n in noise) + " |")
     lines = [
         "# icidr validate: transient DEM vs iCIDR (Figure 8, section 6)",
         "",
@@ -300,7 +341,7 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
         "DEM noise floor: max over bins of the standard error of the DEM mean "
         f"(std/sqrt({ens.n})), same scale. Errors at this level are not resolved.",
         "",
-        *noise_rows,
+        *noise_rows(ens, tab),
         "",
         "Note: phi is normalised by phi0, so its errors are small even where the "
         "profiles' shapes differ: the phi perturbation is only a few % of phi0. Relative "
@@ -313,30 +354,7 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
            "compared times):", "", *perturbation_rows(pert), ""] if pert else []),
         *extra,
     ]
-    for nz, t in sorted(tables.items()):
-        if nz != nz_fine:
-            lines += ["", f"## Relative errors vs iCIDR nz = {nz}", "", t.markdown()]
-    if tab.missing_times:
-        lines += ["", f"DEM times without an iCIDR profile (solver stopped at "
-                      f"t = {sols[nz_fine].t_end:g}, status {sols[nz_fine].status}): "
-                      f"{tab.missing_times}"]
-    if failed:
-        lines += ["", "## Failed and damaged repeats", "",
-                  "Left out of the ensemble and counted as failed (the compared times of the "
-                  "others are unchanged); `--rerun-damaged` runs damaged ones again:", "",
-                  *(f"- {r.dir.name} ({r.status}): {r.error}" for r in failed)]
-    tot = sum(timings.values())
-    lines += ["", "## Time", "",
-              f"LAMMPS wall time of the repeats as they were run (run.json): {lammps_s:.1f} s; "
-              f"analysis (coarse-graining, errors) "
-              f"{timings.get('analysis (coarse-graining, errors)', 0.0):.2f} s = "
-              f"{100 * timings.get('analysis (coarse-graining, errors)', 0.0) / lammps_s:.2f} % "
-              "of it." if lammps_s > 0 else "", "",
-              "This invocation:", "",
-              "| part | seconds | share |", "|---|---|---|"]
-    for k, v in timings.items():
-        lines.append(f"| {k} | {v:.1f} | {100 * v / tot:.1f} % |" if tot > 0 else
-                     f"| {k} | {v:.1f} | |")
+    lines += other_sections(tables, sols, failed) + time_rows(timings, lammps_s)
     lines += ["", "Versions: " + ", ".join(f"{k} {v}" for k, v in versions().items()), ""]
     return "\n".join(lines)
 
