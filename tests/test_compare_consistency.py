@@ -164,3 +164,22 @@ def test_per_field_diagnostic_finds_the_field_that_departs():
     assert r["verdict"] == INCONSISTENT and r["per_field"]["w"]["verdict"] == INCONSISTENT
     assert r["per_field"]["phi"]["verdict"] == CONSISTENT
     assert r["per_field"]["u"]["verdict"] == CONSISTENT
+
+
+def test_fisher_errors_match_the_known_answer_for_independent_noise():
+    """compare.sensitivity on a linear model with known i.i.d. noise: the marginal SDs equal
+    sigma/sqrt(R) sqrt(diag((J^T J)^-1)) within 15 %, the conditional ones 1/sqrt(F_kk)."""
+    from types import SimpleNamespace
+
+    from compare.sensitivity import sensitivity
+
+    rng = np.random.default_rng(11)
+    R, m, sigma = 200, 60, 0.01
+    J = rng.standard_normal((m, 2))
+    Y = sigma * rng.standard_normal((R, m))
+    data = SimpleNamespace(flat=lambda: Y)
+    model = SimpleNamespace(names=("p1", "p2"), n_solves=0, theta=lambda: np.zeros(2))
+    s = sensitivity(data, model, theta=np.zeros(2), J=J)
+    expect = sigma / np.sqrt(R) * np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
+    np.testing.assert_allclose(s.marginal_sd, expect, rtol=0.15)
+    np.testing.assert_allclose(s.conditional_sd, 1 / np.sqrt(np.diag(s.F)), rtol=1e-12)
