@@ -16,6 +16,8 @@ The same class interface as :class:`continuum.fd.FDGrid`; the operators are dens
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 
 
@@ -52,6 +54,31 @@ def clenshaw_curtis_weights(n: int):
     return w
 
 
+# -- the operators on arrays, functions of the grid's record (fields stacked in front) -----------
+ChebyshevRecord = namedtuple("ChebyshevRecord", ("DT",))   # D transposed
+
+
+def to_stress_points(phi, g):
+    return phi
+
+
+def gradient(f, g):
+    """D f along the last axis."""
+    return f @ g.DT
+
+
+def div(F, g):
+    return F @ g.DT
+
+
+def nodal_from_gradient(w, Z, g):
+    return Z
+
+
+def mass_flux(phi, w, g):
+    return phi * w
+
+
 class ChebyshevGrid:
     """Gauss-Lobatto collocation; the interface of :mod:`continuum.grid`."""
 
@@ -68,26 +95,26 @@ class ChebyshevGrid:
         self.stress_weights = self.weights
         eye = np.eye(self.n)
         self.A, self.G, self.Div = eye, self.D, self.D
+        self.params = ChebyshevRecord(self.D.T)
 
     def at_stress_points(self, phi, u, w):
         u_z, w_z = self.gradient(np.stack((u, w)))
         return phi, u_z, w_z
 
     def to_stress_points(self, phi):
-        return phi
+        return to_stress_points(phi, self.params)
 
     def gradient(self, f):
-        """D f along the last axis (fields stacked in front)."""
-        return f @ self.D.T
+        return gradient(f, self.params)
 
     def div(self, F):
-        return F @ self.D.T
+        return div(F, self.params)
 
     def nodal_from_gradient(self, w, Z):
-        return Z
+        return nodal_from_gradient(w, Z, self.params)
 
     def mass_flux(self, phi, w):
-        return phi * w
+        return mass_flux(phi, w, self.params)
 
     def interpolate(self, values, z):
         """Nodal values (..., n) at heights ``z``: the collocation polynomial (barycentric)."""

@@ -24,8 +24,55 @@ current state, which is the exact derivative away from w = 0.
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 import scipy.sparse as sp
+
+
+# -- the operators on arrays, functions of the grid's record (fields stacked in front) -----------
+FDRecord = namedtuple("FDRecord", ("h", "upwind"))   # node spacing, upwind transport?
+
+
+def to_stress_points(phi, g):
+    """phi at the faces, (phi_i + phi_{i+1})/2."""
+    return 0.5 * (phi[..., 1:] + phi[..., :-1])
+
+
+def gradient(f, g):
+    """Face gradients (f_{i+1} - f_i)/h along the last axis."""
+    return (f[..., 1:] - f[..., :-1]) * (1 / g.h)
+
+
+def div(F, g):
+    """Face fluxes -> node rates over the control volumes (last axis), F = 0 outside."""
+    out = np.empty(F.shape[:-1] + (F.shape[-1] + 1,), dtype=F.dtype)
+    out[..., 1:-1] = (F[..., 1:] - F[..., :-1]) * (1 / g.h)
+    out[..., 0] = F[..., 0] * (2 / g.h)
+    out[..., -1] = F[..., -1] * (-2 / g.h)
+    return out
+
+
+def mass_flux(phi, w, g):
+    """Face fluxes F_{i+1/2} = phi* w_f of (3.1) in conservative form (1-D fields)."""
+    wf = 0.5 * (w[1:] + w[:-1])
+    if g.upwind:
+        return np.where(wf >= 0, phi[:-1], phi[1:]) * wf
+    return 0.5 * (phi[1:] + phi[:-1]) * wf
+
+
+def nodal_from_gradient(w, Z, g):
+    """Nodal f_z from the face gradients Z (fields stacked in front, w 1-D), stencil of
+    :meth:`FDGrid.node_gradient`: the face behind the flow where w > 0, ahead otherwise
+    ('upwind'), or their mean ('centred'); one-sided at the walls."""
+    out = np.empty(Z.shape[:-1] + (Z.shape[-1] + 1,), dtype=Z.dtype)
+    if g.upwind:
+        out[..., 1:-1] = np.where(np.real(w[1:-1]) > 0, Z[..., :-1], Z[..., 1:])
+    else:
+        out[..., 1:-1] = 0.5 * (Z[..., :-1] + Z[..., 1:])
+    out[..., 0] = Z[..., 0]
+    out[..., -1] = Z[..., -1]
+    return out
 
 
 class FDGrid:
@@ -39,6 +86,7 @@ class FDGrid:
         self.H, self.n, self.transport = float(H), int(nz), transport
         self.z = np.linspace(0.0, self.H, self.n)
         self.h = self.H / (self.n - 1)
+        self.params = FDRecord(self.h, transport == "upwind")
         V = np.full(self.n, self.h)
         V[0] = V[-1] = self.h / 2
         self.weights = V                                  # trapezoid rule: mass = weights @ phi
@@ -50,36 +98,23 @@ class FDGrid:
         # div: faces -> nodes, F_{-1/2} = F_{N-1/2} = 0
         self.Div = (sp.diags(1 / V) @ sp.diags([1.0, -1.0], [0, -1], shape=(n, n - 1))).tocsr()
 
-    # -- operators applied to arrays (right-hand side) --------------------------------------
+    # -- operators applied to arrays (right-hand side): the module functions below ----------
     def at_stress_points(self, phi, u, w):
         """(phi, u_z, w_z) at the faces."""
         u_z, w_z = self.gradient(np.stack((u, w)))
         return self.to_stress_points(phi), u_z, w_z
 
     def to_stress_points(self, phi):
-        """phi at the faces, (phi_i + phi_{i+1})/2."""
-        return 0.5 * (phi[1:] + phi[:-1])
+        return to_stress_points(phi, self.params)
 
     def gradient(self, f):
-        """Face gradients (f_{i+1} - f_i)/h along the last axis (fields stacked in front)."""
-        return (f[..., 1:] - f[..., :-1]) * (1 / self.h)
+        return gradient(f, self.params)
 
     def div(self, F):
-        """Face fluxes -> node rates over the control volumes (last axis), F = 0 outside."""
-        out = np.empty(F.shape[:-1] + (self.n,), dtype=F.dtype)
-        out[..., 1:-1] = (F[..., 1:] - F[..., :-1]) * (1 / self.h)
-        out[..., 0] = F[..., 0] * (2 / self.h)
-        out[..., -1] = F[..., -1] * (-2 / self.h)
-        return out
+        return div(F, self.params)
 
     def mass_flux(self, phi, w):
-        """Face fluxes F_{i+1/2} = phi* w_f of (3.1) in conservative form."""
-        wf = 0.5 * (w[1:] + w[:-1])
-        if self.transport == "upwind":
-            phis = np.where(wf >= 0, phi[:-1], phi[1:])
-        else:
-            phis = 0.5 * (phi[1:] + phi[:-1])
-        return phis * wf
+        return mass_flux(phi, w, self.params)
 
     def node_gradient(self, w):
         """Diagonals (lower, main, upper), indexed by row, of the nodal f_z used in w f_z:
@@ -100,17 +135,7 @@ class FDGrid:
         return lower, main, upper
 
     def nodal_from_gradient(self, w, Z):
-        """Nodal f_z from the face gradients Z (fields stacked in front), stencil of
-        :meth:`node_gradient`: the face behind the flow where w > 0, ahead otherwise
-        ('upwind'), or their mean ('centred'); one-sided at the walls."""
-        out = np.empty(Z.shape[:-1] + (self.n,), dtype=Z.dtype)
-        if self.transport == "upwind":
-            out[..., 1:-1] = np.where(np.real(w[1:-1]) > 0, Z[..., :-1], Z[..., 1:])
-        else:
-            out[..., 1:-1] = 0.5 * (Z[..., :-1] + Z[..., 1:])
-        out[..., 0] = Z[..., 0]
-        out[..., -1] = Z[..., -1]
-        return out
+        return nodal_from_gradient(w, Z, self.params)
 
     def nodal_gradient(self, w, *fields):
         """f_z at nodes for each field f, stencil of :meth:`node_gradient` (side set by w)."""

@@ -30,10 +30,38 @@ from __future__ import annotations
 
 import numpy as np
 
+from continuum import chebyshev, fd
 from continuum.chebyshev import ChebyshevGrid
 from continuum.fd import FDGrid
 
 GRIDS = {"fd": FDGrid, "chebyshev": ChebyshevGrid}
+
+# The right-hand side's operators as functions of a grid's record (``grid.params``, a
+# namedtuple whose type names the grid): what :func:`continuum.model.rates` calls, in
+# Python or compiled (:mod:`continuum.jit`). A grid module defines each of OPERATORS.
+OPERATORS = ("to_stress_points", "gradient", "div", "mass_flux", "nodal_from_gradient")
+RECORDS = {fd.FDRecord: fd, chebyshev.ChebyshevRecord: chebyshev}
+BY_RECORD = {op: {rec: getattr(mod, op) for rec, mod in RECORDS.items()} for op in OPERATORS}
+
+
+def to_stress_points(phi, g):
+    return BY_RECORD["to_stress_points"][type(g)](phi, g)
+
+
+def gradient(f, g):
+    return BY_RECORD["gradient"][type(g)](f, g)
+
+
+def div(F, g):
+    return BY_RECORD["div"][type(g)](F, g)
+
+
+def mass_flux(phi, w, g):
+    return BY_RECORD["mass_flux"][type(g)](phi, w, g)
+
+
+def nodal_from_gradient(w, Z, g):
+    return BY_RECORD["nodal_from_gradient"][type(g)](w, Z, g)
 
 
 def grid_from_case(case):

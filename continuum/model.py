@@ -25,8 +25,38 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from continuum import jit
 from continuum.grid import GRIDS, Walls, grid_from_case  # noqa: F401  (GRIDS re-exported)
-from continuum.rheology import Rheology, chi, rheology_from_case, stress_power
+from continuum.grid import div, gradient, mass_flux, nodal_from_gradient, to_stress_points
+from continuum.rheology import Rheology, chi, rheology_from_case, stress_power, stresses_of
+
+
+def rates(Y, g, r):
+    """(phi_t, u_t, w_t) at all nodes, (3, N), from the fields Y = (phi, u, w) on all nodes:
+    phi_t = -(phi w)_z, u_t = T_z/phi - w u_z, w_t = S_z/phi - w w_z, with the operators of
+    the grid whose record is ``g`` (:mod:`continuum.grid`) and the flux functions of the
+    model whose record is ``r`` (:func:`continuum.rheology.stresses_of`). All fields are
+    processed stacked, so a call costs a few dozen array operations whatever the grid."""
+    phi, w = Y[0], Y[2]
+    Z = gradient(Y[1:], g)                                  # (u_z, w_z) at stress points
+    T, S = stresses_of(to_stress_points(phi, g), Z[0], Z[1], r)
+    F = np.empty((3, Z.shape[1]))
+    F[0] = mass_flux(phi, w, g)
+    F[1] = T
+    F[2] = S
+    R = div(F, g)                                           # (F_z, T_z, S_z) at nodes
+    R[0] *= -1.0
+    R[1:] /= phi
+    R[1:] -= w * nodal_from_gradient(w, Z, g)               # advection w u_z, w w_z
+    return R
+
+
+def rhs_into(y, idx, Y, g, r, out):
+    """out = the rates at the flat positions ``idx`` of (phi, u, w) x node, the unknowns
+    ``y`` put there into Y (the full fields, walls already set)."""
+    Yf = Y.reshape(-1)
+    Yf[idx] = y
+    out[:] = rates(Y, g, r).reshape(-1)[idx]
 
 
 class ShearCellModel:
@@ -41,6 +71,10 @@ class ShearCellModel:
         self.size = self.unknown.size
         self._full = self.walls.full(np.zeros(self.size))   # (phi, u, w) on all nodes
         self._jac = grid.jacobian_assembler(self)
+        self._rhs_into = jit.compiled(rhs_into, grid.params)
+        if self._rhs_into is not rhs_into:        # compile (or load) now, not mid-run
+            jit.warm(self._rhs_into, np.full(self.size, 0.5), self.unknown, self._full.copy(),
+                     grid.params, rheology.params, np.empty(self.size))
         self.band_order, self.bandwidth = self._jac.band_order, self._jac.bandwidth
 
     @classmethod
@@ -76,30 +110,21 @@ class ShearCellModel:
 
     # -- right-hand side --------------------------------------------------------------------
     def rhs(self, t, y, out=None, index=None):
-        """dy/dt of (3.13)-(3.15) / (5.3)-(5.5).
+        """dy/dt of (3.13)-(3.15) / (5.3)-(5.5) (:func:`rhs_into`, compiled when
+        :mod:`continuum.jit` can, else in numpy).
 
         ``index`` places the entries of ``y`` (and of the result) in the flat
         (phi, u, w) x node array; default :attr:`unknown`, the block order of :meth:`pack`
-        (the CVODE backend passes the node-major order). All fields are processed
-        stacked, so a call costs a few dozen array operations whatever the grid."""
+        (the CVODE backend passes the node-major order)."""
         idx = self.unknown if index is None else index
-        Y = self._full
-        Y.reshape(-1)[idx] = y
-        return np.take(self._rates(Y).reshape(-1), idx, out=out)
+        if out is None:
+            out = np.empty(idx.size)
+        self._rhs_into(y, idx, self._full, self.grid.params, self.rheo.params, out)
+        return out
 
     def _rates(self, Y):
         """(phi_t, u_t, w_t) at all nodes from the full fields Y = (phi, u, w) (3, N)."""
-        g = self.grid
-        phi, w = Y[0], Y[2]
-        Z = g.gradient(Y[1:])                                   # (u_z, w_z) at stress points
-        F = np.empty((3, Z.shape[1]))
-        F[0] = g.mass_flux(phi, w)
-        F[1], F[2] = self.rheo.stresses(g.to_stress_points(phi), Z[0], Z[1])
-        R = g.div(F)                                            # (F_z, T_z, S_z) at nodes
-        R[0] *= -1.0
-        R[1:] /= phi
-        R[1:] -= w * g.nodal_from_gradient(w, Z)                # advection w u_z, w w_z
-        return R
+        return rates(Y, self.grid.params, self.rheo.params)
 
     # -- Jacobian ---------------------------------------------------------------------------
     def jacobian_node_major(self, t, y, out):
@@ -154,14 +179,19 @@ class ShearCellModel:
 
     # -- diagnostics ------------------------------------------------------------------------
     def diagnostics(self, y):
-        """|w|max, mass (3.11), dissipation (B 3) integrated over z, max chi (A 18)."""
+        """|w|max, mass (3.11), dissipation (B 3) integrated over z, max chi (A 18) of the
+        state ``y``: floats, or arrays (nt,) for states stacked as ``y`` (nt, size)."""
         g = self.grid
-        phi, u, w = self.unpack(y)
+        Y = np.empty(np.shape(y)[:-1] + (3 * self.n,))
+        Y[...] = self._full.reshape(-1)          # the wall values
+        Y[..., self.unknown] = y
+        phi, u, w = np.moveaxis(Y.reshape(Y.shape[:-1] + (3, self.n)), -2, 0)
         phis, uz, wz = g.at_stress_points(phi, u, w)
         T, S = self.rheo.stresses(phis, uz, wz)
-        return {
-            "w_max": float(np.max(np.abs(w))),
-            "mass": float(g.weights @ phi),
-            "dissipation": float(g.stress_weights @ stress_power(T, S, uz, wz)),
-            "chi_max": float(np.max(chi(self.rheo.mat, phis, uz, wz))),
+        out = {
+            "w_max": np.max(np.abs(w), axis=-1),
+            "mass": phi @ g.weights,
+            "dissipation": stress_power(T, S, uz, wz) @ g.stress_weights,
+            "chi_max": np.max(chi(self.rheo.mat, phis, uz, wz), axis=-1),
         }
+        return {k: float(v) if np.ndim(v) == 0 else v for k, v in out.items()}

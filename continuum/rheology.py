@@ -19,6 +19,7 @@ whose ``name`` is one of :data:`icidr.forms.RHEOLOGIES`.
 
 from __future__ import annotations
 
+from collections import namedtuple
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -150,19 +151,29 @@ def chi(mat: Material, phi, u_z, w_z):
 
 
 class Rheology:
-    """A rheology is its local flux functions T = tau_xz and S = sigma_zz of (phi, u_z, w_z)."""
+    """A rheology is its local flux functions T = tau_xz and S = sigma_zz of (phi, u_z, w_z).
+
+    A subclass names its flux function ``flux(phi, u_z, w_z, q) -> (T, S)``: a module-level
+    function in arithmetic and numpy ufuncs (it must accept complex input, for the
+    complex-step derivatives), reading the material from its parameter record ``q``
+    (:attr:`params`: the records of the chosen mu(I) and Phi(I) forms, :mod:`icidr.forms`),
+    so that the compiled right-hand side (:mod:`continuum.jit`) runs the same function.
+    The record's type names the model: :func:`stresses_of` dispatches on it."""
 
     name = ""
+    flux = None
 
     def __init__(self, mat: Material):
         self.mat = mat
+        self.params = RECORDS[self.name](forms.record(forms.MU_FORMS, mat.mu_form, mat),
+                                         forms.record(forms.PHI_FORMS, mat.phi_form, mat))
 
     def pressure(self, phi, u_z, w_z):
         raise NotImplementedError
 
     def stresses(self, phi, u_z, w_z):
-        """(tau_xz, sigma_zz); must accept complex input (complex-step derivatives)."""
-        raise NotImplementedError
+        """(tau_xz, sigma_zz) of this model's flux function."""
+        return self.flux(phi, u_z, w_z, self.params)
 
     def flux_derivatives(self, phi, u_z, w_z):
         """(T, S, dT, dS): dT[k], dS[k] = derivative w.r.t. (phi, u_z, w_z)[k], exact.
@@ -179,40 +190,57 @@ class Rheology:
         return (Tc[0].real.copy(), Sc[0].real.copy(), Tc.imag / _CSTEP, Sc.imag / _CSTEP)
 
 
+def muI_stresses(phi, u_z, w_z, q):
+    """mu(I),Phi(I): p (3.6), [tau_xz, tau_zz] = M p (u_z, w_z)/|grad u| (3.8); ``q`` the
+    model's parameter record (:attr:`Rheology.params`)."""
+    Psi = forms.psi_of(phi, q.phi)
+    Psi2 = Psi * Psi
+    g = np.sqrt(u_z * u_z + w_z * w_z)
+    k = forms.mu_of(Psi, q.mu) / Psi2 * g     # = M p / |grad u|, (3.14)-(3.15)
+    return k * u_z, -g * g / Psi2 + k * w_z
+
+
+def icidr_stresses(phi, u_z, w_z, q):
+    """iCIDR: p (5.1, corrected 5.6), [tau_xz, tau_zz] = M sqrt(p)/Psi (u_z, w_z) (5.2)."""
+    Psi = forms.psi_of(phi, q.phi)
+    M = forms.mu_of(Psi, q.mu)
+    sp = _icidr_sqrt_pressure(M, Psi, u_z, w_z)
+    k = M / Psi * sp
+    return k * u_z, -sp * sp + k * w_z
+
+
 class MuIPhiI(Rheology):
     """mu(I),Phi(I): p (3.6), [tau_xz, tau_zz] = M p (u_z, w_z)/|grad u| (3.8)."""
 
     name = "muI"
+    flux = staticmethod(muI_stresses)
 
     def pressure(self, phi, u_z, w_z):
         return bagnold_pressure(self.mat, phi, u_z, w_z)
-
-    def stresses(self, phi, u_z, w_z):
-        Psi = self.mat.Psi(phi)
-        Psi2 = Psi * Psi
-        g = np.sqrt(u_z * u_z + w_z * w_z)
-        k = self.mat.mu(Psi) / Psi2 * g          # = M p / |grad u|, (3.14)-(3.15)
-        return k * u_z, -g * g / Psi2 + k * w_z
 
 
 class ICIDR(Rheology):
     """iCIDR: p (5.1, corrected 5.6), [tau_xz, tau_zz] = M sqrt(p)/Psi (u_z, w_z) (5.2)."""
 
     name = "icidr"
+    flux = staticmethod(icidr_stresses)
 
     def pressure(self, phi, u_z, w_z):
         return icidr_pressure(self.mat, phi, u_z, w_z)
 
-    def stresses(self, phi, u_z, w_z):
-        Psi = self.mat.Psi(phi)
-        M = self.mat.mu(Psi)
-        sp = _icidr_sqrt_pressure(M, Psi, u_z, w_z)
-        k = M / Psi * sp
-        return k * u_z, -sp * sp + k * w_z
-
 
 RHEOLOGIES = {cls.name: cls for cls in (MuIPhiI, ICIDR)}
 assert set(RHEOLOGIES) == set(forms.RHEOLOGIES), "continuum.rheology and icidr.forms disagree"
+# a model's parameter record: (mu record, Phi record), its type naming the model
+RECORDS = {name: namedtuple(f"{name}_record", ("mu", "phi"), module=__name__)
+           for name in RHEOLOGIES}
+globals().update({t.__name__: t for t in RECORDS.values()})   # picklable (jit disk cache)
+FLUX_BY_RECORD = {RECORDS[name]: cls.flux for name, cls in RHEOLOGIES.items()}
+
+
+def stresses_of(phi, u_z, w_z, q):
+    """(T, S) of the model whose parameter record ``q`` is (:attr:`Rheology.params`)."""
+    return FLUX_BY_RECORD[type(q)](phi, u_z, w_z, q)
 
 
 def rheology_from_case(case) -> Rheology:

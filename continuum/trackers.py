@@ -73,23 +73,32 @@ class Outputs(Tracker):
 
 class Diagnostics(Tracker):
     """Scalar diagnostics ``fn(model, y) -> {name: float}`` at the output times reached
-    (``keys``: their names, so a run with no output has empty series of them)."""
+    (``keys``: their names, so a run with no output has empty series of them). The
+    default, the model's own (:meth:`ShearCellModel.diagnostics`), is evaluated once at
+    the end on all the states stacked."""
 
     def __init__(self, fn=None, keys=MODEL_DIAGNOSTICS):
-        self.fn = fn or (lambda model, y: model.diagnostics(y))
+        self.fn = fn
         self.keys = tuple(keys)
 
     def start(self, run):
         self.series = {k: [] for k in self.keys}
+        self.states = []
 
     def handle(self, run, t, y, failure):
-        if y is not None:
+        if y is None:
+            return False
+        if self.fn is None:
+            self.states.append(y)
+        else:
             for k, v in self.fn(run.model, y).items():
                 self.series.setdefault(k, []).append(v)
         return False
 
     def finish(self, run, sol):
-        sol.diagnostics.update({k: np.asarray(v) for k, v in self.series.items()})
+        if self.states:
+            self.series.update(run.model.diagnostics(np.array(self.states)))
+        sol.diagnostics.update({k: np.asarray(v, dtype=float) for k, v in self.series.items()})
 
 
 class BlowUp(Tracker):

@@ -12,7 +12,11 @@ One place for everything a case may choose about the material and the model:
   flux functions are the classes of :mod:`continuum.rheology` of the same names.
 
 A form is a pure function of I (or phi) and a parameter mapping ``p`` (a
-:class:`continuum.rheology.Material` or anything with the attributes it names). Adding a
+:class:`continuum.rheology.Material` or anything with the attributes it names), written
+in arithmetic and numpy ufuncs only, so that the compiled right-hand side
+(:mod:`continuum.jit`) runs the same function. Each form also has a parameter record
+(:attr:`Form.params_type`, a namedtuple of its ``params``); :func:`mu_of` and
+:func:`psi_of` pick the form from the record's type. Adding a
 form: write the function, add a :class:`Form` entry and the :class:`Param` rows of any new
 parameter (and its place in :data:`MATERIAL_KEYS`) here, a field per new parameter in
 :class:`continuum.rheology.Material`, and regenerate the README key table (``icidr keys``).
@@ -23,6 +27,7 @@ This module is part of the neutral core: it imports numpy only.
 
 from __future__ import annotations
 
+from collections import namedtuple
 from dataclasses import dataclass
 from typing import Callable
 
@@ -160,3 +165,35 @@ assert set(MATERIAL_KEYS) == set(PARAMS) | set(FORM_KEYS)
 for _forms in (MU_FORMS, PHI_FORMS):
     for _name, _form in _forms.items():
         assert set(_form.params) <= set(PARAMS), (_name, _form.params)
+
+
+# -- parameter records: the form chosen by the record's type ----------------------------------
+def _record_types(kind: str, registry: dict[str, Form]) -> None:
+    """Form.params_type, also a module attribute of its own name (so it pickles: the
+    compiled right-hand side's disk cache keys on these types)."""
+    for name, form in registry.items():
+        t = namedtuple(f"{kind}_{name}_record", form.params, module=__name__)
+        globals()[t.__name__] = t
+        object.__setattr__(form, "params_type", t)
+
+
+_record_types("mu", MU_FORMS)
+_record_types("phi", PHI_FORMS)
+MU_BY_RECORD = {f.params_type: f.f for f in MU_FORMS.values()}
+PSI_BY_RECORD = {f.params_type: f.inverse for f in PHI_FORMS.values()}
+
+
+def record(registry: dict[str, Form], name: str, p):
+    """The parameter record of form ``name`` with the values of ``p`` (e.g. a Material)."""
+    t = registry[name].params_type
+    return t(*(float(getattr(p, k)) for k in t._fields))
+
+
+def mu_of(I, q):
+    """mu(I) of the form whose parameter record ``q`` is (:func:`record` of MU_FORMS)."""
+    return MU_BY_RECORD[type(q)](I, q)
+
+
+def psi_of(phi, q):
+    """Psi(phi) = Phi^-1 of the form whose parameter record ``q`` is (of PHI_FORMS)."""
+    return PSI_BY_RECORD[type(q)](phi, q)

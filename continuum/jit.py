@@ -1,0 +1,143 @@
+"""The compiled right-hand side: the same Python functions, compiled by numba when present.
+
+:func:`continuum.model.rates` and everything it calls -- the grid operators
+(:mod:`continuum.grid`), the flux functions (:mod:`continuum.rheology`) and the mu(I),
+Phi(I) forms (:mod:`icidr.forms`) -- are plain functions of arrays and of *parameter
+records* (namedtuples whose type names the grid, the model and the forms). Run as Python
+they are the numpy right-hand side. With numba (``pip install 'icidr[jit]'``) this module
+registers them as jit-able, turns each ``*_of`` / grid-operator dispatch into an overload
+that makes the same choice (by the record's type) at compile time, and compiles
+:func:`continuum.model.rhs_into` once per combination of record types: there is no second
+copy of any formula. Results are those of numpy to round-off (the same operations, no
+fast-math; bit-identical in the tests).
+
+Compiled code is cached on disk (``ICIDR_JIT_CACHE``, default ``~/.cache/icidr/jit``) in
+a directory named by a hash of the sources of those modules, so an edited formula is never
+served from a stale cache. ``ICIDR_JIT=0`` turns compilation off. Which grids are compiled:
+those whose record type is in :data:`COMPILED_GRIDS` (FD; the Chebyshev right-hand side
+is dominated by its dense products, which numpy already does in BLAS).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import os
+import time
+from pathlib import Path
+
+from continuum import fd
+
+COMPILED_GRIDS = (fd.FDRecord,)
+_state: dict = {}
+compile_seconds: dict[str, float] = {}      # first-call time of each compiled signature
+
+
+def enabled() -> bool:
+    """numba importable and not turned off by ``ICIDR_JIT=0``."""
+    if os.environ.get("ICIDR_JIT", "1").strip() in ("0", "false", "no", "off"):
+        return False
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _sources():
+    from continuum import chebyshev, grid, model, rheology
+    from icidr import forms
+
+    return (forms, rheology, grid, fd, chebyshev, model, inspect.getmodule(_sources))
+
+
+def cache_dir() -> Path:
+    """Where compiled code goes: a directory per hash of the compiled modules' sources."""
+    h = hashlib.sha256()
+    for mod in _sources():
+        h.update(Path(mod.__file__).read_bytes())
+    base = os.environ.get("ICIDR_JIT_CACHE") or Path.home() / ".cache" / "icidr" / "jit"
+    return Path(base) / h.hexdigest()[:16]
+
+
+def _overload_by_record(fn, table):
+    """A numba overload of the dispatch ``fn(..., q) = table[type(q)](..., q)`` making the
+    same choice from the record's type at compile time."""
+    from numba.extending import overload, register_jitable
+
+    def pick(q):
+        return register_jitable(table[q.instance_class])
+
+    n = fn.__code__.co_argcount
+    if n == 2:
+        @overload(fn)
+        def _o2(a, q):
+            impl = pick(q)
+            return lambda a, q: impl(a, q)
+    elif n == 3:
+        @overload(fn)
+        def _o3(a, b, q):
+            impl = pick(q)
+            return lambda a, b, q: impl(a, b, q)
+    elif n == 4:
+        @overload(fn)
+        def _o4(a, b, c, q):
+            impl = pick(q)
+            return lambda a, b, c, q: impl(a, b, c, q)
+    else:
+        raise TypeError(f"{fn.__name__}: dispatch of {n} arguments not supported")
+
+
+def _register():
+    """Register the right-hand side's call tree with numba (once per process)."""
+    if "kernel" in _state:
+        return _state["kernel"]
+    import numba
+    from numba.core import config
+    from numba.extending import register_jitable
+
+    from continuum import grid, model, rheology
+    from icidr import forms
+
+    for f in forms.MU_FORMS.values():
+        register_jitable(f.f)
+    for f in forms.PHI_FORMS.values():
+        register_jitable(f.inverse)
+    register_jitable(rheology._icidr_sqrt_pressure)
+    _overload_by_record(forms.mu_of, forms.MU_BY_RECORD)
+    _overload_by_record(forms.psi_of, forms.PSI_BY_RECORD)
+    _overload_by_record(rheology.stresses_of, rheology.FLUX_BY_RECORD)
+    for op in grid.OPERATORS:
+        _overload_by_record(getattr(grid, op), grid.BY_RECORD[op])
+    register_jitable(model.rates)
+    path = cache_dir()
+    old = config.CACHE_DIR
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        config.CACHE_DIR = str(path)        # read when the dispatcher's cache is set up
+        kernel = numba.njit(cache=True)(model.rhs_into)
+    except OSError:                         # no writable cache: compile per process
+        kernel = numba.njit(model.rhs_into)
+    finally:
+        config.CACHE_DIR = old
+    _state["kernel"] = kernel
+    return kernel
+
+
+def compiled(fn, grid_record):
+    """``fn`` (:func:`continuum.model.rhs_into`) compiled for grids of ``grid_record``'s
+    type, or ``fn`` itself (numpy) when numba is absent, off, or the grid not compiled."""
+    if not isinstance(grid_record, COMPILED_GRIDS) or not enabled():
+        return fn
+    kernel = _register()
+    assert kernel.py_func is fn
+    return kernel
+
+
+def warm(kernel, *args) -> None:
+    """Call ``kernel`` once (compiling or loading it for these argument types) and record
+    the time in :data:`compile_seconds` under the names of the record types."""
+    key = ", ".join(type(a).__name__ for a in args if hasattr(a, "_fields"))
+    t0 = time.perf_counter()
+    kernel(*args)
+    compile_seconds.setdefault(key, time.perf_counter() - t0)
