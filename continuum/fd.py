@@ -142,16 +142,16 @@ class FDGrid:
         return list(self.nodal_from_gradient(w, self.gradient(np.stack(fields))))
 
     def face_jacobian_to_nodes(self, aL, aR):
-        """Diagonals (lower, main, upper) of Div applied to a face quantity q_{i+1/2} whose
-        derivatives w.r.t. its left and right node values are aL, aR (length N-1)."""
-        n = self.n
-        lower, main, upper = np.zeros(n), np.zeros(n), np.zeros(n)
-        main[:-1] += aL
-        upper[:-1] += aR
-        lower[1:] -= aL
-        main[1:] -= aR
-        V = self.weights
-        return lower / V, main / V, upper / V
+        """Diagonals (lower, main, upper), stacked on axis -2, of Div applied to a face
+        quantity q_{i+1/2} whose derivatives w.r.t. its left and right node values are
+        aL, aR (..., N-1; several quantities stacked in front)."""
+        out = np.zeros(aL.shape[:-1] + (3, self.n))
+        out[..., 1, :-1] += aL
+        out[..., 2, :-1] += aR
+        out[..., 0, 1:] -= aL
+        out[..., 1, 1:] -= aR
+        out /= self.weights
+        return out
 
     def mass_flux_face_derivatives(self, phi, w):
         """((dF/dphi_L, dF/dphi_R), (dF/dw_L, dF/dw_R)) of the face fluxes F_{i+1/2}."""
@@ -234,15 +234,16 @@ class FDJacobian:
         Jd = np.zeros((3, 3, 3, n))
         h = g.h
         (pL, pR), (wL, wR) = g.mass_flux_face_derivatives(phi, w)
-        Jd[0, 0] = -np.array(g.face_jacobian_to_nodes(pL, pR))
-        Jd[0, 2] = -np.array(g.face_jacobian_to_nodes(wL, wR))
+        dX = np.stack((dT, dS))                              # (T|S, phi|u_z|w_z, face)
+        aL = np.empty((2, 3, n - 1))
+        aL[:, 0] = dX[:, 0] / 2
+        aR = aL.copy()
+        aL[:, 1:] = -dX[:, 1:] / h
+        aR[:, 1:] = dX[:, 1:] / h
+        Jd[0, 0], Jd[0, 2] = -g.face_jacobian_to_nodes(np.stack((pL, wL)), np.stack((pR, wR)))
         inv_phi = 1 / phi
-        for eq, X, dX in ((1, T, dT), (2, S, dS)):
-            Jd[eq, 0] = g.face_jacobian_to_nodes(dX[0] / 2, dX[0] / 2)
-            Jd[eq, 1] = g.face_jacobian_to_nodes(-dX[1] / h, dX[1] / h)
-            Jd[eq, 2] = g.face_jacobian_to_nodes(-dX[2] / h, dX[2] / h)
-            Jd[eq] *= inv_phi
-            Jd[eq, 0, 1] -= g.div(X) * inv_phi ** 2
+        Jd[1:] = g.face_jacobian_to_nodes(aL, aR) * inv_phi
+        Jd[1:, 0, 1] -= g.div(np.stack((T, S))) * inv_phi ** 2
         Gn = np.array(g.node_gradient(w))                  # (3, n) lower, main, upper
         Jd[1, 1] -= w * Gn
         Jd[2, 2] -= w * Gn

@@ -142,19 +142,19 @@ class CvodeStepper:
                 model.jacobian_node_major(t, y[inv], JJ)
 
             opts = {"linsolver": "band", "lband": k, "uband": k, "jacfn": jac}
-        rhs = model.rhs
+        kernel, index, Y, grid_rec, rheo_rec = model.rhs_kernel(index)
         phi_pos = np.flatnonzero(index < model.n)
         phi_c = model.rheo.mat.phi_c
 
-        def fun(t, y, yp):
+        def fun(t, y, yp):                  # y: CVODE's read-only view of its state
             self.nrhs += 1
-            rhs(t, y, yp, index)
+            kernel(y, index, Y, grid_rec, rheo_rec, yp)
+
+        margins = model.domain_margins
 
         def events(t, y, g):
             self.nevents += 1
-            phi = y[phi_pos]
-            g[0] = phi.min()
-            g[1] = phi_c - phi.max()
+            margins(y, phi_pos, phi_c, g)
 
         events.terminal, events.direction = [True, True], [-1, -1]
         self._solver = CVODE(fun, rtol=rtol, atol=atol, max_num_steps=10 ** 7,

@@ -90,10 +90,6 @@ def _overload_by_record(fn, table):
 
 def _register():
     """Register the right-hand side's call tree with numba (once per process)."""
-    if "kernel" in _state:
-        return _state["kernel"]
-    import numba
-    from numba.core import config
     from numba.extending import register_jitable
 
     from continuum import grid, model, rheology
@@ -110,28 +106,40 @@ def _register():
     for op in grid.OPERATORS:
         _overload_by_record(getattr(grid, op), grid.BY_RECORD[op])
     register_jitable(model.rates)
+    _state["registered"] = True
+
+
+def _dispatcher(fn):
+    """The numba dispatcher of ``fn`` (one per function and process), disk-cached in
+    :func:`cache_dir` when that is writable."""
+    if fn in _state:
+        return _state[fn]
+    import numba
+    from numba.core import config
+
+    if "registered" not in _state:
+        _register()
     path = cache_dir()
     old = config.CACHE_DIR
     try:
         path.mkdir(parents=True, exist_ok=True)
         config.CACHE_DIR = str(path)        # read when the dispatcher's cache is set up
-        kernel = numba.njit(cache=True)(model.rhs_into)
+        kernel = numba.njit(cache=True)(fn)
     except OSError:                         # no writable cache: compile per process
-        kernel = numba.njit(model.rhs_into)
+        kernel = numba.njit(fn)
     finally:
         config.CACHE_DIR = old
-    _state["kernel"] = kernel
+    _state[fn] = kernel
     return kernel
 
 
 def compiled(fn, grid_record):
-    """``fn`` (:func:`continuum.model.rhs_into`) compiled for grids of ``grid_record``'s
-    type, or ``fn`` itself (numpy) when numba is absent, off, or the grid not compiled."""
+    """``fn`` (:func:`continuum.model.rhs_into`, :func:`continuum.model.domain_margins`)
+    compiled for grids of ``grid_record``'s type, or ``fn`` itself (numpy) when numba is
+    absent, off, or the grid not compiled."""
     if not isinstance(grid_record, COMPILED_GRIDS) or not enabled():
         return fn
-    kernel = _register()
-    assert kernel.py_func is fn
-    return kernel
+    return _dispatcher(fn)
 
 
 def warm(kernel, *args) -> None:

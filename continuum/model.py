@@ -51,6 +51,14 @@ def rates(Y, g, r):
     return R
 
 
+def domain_margins(y, phi_index, phi_c, out):
+    """out = (min phi, phi_c - max phi) over the entries ``phi_index`` of ``y``: the state
+    is inside the model's domain 0 < phi < phi_c where both are > 0."""
+    phi = y[phi_index]
+    out[0] = phi.min()
+    out[1] = phi_c - phi.max()
+
+
 def rhs_into(y, idx, Y, g, r, out):
     """out = the rates at the flat positions ``idx`` of (phi, u, w) x node, the unknowns
     ``y`` put there into Y (the full fields, walls already set)."""
@@ -72,9 +80,13 @@ class ShearCellModel:
         self._full = self.walls.full(np.zeros(self.size))   # (phi, u, w) on all nodes
         self._jac = grid.jacobian_assembler(self)
         self._rhs_into = jit.compiled(rhs_into, grid.params)
+        self.domain_margins = jit.compiled(domain_margins, grid.params)
         if self._rhs_into is not rhs_into:        # compile (or load) now, not mid-run
-            jit.warm(self._rhs_into, np.full(self.size, 0.5), self.unknown, self._full.copy(),
-                     grid.params, rheology.params, np.empty(self.size))
+            y = np.full(self.size, 0.5)
+            y.flags.writeable = False
+            jit.warm(self._rhs_into, y, self.unknown, self._full.copy(), grid.params,
+                     rheology.params, np.empty(self.size))
+            jit.warm(self.domain_margins, y, self.unknown[:1], 1.0, np.empty(2))
         self.band_order, self.bandwidth = self._jac.band_order, self._jac.bandwidth
 
     @classmethod
@@ -119,8 +131,17 @@ class ShearCellModel:
         idx = self.unknown if index is None else index
         if out is None:
             out = np.empty(idx.size)
+        if y.flags.writeable:            # one compiled signature: CVODE's y is read-only
+            y = y.view()
+            y.flags.writeable = False
         self._rhs_into(y, idx, self._full, self.grid.params, self.rheo.params, out)
         return out
+
+    def rhs_kernel(self, index):
+        """``(f, index, Y, g, r)``: ``f(y, index, Y, g, r, out)`` writes dy/dt at ``index``
+        into ``out`` for a read-only ``y`` -- :meth:`rhs` without its per-call checks, for
+        an integrator calling it thousands of times (the CVODE backend)."""
+        return self._rhs_into, index, self._full, self.grid.params, self.rheo.params
 
     def _rates(self, Y):
         """(phi_t, u_t, w_t) at all nodes from the full fields Y = (phi, u, w) (3, N)."""

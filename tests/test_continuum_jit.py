@@ -1,0 +1,97 @@
+"""The compiled right-hand side (issue 9, :mod:`continuum.jit`): the same functions as the
+numpy right-hand side, so the same numbers, for every grid x model x form combination; the
+disk cache is keyed by the sources, so an edited formula is never served stale."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from continuum import jit, solve
+from continuum.model import ShearCellModel, domain_margins, rhs_into
+from icidr.case import load_case
+from icidr.initial import InitialField
+
+needs_numba = pytest.mark.skipif(not jit.enabled(), reason="numba not installed")
+
+COMBOS = list(itertools.product(("icidr", "muI"), ("monotonic", "nonmonotonic"),
+                                ("linear", "saturating"), ("upwind", "centred")))
+
+
+def _model(rheology, mu_form, phi_form, transport, scheme="fd", nz=41):
+    case = load_case("inputs/fig7_icidr.toml", [
+        f"continuum.scheme={scheme}", f"continuum.nz={nz}", f"continuum.rheology={rheology}",
+        f"material.mu_form={mu_form}", f"material.phi_form={phi_form}",
+        f"continuum.transport={transport}", "material.phi_min=0.6"])
+    return case, ShearCellModel.from_case(case)
+
+
+@needs_numba
+@pytest.mark.parametrize("rheology,mu_form,phi_form,transport", COMBOS)
+def test_compiled_rhs_is_the_numpy_rhs(rheology, mu_form, phi_form, transport):
+    """At a perturbed state with w of both signs (both upwind sides), the compiled
+    right-hand side equals the same functions run as numpy to round-off (1e-13 relative;
+    measured bit-identical), in the block and the node-major orders."""
+    case, m = _model(rheology, mu_form, phi_form, transport)
+    assert m._rhs_into is not rhs_into, "FD should be compiled when numba is present"
+    rng = np.random.default_rng(1)
+    y = m.initial_state(InitialField.from_case(case))
+    y = y + 1e-3 * rng.standard_normal(y.size)
+    for index, yy in ((m.unknown, y), (m.unknown[m.band_order], y[m.band_order])):
+        yy = yy.copy()
+        got = m.rhs(0.0, yy, None, index)
+        want = np.empty(index.size)
+        rhs_into(yy, index, m._full.copy(), m.grid.params, m.rheo.params, want)
+        scale = np.abs(want).max()
+        assert scale > 0
+        assert np.abs(got - want).max() <= 1e-13 * scale
+
+
+@needs_numba
+def test_compiled_domain_margins_and_a_whole_run_match_numpy(monkeypatch):
+    """The events' margins (min phi, phi_c - max phi) and a whole FD run of fig. 7 at
+    Nz = 41: compiled and numpy (ICIDR_JIT=0) agree to 1e-12 in every profile."""
+    case, m = _model("icidr", "monotonic", "linear", "upwind")
+    y = m.initial_state(InitialField.from_case(case))
+    y.flags.writeable = False
+    a, b = np.empty(2), np.empty(2)
+    m.domain_margins(y, np.arange(m.n), 0.817, a)            # phi: the first n unknowns
+    domain_margins(y, np.arange(m.n), 0.817, b)
+    assert np.array_equal(a, b) and b[0] == y[:m.n].min()
+    case = load_case("inputs/fig7_icidr.toml", ["continuum.scheme=fd", "continuum.nz=41",
+                                                "continuum.t_end=2.0"])
+    fast = solve(case)
+    monkeypatch.setenv("ICIDR_JIT", "0")
+    slow_model = ShearCellModel.from_case(case)
+    assert slow_model._rhs_into is rhs_into
+    slow = solve(case, model=slow_model)
+    for f in ("phi", "u", "w"):
+        assert np.abs(getattr(fast, f) - getattr(slow, f)).max() <= 1e-12, f
+
+
+def test_jit_off_and_chebyshev_run_the_numpy_functions(monkeypatch):
+    """ICIDR_JIT=0 and the Chebyshev grid (not compiled) use the Python functions."""
+    monkeypatch.setenv("ICIDR_JIT", "0")
+    assert not jit.enabled()
+    assert _model("icidr", "monotonic", "linear", "upwind")[1]._rhs_into is rhs_into
+    monkeypatch.delenv("ICIDR_JIT")
+    assert _model("icidr", "monotonic", "linear", "upwind", scheme="chebyshev"
+                  )[1]._rhs_into is rhs_into
+
+
+def test_cache_directory_follows_the_sources(monkeypatch, tmp_path):
+    """The compiled code's directory is named by a hash of the compiled modules' sources:
+    changing one byte of a formula's module gives another directory."""
+    monkeypatch.setenv("ICIDR_JIT_CACHE", str(tmp_path))
+    first = jit.cache_dir()
+    assert first.parent == tmp_path
+    from icidr import forms
+
+    real = type(jit.Path(forms.__file__)).read_bytes
+    edited = real(jit.Path(forms.__file__)) + b"\n# edited\n"
+
+    def read_bytes(self):
+        return edited if str(self) == forms.__file__ else real(self)
+
+    monkeypatch.setattr(type(first), "read_bytes", read_bytes)
+    assert jit.cache_dir() != first
