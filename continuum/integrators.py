@@ -28,7 +28,7 @@ import sys
 
 import numpy as np
 from scipy.integrate import BDF
-from scipy.linalg.lapack import dgetrf, dgetrs
+from scipy.linalg.lapack import sgetrf, sgetrs
 
 INTEGRATORS = ("cvode", "scipy")
 _notice_given = False
@@ -205,7 +205,16 @@ class _LUPreconditioner:
     than a factor :attr:`GAMMA_FACTOR` from the factorised one: an older P only costs GMRES
     iterations (about one per Newton iteration with a fresh P), never accuracy, because
     GMRES solves the exact Newton system to CVODE's linear tolerance. Measured on fig. 7,
-    Chebyshev Nz = 201: 37 LUs instead of 116, 1.14 -> 0.94 s."""
+    Chebyshev Nz = 201: 37 LUs instead of 116, 1.14 -> 0.94 s.
+
+    For the same reason P is factorised in single precision (half the LU's and the
+    triangular solves' cost; fig. 7, best of 4 interleaved on a loaded machine: 1.22 ->
+    0.72 s; profiles within 9e-7 of the double-precision run, both within 5e-7 of scipy's
+    BDF, a step-sequence difference at rtol = 1e-6). The
+    exact P^-1 conserves mass, m^T P^-1 r = m^T r (m the quadrature weights on phi:
+    m^T J = 0, :meth:`continuum.model.ShearCellModel.mass_weights`), and so does every BDF
+    step built on it; the single-precision solve does not (mass drift 1e-9 over fig. 7), so
+    its result is corrected along m to restore m^T z = m^T r (drift back at 1e-14)."""
 
     GAMMA_FACTOR = 2.0
 
@@ -213,8 +222,10 @@ class _LUPreconditioner:
         self.model = model
         n = model.size
         self._J = None
-        self._M = np.empty((n, n), order="F")
+        self._M = np.empty((n, n), dtype=np.float32, order="F")
         self._gamma = None
+        self._m = model.mass_weights()
+        self._c = self._m / (self._m @ self._m)
         self.njev = self.nlu = 0
 
     def setup(self, t, y, yp, jok, jnew, gamma):
@@ -228,14 +239,15 @@ class _LUPreconditioner:
         g = self._gamma
         if g is not None and 1 / self.GAMMA_FACTOR <= gamma / g <= self.GAMMA_FACTOR:
             return
-        np.multiply(self._J, -gamma, out=self._M)
+        np.multiply(self._J, -gamma, out=self._M, casting="same_kind")
         self._M.flat[::self._M.shape[0] + 1] += 1.0
-        self._lu, self._piv, info = dgetrf(self._M, overwrite_a=True)
+        self._lu, self._piv, info = sgetrf(self._M, overwrite_a=True)
         self._gamma = gamma if info == 0 else None      # singular: refactor next time
         self.nlu += 1
 
     def solve(self, t, y, yp, r, z, gamma, delta, lr):
-        z[:] = dgetrs(self._lu, self._piv, r)[0]
+        z[:] = sgetrs(self._lu, self._piv, r.astype(np.float32))[0]
+        z += self._c * (self._m @ r - self._m @ z)      # conserve mass as P^-1 does
 
     def cvode(self):
         from sksundae.cvode import CVODEPrecond

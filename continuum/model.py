@@ -116,6 +116,12 @@ class ShearCellModel:
         return bool(np.all(np.isfinite(y)) and phi.min() > 0
                     and phi.max() < self.rheo.mat.phi_c)
 
+    def mass_weights(self):
+        """m over the unknowns (block order): mass (3.11) = m @ y; m^T J = 0 exactly."""
+        m = np.zeros(self.size)
+        m[:self.n] = self.grid.weights                 # phi: the first n unknowns
+        return m
+
     def initial_state(self, field):
         z = self.grid.z
         return self.pack(field.phi(z), field.u(z), field.w(z))

@@ -8,7 +8,7 @@ import pytest
 
 from continuum import solve
 from continuum.integrators import STEPPERS, cvode_available
-from continuum.model import ShearCellModel
+from continuum.model import ShearCellModel, domain_margins
 from icidr.case import load_case
 
 needs_cvode = pytest.mark.skipif(not cvode_available(), reason="scikit-sundae not installed")
@@ -54,6 +54,14 @@ class _Drift:
         out = np.empty_like(y) if out is None else out
         out[:] = self.rate
         return out
+
+    def rhs_kernel(self, index):
+        return (lambda y, index, Y, g, r, out: self.rhs(0.0, y, out)), index, None, None, None
+
+    domain_margins = staticmethod(domain_margins)
+
+    def mass_weights(self):
+        return np.ones(3)
 
     def jacobian(self, t, y):
         return np.zeros((3, 3))
