@@ -21,6 +21,7 @@ and the DEM repeats under ``dem/``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 import time
@@ -359,6 +360,55 @@ def report_markdown(case, ens, tables: dict, sols: dict, timings: dict, failed,
     return "\n".join(lines)
 
 
+@contextlib.contextmanager
+def _timed(timings: dict, step: str):
+    """Add the wall time of the ``with`` block to ``timings[step]`` (the report's table)."""
+    t0 = time.perf_counter()
+    yield
+    timings[step] = time.perf_counter() - t0
+
+
+def write_profile_files(ens: EnsembleProfiles, sols: dict, table: ErrorTable, case,
+                        out: Path) -> None:
+    """fig8.png (all iCIDR grids), errors.csv (finest grid), dem_profiles.csv."""
+    figure_8(ens, sols, case, out / "fig8.png")
+    write_text_atomic(out / "errors.csv", table.csv())
+    write_text_atomic(out / "dem_profiles.csv", profiles_csv(ens))
+
+
+def summary_dict(case, ens, tables: dict, sols: dict, chk, timings: dict, lammps_s: float,
+                 pert: dict, stat: dict) -> dict:
+    """summary.json: the paper's criterion on the finest grid, every table, the repeats'
+    fate, noise floor, timings and the statistical verdict (``stat``)."""
+    table = tables[max(sols)]
+    worst, field, t_worst = table.worst
+    noise = noise_floor(ens, table)
+    return {
+        "verdict": verdict(table, case.compare.tolerance),
+        "agrees": bool(0 <= worst < case.compare.tolerance),
+        "worst_relative_error": worst, "worst_field": field, "worst_time": t_worst,
+        "tolerance": case.compare.tolerance, "metric": METRIC,
+        "errors": {str(nz): tb.rows() for nz, tb in tables.items()},
+        "repeats_ok": ens.n, "repeats_failed": [r.dir.name for r in chk.failed],
+        "repeats_damaged": {k: [str(d) for d in v] for k, v in chk.damaged.items()},
+        "repeats_rerun": [f"repeat_{k:03d}" for k in chk.rerun],
+        "icidr_status": {str(nz): s.status for nz, s in sols.items()},
+        "noise_floor": {k: v.tolist() for k, v in noise.items()},
+        "timings_s": timings, "lammps_wall_s_as_run": lammps_s,
+        "relative_to_perturbation": pert,
+        **stat,
+        "case": case.to_toml(), "versions": versions(),
+    }
+
+
+def _say_verdicts(summary: dict, out: Path, progress: bool) -> None:
+    _say(summary["verdict"], progress)
+    _say(f"statistical verdict: {summary['statistical_verdict']} (T = "
+         f"{summary['statistic']:.1f}, p = {summary['p_value']:.4f}, alpha = "
+         f"{summary['alpha']:g})", progress)
+    _say(f"report: {out / 'report.md'}", progress)
+
+
 def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
              steady_from=None, sensitivity=True, rerun_damaged=False, dask=None) -> dict:
     """Run (or resume) the whole comparison; return the summary (also in summary.json).
@@ -378,60 +428,31 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
                             steady_from=steady_from, indices=indices, dask=dask)
 
     timings = {}
-    t0 = time.perf_counter()
-    res = ensemble()
-    timings["DEM (LAMMPS)"] = time.perf_counter() - t0
-    failed = [r for r in res.repeats if not r.ok]
-    sols = {}
-    t0 = time.perf_counter()
-    for nz in case.compare.validate_nz:
-        sols[nz] = run_continuum(case, out, nz, progress=progress)
-    timings["iCIDR"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    chk = checked_ensemble(case, res.repeats, rerun=ensemble if rerun_damaged else None,
-                           say=(lambda m: _say(m, True)) if progress else None)
-    ens, failed = chk.ensemble, chk.failed
-    tables = {nz: compare_to(ens, s, case) for nz, s in sols.items()}
-    timings["analysis (coarse-graining, errors)"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    with _timed(timings, "DEM (LAMMPS)"):
+        res = ensemble()
+    with _timed(timings, "iCIDR"):
+        sols = {nz: run_continuum(case, out, nz, progress=progress)
+                for nz in case.compare.validate_nz}
+    with _timed(timings, "analysis (coarse-graining, errors)"):
+        chk = checked_ensemble(case, res.repeats, rerun=ensemble if rerun_damaged else None,
+                               say=(lambda m: _say(m, True)) if progress else None)
+        ens = chk.ensemble
+        tables = {nz: compare_to(ens, s, case) for nz, s in sols.items()}
     nz_fine = max(sols)
-    data = TransientData.from_ensemble(ens, case)
-    stat, stat_lines = statistical_section(case, data, ForwardModel(case, data, nz=nz_fine),
-                                           sols[nz_fine], out, sens=sensitivity)
-    pert = perturbation_errors(ens, sols[nz_fine], tables[nz_fine], case)
-    timings["statistics and sensitivity"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    figure_8(ens, sols, case, out / "fig8.png")
-    write_text_atomic(out / "errors.csv", tables[nz_fine].csv())
-    write_text_atomic(out / "dem_profiles.csv", profiles_csv(ens))
-    timings["report (figure, files)"] = time.perf_counter() - t0
-    worst, field, t_worst = tables[nz_fine].worst
+    with _timed(timings, "statistics and sensitivity"):
+        data = TransientData.from_ensemble(ens, case)
+        stat, stat_lines = statistical_section(
+            case, data, ForwardModel(case, data, nz=nz_fine), sols[nz_fine], out,
+            sens=sensitivity)
+        pert = perturbation_errors(ens, sols[nz_fine], tables[nz_fine], case)
+    with _timed(timings, "report (figure, files)"):
+        write_profile_files(ens, sols, tables[nz_fine], case, out)
     lammps_s = lammps_wall_seconds(res.repeats)
-    noise = noise_floor(ens, tables[nz_fine])
-    summary = {
-        "verdict": verdict(tables[nz_fine], case.compare.tolerance),
-        "agrees": bool(0 <= worst < case.compare.tolerance),
-        "worst_relative_error": worst, "worst_field": field, "worst_time": t_worst,
-        "tolerance": case.compare.tolerance, "metric": METRIC,
-        "errors": {str(nz): tb.rows() for nz, tb in tables.items()},
-        "repeats_ok": ens.n, "repeats_failed": [r.dir.name for r in failed],
-        "repeats_damaged": {k: [str(d) for d in v] for k, v in chk.damaged.items()},
-        "repeats_rerun": [f"repeat_{k:03d}" for k in chk.rerun],
-        "icidr_status": {str(nz): s.status for nz, s in sols.items()},
-        "noise_floor": {k: v.tolist() for k, v in noise.items()},
-        "timings_s": timings, "lammps_wall_s_as_run": lammps_s,
-        "relative_to_perturbation": pert,
-        **stat,
-        "case": case.to_toml(), "versions": versions(),
-    }
-    write_text_atomic(out / "report.md", report_markdown(case, ens, tables, sols, timings,
-                                                         failed, lammps_s, stat_lines, pert,
-                                                         stat))
+    summary = summary_dict(case, ens, tables, sols, chk, timings, lammps_s, pert, stat)
+    write_text_atomic(out / "report.md", report_markdown(
+        case, ens, tables, sols, timings, chk.failed, lammps_s, stat_lines, pert, stat))
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
-    if not failed:  # complete: every repeat in (a failed one makes the set incomplete)
+    if not chk.failed:  # complete: every repeat in (a failed one makes the set incomplete)
         finish_results(out, [p for p in out.iterdir() if p.is_file()], "icidr validate")
-    _say(summary["verdict"], progress)
-    _say(f"statistical verdict: {stat['statistical_verdict']} (T = {stat['statistic']:.1f}, "
-         f"p = {stat['p_value']:.4f}, alpha = {stat['alpha']:g})", progress)
-    _say(f"report: {out / 'report.md'}", progress)
+    _say_verdicts(summary, out, progress)
     return summary

@@ -286,6 +286,51 @@ def _stop_process(p: subprocess.Popen) -> None:
             continue
 
 
+def _describe_run(meta: dict, case, ids: dict, stages, seed: int, index: int, ranks: int,
+                  lau: Launcher, sch) -> None:
+    """Fill ``meta`` (run.json) for this run: the identity of every stage run or kept, the
+    case, seed, ranks, versions, the schedule's steps; status "running"."""
+    stored = meta.get("identity", {})
+    meta["identity"] = {s: (ids[s] if s in stages else stored.get(s, ids[s]))
+                        for s in STAGES if s in stages or s in stored}
+    meta.update({"case": case.to_toml(), "seed": seed, "index": index, "ranks": ranks,
+                 "versions": versions(), "dt": sch.dt,
+                 "transient_t0_step": sch.transient_t0,
+                 "stage_end_steps": sch.stage_end, "n_particles": case.dem.n_particles,
+                 "stages": list(stages), "launcher": lau.describe(),
+                 "status": "running", "error": None})
+    meta.setdefault("stage_ranks", {})
+
+
+def _run_stages(case, rdir: Path, meta: dict, start: str, stages, sch, *, seed: int,
+                index: int, ranks: int, lau: Launcher, stop, procs) -> bool:
+    """Run the stages from ``start`` on in one LAMMPS process (``-var start <stage>``);
+    False if ``stop`` stopped it, RuntimeError if LAMMPS failed or a stage is missing."""
+    todo = stages[stages.index(start):]
+    for s in todo:
+        meta["stage_ranks"][s] = ranks
+    write_text_atomic(rdir / "in.deck",
+                      deck_text(case, seed=seed, ranks=ranks, stages=stages, repeat=index))
+    write_text_atomic(rdir / "run.json", json.dumps(meta, indent=1))
+    cmd = lau.command(ranks) + ["-in", "in.deck", "-var", "start", start,
+                                "-log", "none", "-screen", "none", "-nocite"]
+    t0 = time.time()
+    rc = _run_lammps(cmd, rdir, stop, procs, index,
+                     (rdir, sch.stage_start(start), sch.stage_end[todo[-1]]))
+    meta.setdefault("wall_seconds", {})[",".join(todo)] = round(time.time() - t0, 3)
+    if rc is None:  # stopped by Ctrl-C / SIGTERM: not a failure, a rerun resumes
+        return False
+    if rc != 0 or first_missing_stage(rdir, stages) is not None:
+        raise RuntimeError(_last_error(rdir) + f" (exit code {rc})")
+    return True
+
+
+def _set_status(meta_path: Path, meta: dict, status: str, error: str | None = None) -> None:
+    """run.json of a repeat that stopped: "interrupted" (a rerun resumes) or "failed"."""
+    meta.update({"status": status, "error": error})
+    write_text_atomic(meta_path, json.dumps(meta, indent=1, default=str))
+
+
 def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | None = None,
                lau: Launcher | None = None, procs: dict | None = None,
                steady_from: Path | None = None, stop=None) -> RepeatResult:
@@ -306,7 +351,6 @@ def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | N
         adopt_steady(rdir, repeat_dir(steady_from, index), ids)
     meta_path = rdir / "run.json"
     meta = _read_json(meta_path)
-    toml = case.to_toml()
     _reuse_or_refuse(rdir, meta, ids, stages)
     try:
         start = first_missing_stage(rdir, stages)
@@ -314,37 +358,12 @@ def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | N
             return RepeatResult(index, seed, rdir, True, None)
         lau = lau or default_launcher()
         sch = schedule(case)
-        stored = meta.get("identity", {})
-        meta["identity"] = {s: (ids[s] if s in stages else stored.get(s, ids[s]))
-                            for s in STAGES if s in stages or s in stored}
-        meta.update({"case": toml, "seed": seed, "index": index, "ranks": ranks,
-                     "versions": versions(), "dt": sch.dt,
-                     "transient_t0_step": sch.transient_t0,
-                     "stage_end_steps": sch.stage_end, "n_particles": case.dem.n_particles,
-                     "stages": list(stages), "launcher": lau.describe(),
-                     "status": "running", "error": None})
-        meta.setdefault("stage_ranks", {})
-        if start is not None:
-            todo = stages[stages.index(start):]
-            for s in todo:
-                meta["stage_ranks"][s] = ranks
-            write_text_atomic(rdir / "in.deck",
-                              deck_text(case, seed=seed, ranks=ranks, stages=stages,
-                                        repeat=index))
-            write_text_atomic(meta_path, json.dumps(meta, indent=1))
-            cmd = lau.command(ranks) + ["-in", "in.deck", "-var", "start", start,
-                                        "-log", "none", "-screen", "none", "-nocite"]
-            t0 = time.time()
-            rc = _run_lammps(cmd, rdir, stop, procs, index,
-                             (rdir, sch.stage_start(start), sch.stage_end[todo[-1]]))
-            meta.setdefault("wall_seconds", {})[",".join(todo)] = round(time.time() - t0, 3)
-            if rc is None:  # stopped by Ctrl-C / SIGTERM: not a failure, a rerun resumes
-                meta.update({"status": "interrupted", "error": None})
-                write_text_atomic(meta_path, json.dumps(meta, indent=1, default=str))
-                return RepeatResult(index, seed, rdir, False, "interrupted",
-                                    status="interrupted")
-            if rc != 0 or first_missing_stage(rdir, stages) is not None:
-                raise RuntimeError(_last_error(rdir) + f" (exit code {rc})")
+        _describe_run(meta, case, ids, stages, seed, index, ranks, lau, sch)
+        if start is not None and not _run_stages(case, rdir, meta, start, stages, sch,
+                                                 seed=seed, index=index, ranks=ranks,
+                                                 lau=lau, stop=stop, procs=procs):
+            _set_status(meta_path, meta, "interrupted")
+            return RepeatResult(index, seed, rdir, False, "interrupted", status="interrupted")
         checks = _collect(case, rdir, meta)
         if checks["problems"]:
             raise RuntimeError("; ".join(checks["problems"]))
@@ -354,12 +373,10 @@ def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | N
     except CaseError:
         raise
     except KeyboardInterrupt:  # called from the main thread itself: LAMMPS was stopped
-        meta.update({"status": "interrupted", "error": None})
-        write_text_atomic(meta_path, json.dumps(meta, indent=1, default=str))
+        _set_status(meta_path, meta, "interrupted")
         raise
     except Exception as e:  # a failed repeat is reported, the others go on
-        meta.update({"status": "failed", "error": str(e)})
-        write_text_atomic(meta_path, json.dumps(meta, indent=1, default=str))
+        _set_status(meta_path, meta, "failed", str(e))
         return RepeatResult(index, seed, rdir, False, str(e))
     finally:
         if procs is not None:
@@ -406,11 +423,41 @@ class _Progress(threading.Thread):
                   f"{rate:,.0f} steps/s | ETA {_fmt_s(eta) if eta == eta else '?'}",
                   file=sys.stderr, flush=True)
 
+    def repeat_done(self, r: RepeatResult, steps: int) -> None:
+        """Count a finished (or failed) repeat's ``steps`` and say how it ended."""
+        self.finished_steps += steps
+        msg = "ok" if r.ok else f"FAILED: {r.error}"
+        print(f"dem: {r.dir.name} (seed {r.seed}) {msg}", file=sys.stderr, flush=True)
+
 
 def dask_address(dask: str | None = None) -> str | None:
     """The Dask scheduler to use: ``dask``, else $ICIDR_DASK, else None (local threads)."""
     a = dask if dask is not None else os.environ.get("ICIDR_DASK", "")
     return a.strip() or None
+
+
+def _steps_to_run(case, out_dir: Path, ks, stages, steady_from) -> dict:
+    """LAMMPS steps each repeat ``k`` still has to run, once ``steady_from``'s steady states
+    are adopted (:func:`adopt_steady`); 0 for a finished repeat."""
+    sch = schedule(case)
+    steps_of = {}
+    for k in ks:
+        if steady_from is not None:
+            repeat_dir(out_dir, k).mkdir(parents=True, exist_ok=True)
+            adopt_steady(repeat_dir(out_dir, k), repeat_dir(steady_from, k),
+                         identity.identities(case, case.dem.seed + k))
+        start = first_missing_stage(repeat_dir(out_dir, k), stages)
+        steps_of[k] = 0 if start is None else sch.stage_end[stages[-1]] - sch.stage_start(start)
+    return steps_of
+
+
+def _warn_unsteady(results) -> None:
+    """A warning per finished repeat whose steady stage failed the plateau test (dem.steady)."""
+    for r in results:
+        v = _read_json(r.dir / "run.json").get("steady")
+        if r.ok and v and not v.get("steady", True):
+            print(f"dem: warning: {r.dir.name} not steady by the plateau test "
+                  f"({v.get('reason')}); consider a longer dem.steady_time", file=sys.stderr)
 
 
 def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
@@ -431,17 +478,9 @@ def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
     address = dask_address(dask)
     lau = None if address else default_launcher(lmp, mpiexec)
     workers = workers or min(len(ks) or 1, default_workers(ranks))
-    sch = schedule(case)
+    steps_of = _steps_to_run(case, out_dir, ks, stages, steady_from)
     procs: dict = {}
     done: list = []
-    steps_of = {}
-    for k in ks:
-        if steady_from is not None:
-            repeat_dir(out_dir, k).mkdir(parents=True, exist_ok=True)
-            adopt_steady(repeat_dir(out_dir, k), repeat_dir(steady_from, k),
-                         identity.identities(case, case.dem.seed + k))
-        start = first_missing_stage(repeat_dir(out_dir, k), stages)
-        steps_of[k] = 0 if start is None else sch.stage_end[stages[-1]] - sch.stage_start(start)
     todo_steps = sum(steps_of.values())
     mon = _Progress(case, procs, todo_steps, len(ks), done) if progress else None
     if mon:
@@ -453,30 +492,32 @@ def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
     def report(r):
         done.append(r)
         if mon:
-            mon.finished_steps += steps_of[r.index]
-            msg = "ok" if r.ok else f"FAILED: {r.error}"
-            print(f"dem: {r.dir.name} (seed {r.seed}) {msg}", file=sys.stderr, flush=True)
+            mon.repeat_done(r, steps_of[r.index])
 
     try:
         if address:
-            from dem.dask_runner import run_on_dask
-
-            results = run_on_dask(address, case, out_dir, ks, stages=stages, ranks=ranks,
-                                  lmp=lmp, mpiexec=mpiexec, workers=workers, procs=procs,
-                                  steps=(sch.stage_start, sch.stage_end, stages),
-                                  on_done=report)
+            results = _run_dask(address, case, out_dir, ks, stages, ranks, lmp, mpiexec,
+                                workers, procs, report)
         else:
             results = _run_threads(case, out_dir, ks, stages, ranks, lau, workers, procs,
                                    report, steady_from)
     finally:
         if mon:
             mon.stop.set()
-    for r in results:
-        v = _read_json(r.dir / "run.json").get("steady")
-        if progress and r.ok and v and not v.get("steady", True):
-            print(f"dem: warning: {r.dir.name} not steady by the plateau test "
-                  f"({v.get('reason')}); consider a longer dem.steady_time", file=sys.stderr)
+    if progress:
+        _warn_unsteady(results)
     return EnsembleResult(out_dir, results)
+
+
+def _run_dask(address, case, out_dir, ks, stages, ranks, lmp, mpiexec, workers, procs,
+              report):
+    """The repeats ``ks`` as tasks on the Dask cluster at ``address`` (dem.dask_runner)."""
+    from dem.dask_runner import run_on_dask
+
+    sch = schedule(case)
+    return run_on_dask(address, case, out_dir, ks, stages=stages, ranks=ranks, lmp=lmp,
+                       mpiexec=mpiexec, workers=workers, procs=procs,
+                       steps=(sch.stage_start, sch.stage_end, stages), on_done=report)
 
 
 def _run_threads(case, out_dir, ks, stages, ranks, lau, workers, procs, report,
