@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from icidr.case import CaseError
-from icidr.cli import add_case_args, case_from_args, writable_dir
+from icidr.arguments import add_case_args, case_from_args, writable_dir
 from icidr.provenance import begin_results, finish_results, write_text_atomic
 
 

@@ -1,7 +1,10 @@
 """The ``icidr`` command: a thin dispatcher. Each part registers its own sub-commands.
 
-``continuum/cli.py``, ``dem/cli.py`` and ``compare/cli.py`` each define
-``register(subparsers)``; a sub-command's handler takes the parsed arguments and returns an
+A part declares an entry point in the group ``icidr.commands`` (pyproject.toml:
+``continuum = "continuum.cli:register"``, likewise ``dem``, ``compare``), a function
+``register(subparsers)`` read through :mod:`importlib.metadata`, so this module imports no
+part (a part that is not installed is skipped); the parts' shared argument helpers are in
+:mod:`icidr.arguments`. A sub-command's handler takes the parsed arguments and returns an
 exit code (:mod:`icidr.errors`: 0 done/agrees, 1 disagrees, 2 bad case or option, 3 a run
 or section failed, 130 interrupted). A bad case, argument or path ends with one line naming
 the key, option or file (exit 2), never a traceback; ``--debug`` shows the traceback.
@@ -11,19 +14,18 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib
-import importlib.util
 import os
 import signal
 import sys
 import traceback
 import warnings
-from pathlib import Path
+from importlib import metadata
 
 from icidr import errors
-from icidr.case import CaseError, keys_markdown, load_case, packaged_case
+from icidr.case import CaseError, keys_markdown
 
-PARTS = ("continuum.cli", "dem.cli", "compare.cli")
+COMMANDS = "icidr.commands"  # entry-point group of the parts' register(subparsers)
+ORDER = ("continuum", "dem", "compare")  # their commands' order in --help; others after
 
 
 class _Parser(argparse.ArgumentParser):
@@ -34,63 +36,6 @@ class _Parser(argparse.ArgumentParser):
                                     "--help)\n")
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1 (``--workers``, ``--repeats``, ``--ranks``)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: allowed is an integer >= 1")
-    return v
-
-
-def add_case_args(p: argparse.ArgumentParser, *, optional: bool = False, default: str = ""):
-    """CASE.toml (or a packaged case name), ``--set section.key=value``, ``--out DIR``."""
-    if optional:
-        p.add_argument("case", nargs="?", default=default,
-                       help=f"case file or packaged case name (default: {default})")
-    else:
-        p.add_argument("case", help="case file (TOML) or name of a case in inputs/")
-    p.add_argument("--set", dest="overrides", action="append", default=[],
-                   metavar="KEY=VALUE", help="override a case key, e.g. continuum.nz=201")
-    p.add_argument("--out", default=None, help="output directory")
-
-
-def add_dask_arg(p: argparse.ArgumentParser) -> None:
-    """``--dask ADDRESS|local`` of every command that runs a DEM ensemble."""
-    p.add_argument("--dask", default=None, metavar="ADDRESS|local",
-                   help="run each DEM repeat as a task on a Dask cluster (scheduler "
-                   "address, or 'local' for a LocalCluster); default $ICIDR_DASK, else "
-                   "local threads. Needs pip install 'icidr[dask]'")
-
-
-def case_from_args(args):
-    """The case named by ``args.case`` with ``args.overrides`` applied."""
-    path = args.case
-    if path and not path.endswith(".toml") and not Path(path).is_file() and "/" not in path \
-            and os.sep not in path:  # a bare name is a packaged case (even beside a dir of it)
-        path = packaged_case(path)
-    return load_case(path or None, args.overrides)
-
-
-def writable_dir(path, option: str = "--out") -> Path:
-    """Create ``path`` if needed and check that files can be written there (else a
-    CaseError naming the option: exit 2 before any run starts)."""
-    p = Path(path)
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        if not p.is_dir():
-            raise NotADirectoryError(20, "not a directory", str(p))
-        probe = p / f".icidr-write-test-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise CaseError(f"{option} {str(path)!r}: cannot write there: "
-                        f"{e.strerror or e}") from None
-    return p
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="icidr", description=__doc__.splitlines()[0])
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
@@ -98,10 +43,26 @@ def build_parser() -> argparse.ArgumentParser:
                                 parser_class=_Parser)
     k = sub.add_parser("keys", help="print every case key with its default (Markdown)")
     k.set_defaults(func=lambda a: print(keys_markdown()) or 0)
-    for mod in PARTS:
-        if importlib.util.find_spec(mod) is not None:
-            importlib.import_module(mod).register(sub)
+    for register in part_commands():
+        register(sub)
     return parser
+
+
+def part_commands() -> list:
+    """The ``register`` functions of the entry points in :data:`COMMANDS` (:data:`ORDER`
+    first, the others by name); one whose module is not importable (a part not installed)
+    is skipped."""
+    eps = sorted(metadata.entry_points(group=COMMANDS),
+                 key=lambda ep: (ORDER.index(ep.name) if ep.name in ORDER else len(ORDER),
+                                 ep.name))
+    found = []
+    for ep in eps:
+        try:
+            found.append(ep.load())
+        except ModuleNotFoundError as e:  # the part itself missing, not one of its imports
+            if e.name is None or not (ep.module + ".").startswith(e.name + "."):
+                raise
+    return found
 
 
 def _terminate_as_interrupt(signum, frame):

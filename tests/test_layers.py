@@ -1,0 +1,105 @@
+"""The import graph of the layers (docs/ARCHITECTURE.md): icidr/ imports no part (the parts'
+commands come through the ``icidr.commands`` entry points), continuum/ and dem/ never import
+each other or compare/. Every import statement counts, at module level or inside a function
+(run time), and so does ``importlib.import_module("...")``."""
+
+import ast
+import subprocess
+import sys
+import tomllib
+from importlib import metadata
+from pathlib import Path
+
+import pytest
+
+from icidr import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+PARTS = ("continuum", "dem", "compare")
+FORBIDDEN = {"icidr": set(PARTS), "continuum": {"dem", "compare"},
+             "dem": {"continuum", "compare"}}
+
+
+def imports(path: Path) -> list[tuple[int, str | None]]:
+    """(line, module) of every import in ``path``; module None for an import_module or
+    __import__ call whose name is not a string constant (a dynamic import)."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            assert node.level == 0, f"{path}:{node.lineno}: relative import"
+            found.append((node.lineno, node.module))
+        elif isinstance(node, ast.Call) and (
+                getattr(node.func, "attr", None) == "import_module"
+                or getattr(node.func, "id", None) in ("import_module", "__import__")):
+            arg = node.args[0] if node.args else None
+            found.append((node.lineno, arg.value if isinstance(arg, ast.Constant) else None))
+    return found
+
+
+def violations(layer: str) -> list[str]:
+    bad = []
+    for f in sorted((ROOT / layer).glob("*.py")):
+        for line, mod in imports(f):
+            top = None if mod is None else mod.split(".")[0]
+            if mod is None or top in FORBIDDEN[layer]:
+                bad.append(f"{f.relative_to(ROOT)}:{line}: {mod or 'dynamic import'}")
+            if layer != "icidr" and mod == "icidr.cli":  # the dispatcher imports the parts
+                bad.append(f"{f.relative_to(ROOT)}:{line}: icidr.cli (use icidr.arguments)")
+    return bad
+
+
+@pytest.mark.parametrize("layer", list(FORBIDDEN))
+def test_layer_imports_no_forbidden_layer(layer):
+    assert violations(layer) == []
+
+
+def test_the_import_scan_sees_imports_in_functions_and_import_module(tmp_path, monkeypatch):
+    """The check can fail: a run-time import inside a function and an import_module call
+    of a part in icidr/ are both reported."""
+    pkg = tmp_path / "icidr"
+    pkg.mkdir()
+    (pkg / "bad.py").write_text("import importlib\n\ndef f(name):\n    from dem.deck import x\n"
+                                "    importlib.import_module('compare.cli')\n"
+                                "    return importlib.import_module(name)\n")
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    assert violations("icidr") == ["icidr/bad.py:4: dem.deck", "icidr/bad.py:5: compare.cli",
+                                   "icidr/bad.py:6: dynamic import"]
+
+
+def test_importing_the_dispatcher_loads_no_part():
+    code = ("import sys, icidr.cli, icidr.arguments; "
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'continuum', 'dem', "
+            "'compare'}))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       cwd=ROOT, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
+
+
+def test_entry_points_are_the_declared_parts_in_help_order():
+    """pyproject.toml declares each part's register; the installed metadata has them (else
+    rerun pip install -e .) and the dispatcher calls them in cli.ORDER."""
+    declared = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "entry-points"][cli.COMMANDS]
+    assert declared == {p: f"{p}.cli:register" for p in PARTS}
+    installed = {ep.name: ep.value for ep in metadata.entry_points(group=cli.COMMANDS)}
+    assert installed == declared
+    assert [f.__module__ for f in cli.part_commands()] == [f"{p}.cli" for p in cli.ORDER]
+
+
+def test_a_part_not_installed_is_skipped_a_broken_one_is_not(monkeypatch, tmp_path):
+    EP = metadata.EntryPoint
+    eps = [EP("dem", "dem.cli:register", cli.COMMANDS),
+           EP("extra", "icidr_no_such_part.cli:register", cli.COMMANDS)]
+    monkeypatch.setattr(cli.metadata, "entry_points", lambda group: eps)
+    assert [f.__module__ for f in cli.part_commands()] == ["dem.cli"]
+    sub = cli.build_parser()._subparsers._group_actions[0]
+    assert "dem" in sub.choices and "validate" not in sub.choices and "keys" in sub.choices
+    # a part that is there but misses one of its own imports is an error, not skipped
+    (tmp_path / "icidr_broken_part.py").write_text("import icidr_missing_dependency\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    eps.append(EP("broken", "icidr_broken_part:register", cli.COMMANDS))
+    with pytest.raises(ModuleNotFoundError, match="icidr_missing_dependency"):
+        cli.part_commands()
