@@ -20,10 +20,10 @@ where stresses live and their quadrature) and
   ``bandwidth`` (a node-major order in which the Jacobian is banded, or None) and, when
   banded, ``node_major(y, out)``.
 
-The wall conditions are not the grid's: :class:`Walls` fixes u and w at the two wall nodes
-(3.9); phi is free everywhere. Adding a discretisation: a module with the grid class and its
-Jacobian assembler, one entry in :data:`GRIDS`, and the choice in the case schema
-(``continuum.scheme``).
+The wall conditions are not the grid's: :class:`Walls` declares which (field, wall) node
+values are fixed and to what (the shear cell: u and w at both walls, (3.9); phi free).
+Adding a discretisation: a module with the grid class and its Jacobian assembler, one entry
+in :data:`GRIDS`, and the choice in the case schema (``continuum.scheme``).
 """
 
 from __future__ import annotations
@@ -41,22 +41,58 @@ def grid_from_case(case):
     return GRIDS[c.scheme](case.cell.H, c.nz, c.transport)
 
 
+FIELDS = ("phi", "u", "w")  # the block order of the state (3, n) and of the unknowns
+WALLS = {"bottom": 0, "top": -1}  # wall -> its node (z = 0, z = H)
+
+
+def shear_cell_conditions(u_bottom: float = 0.0, u_top: float = 1.0) -> dict:
+    """The shear cell's (3.9): u(0) = u_bottom, u(H) = u_top, w(0) = w(H) = 0; phi free."""
+    return {("u", "bottom"): u_bottom, ("u", "top"): u_top,
+            ("w", "bottom"): 0.0, ("w", "top"): 0.0}
+
+
 class Walls:
-    """Dirichlet wall conditions (3.9): u(0) = u_bottom, u(H) = u_top, w(0) = w(H) = 0.
+    """Dirichlet conditions at the wall nodes: ``fixed`` maps (field, wall) pairs, field in
+    :data:`FIELDS` and wall in :data:`WALLS`, to the value there; every other node value is
+    an unknown.
 
-    ``fixed`` is the (3, n) mask of the (phi, u, w) x node values the walls set; the model's
-    unknowns are the others, in the block order phi, u, w (:attr:`unknown`, indices into
-    the flat (3 n) array)."""
+    :meth:`shear_cell` (and ``Walls(n, u_top=...)``, which ShearCellModel calls) builds the
+    shear cell's (3.9). :attr:`fixed` is the (3, n) mask of the (phi, u, w) x node values the
+    walls set, :attr:`values` those values; the model's unknowns are the others, in the block
+    order phi, u, w (:attr:`unknown`, indices into the flat (3 n) array)."""
 
-    def __init__(self, n: int, u_bottom: float = 0.0, u_top: float = 1.0):
+    def __init__(self, n: int, u_bottom: float | None = None, u_top: float | None = None, *,
+                 fixed: dict | None = None):
+        if fixed is None:  # the shear cell
+            fixed = shear_cell_conditions(0.0 if u_bottom is None else u_bottom,
+                                          1.0 if u_top is None else u_top)
+        elif u_bottom is not None or u_top is not None:
+            raise TypeError("Walls: give fixed={(field, wall): value} or the shear cell's "
+                            "u_bottom, u_top, not both")
+        self.conditions = dict(fixed)
         self.values = np.zeros((3, n))
         self.fixed = np.zeros((3, n), dtype=bool)
-        self.fixed[1:, [0, -1]] = True
-        self.values[1, 0], self.values[1, -1] = u_bottom, u_top
+        for (name, wall), value in self.conditions.items():
+            if name not in FIELDS or wall not in WALLS:
+                raise ValueError(f"Walls: fixed key {(name, wall)!r}: allowed is (field, "
+                                 f"wall) with field in {FIELDS} and wall in {tuple(WALLS)}")
+            f, node = FIELDS.index(name), WALLS[wall]
+            self.fixed[f, node] = True
+            self.values[f, node] = value
         self.unknown = np.flatnonzero(~self.fixed)
+
+    @classmethod
+    def shear_cell(cls, n: int, u_bottom: float = 0.0, u_top: float = 1.0) -> Walls:
+        """The shear cell's walls (3.9): u(0) = u_bottom, u(H) = u_top, w(0) = w(H) = 0."""
+        return cls(n, fixed=shear_cell_conditions(u_bottom, u_top))
 
     def full(self, y, dtype=None):
         """(3, n) array of (phi, u, w) on all nodes: the unknowns ``y`` and the wall values."""
         out = self.values.astype(dtype or np.result_type(y, float), copy=True)
         out.reshape(-1)[self.unknown] = y
         return out
+
+    def pack(self, full) -> np.ndarray:
+        """The unknowns of a (3, n) array of (phi, u, w), the wall values dropped: the
+        inverse of :meth:`full`."""
+        return np.asarray(full).reshape(-1)[self.unknown]

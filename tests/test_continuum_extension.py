@@ -68,6 +68,44 @@ def test_walls_fix_u_and_w_at_the_walls_only():
     assert np.array_equal(full[0], np.arange(6.0))
 
 
+@pytest.mark.parametrize("n", [3, 6, 41])
+def test_shear_cell_walls_are_todays(n):
+    """The named constructor, the call ShearCellModel makes and a model's walls all give the
+    unknowns of (3.9): every phi, u and w without their two wall nodes, in that order."""
+    today = [*range(n), *range(n + 1, 2 * n - 1), *range(2 * n + 1, 3 * n - 1)]
+    values = np.zeros((3, n))
+    values[1, -1] = 0.7
+    for w in (Walls.shear_cell(n, u_top=0.7), Walls(n, u_top=0.7), Walls(n, 0.0, 0.7)):
+        assert w.unknown.tolist() == today
+        assert np.array_equal(w.values, values)
+        y = np.arange(len(today), dtype=float) + 1
+        assert np.array_equal(w.full(y).reshape(-1)[today], y)
+    m = ShearCellModel.from_case(small("continuum.nz=17"))
+    assert m.walls.unknown.tolist() == [*range(17), *range(18, 33), *range(35, 50)]
+    assert m.walls.values[1, -1] == m.u_top == 1.0
+
+
+def test_walls_declared_per_field_and_wall_round_trip():
+    """Another geometry: w fixed at the top only (u and phi free everywhere)."""
+    n = 5
+    w = Walls(n, fixed={("w", "top"): 0.25})
+    assert w.unknown.tolist() == list(range(3 * n - 1))
+    y = np.random.default_rng(1).random(3 * n - 1)
+    full = w.full(y)
+    assert full.shape == (3, n) and full[2, -1] == 0.25
+    assert np.array_equal(full.reshape(-1)[:-1], y)
+    assert np.array_equal(w.pack(full), y)
+    assert np.array_equal(w.full(w.pack(full)), full)
+    both = Walls(n, fixed={("phi", "bottom"): 0.6, ("u", "top"): 2.0})
+    assert both.unknown.tolist() == [*range(1, n), *range(n, 2 * n - 1), *range(2 * n, 3 * n)]
+    f = both.full(np.zeros(3 * n - 2))
+    assert f[0, 0] == 0.6 and f[1, -1] == 2.0 and np.count_nonzero(f) == 2
+    with pytest.raises(ValueError, match="'p', 'top'"):
+        Walls(n, fixed={("p", "top"): 0.0})
+    with pytest.raises(TypeError):
+        Walls(n, u_top=1.0, fixed={("w", "top"): 0.0})
+
+
 @pytest.mark.parametrize("scheme", list(GRIDS))
 def test_pack_unpack_round_trip(scheme):
     m = ShearCellModel.from_case(small(f"continuum.scheme={scheme}"))
