@@ -76,6 +76,38 @@ def _bounds(names, bounds):
     return np.array([b[n][0] for n in names]), np.array([b[n][1] for n in names])
 
 
+def _start(names, theta0, lo, hi, fixed) -> np.ndarray:
+    """theta0 clipped to the bounds, the ``fixed`` parameters set."""
+    th = np.clip(np.asarray(theta0, float).copy(), lo, hi)
+    for k, n in enumerate(names):
+        if n in fixed:
+            th[k] = fixed[n]
+    return th
+
+
+def _statistic(W, ybar, model, theta) -> float:
+    """The objective ||W (ybar - mu(theta))||^2 = T(theta); inf where iCIDR blows up."""
+    try:
+        return float(np.sum(W(ybar - model(theta).ravel()) ** 2))
+    except BlowUp:
+        return np.inf
+
+
+def _linearised(W, ybar, model, th, J):
+    """The whitened residuals of the linearisation at ``th``, theta -> W (ybar - mu(th) -
+    J (theta - th)), and W J (one solve for mu(th))."""
+    A = W.matrix(J)
+    r0 = W(ybar - model(th).ravel())
+    th_k = th.copy()
+    return (lambda theta: r0 - A @ (np.asarray(theta) - th_k)), A
+
+
+def _small_step(A, th, new, tol) -> bool:
+    """Every free step below ``tol`` of its Fisher standard deviation (from W J = ``A``)."""
+    sd = np.sqrt(np.clip(np.diag(np.linalg.pinv(A.T @ A)), 0, None))
+    return bool(np.all(np.abs(new - th) <= tol * np.where(sd > 0, sd, np.inf)))
+
+
 def gauss_newton(ybar, W, model, theta0, *, fixed=None, bounds=None, max_iter=12, tol=0.02,
                  dT=0.1, jac=None, refresh_jacobian=True, delta=1.0, trust=0.25,
                  profile=True):
@@ -89,44 +121,28 @@ def gauss_newton(ybar, W, model, theta0, *, fixed=None, bounds=None, max_iter=12
     names = model.names
     lo, hi = _bounds(names, bounds)
     fixed = dict(fixed or {})
-    th = np.clip(np.asarray(theta0, float).copy(), lo, hi)
-    for k, n in enumerate(names):
-        if n in fixed:
-            th[k] = fixed[n]
+    th = _start(names, theta0, lo, hi, fixed)
 
     def stat(theta):
-        try:
-            return float(np.sum(W(ybar - model(theta).ravel()) ** 2))
-        except BlowUp:
-            return np.inf
+        return _statistic(W, ybar, model, theta)
 
     T = stat(th)
     if not np.isfinite(T):
         raise BlowUp(f"iCIDR blows up at the start {dict(zip(names, th))}")
     radius = trust * (hi - lo)
     history = [(th.copy(), T)]
-    J = jac
-    converged = False
-    it = 0
+    J, converged, it = jac, False, 0
     for it in range(1, max_iter + 1):
         if J is None or refresh_jacobian:
             J = model.jacobian(th)
-        mu_k = model(th).ravel()
-        A = W.matrix(J)
-        r0 = W(ybar - mu_k)
-
-        def lin(theta, th_k=th.copy(), A=A, r0=r0):
-            return r0 - A @ (np.asarray(theta) - th_k)
-
-        box_lo, box_hi = np.maximum(lo, th - radius), np.minimum(hi, th + radius)
-        step_fit = profile_fit(lin, th, names, box_lo, box_hi, fixed=fixed, delta=delta,
+        lin, A = _linearised(W, ybar, model, th, J)
+        step_fit = profile_fit(lin, th, names, np.maximum(lo, th - radius),
+                               np.minimum(hi, th + radius), fixed=fixed, delta=delta,
                                max_steps=0)
         new = np.array([step_fit.params[n] for n in names])
         Tn = stat(new)
         if Tn <= T + 1e-9 * max(T, 1.0):  # descent (or a round-off tie at the minimum)
-            sd = np.sqrt(np.clip(np.diag(np.linalg.pinv(A.T @ A)), 0, None))
-            small = np.all(np.abs(new - th) <= tol * np.where(sd > 0, sd, np.inf))
-            done = small or T - Tn < dT
+            done = _small_step(A, th, new, tol) or T - Tn < dT
             th, T = new, min(T, Tn)
             history.append((th.copy(), T))
             if done:
@@ -139,10 +155,9 @@ def gauss_newton(ybar, W, model, theta0, *, fixed=None, bounds=None, max_iter=12
                 converged = True  # no descent left in the box
                 break
     J = model.jacobian(th) if refresh_jacobian or J is None else J
-    A = W.matrix(J)
-    r0 = W(ybar - model(th).ravel())
-    final = profile_fit(lambda theta: r0 - A @ (np.asarray(theta) - th), th, names, lo, hi,
-                        fixed=fixed, delta=delta, max_steps=40 if profile else 0)
+    lin, _ = _linearised(W, ybar, model, th, J)
+    final = profile_fit(lin, th, names, lo, hi, fixed=fixed, delta=delta,
+                        max_steps=40 if profile else 0)
     inv = Inversion(final, th, T, names, it, history, J, None, converged)
     inv.mu_best = model(th).ravel()
     return inv
@@ -337,78 +352,83 @@ def comparison_table(names, columns: dict, stats: dict, alpha) -> list[str]:
     return rows
 
 
-def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
-               workers=None, repeats=None, fit_material=None) -> dict:
-    """``icidr invert``: write invert.md, invert.json, material_inverted.toml; -> summary."""
-    import json
-    import time
-    from pathlib import Path
-
-    from compare import verdict as vd
-    from compare.forward import ForwardModel
-    from icidr.case import to_toml
-    from icidr.provenance import versions, write_text_atomic
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    t_all = time.perf_counter()
-    data = transient_data(case, out, progress=progress, workers=workers, repeats=repeats)
-    model = ForwardModel(case, data)
-    theta1 = model.theta()
-    _say(f"{data.n} repeats, {data.flat().shape[1]} values; Gauss-Newton from the case's "
-         "[material]", progress)
-    t0 = time.perf_counter()
-    inv = invert_data(data, model, theta1)
-    t_fit = time.perf_counter() - t0
-    n_fit = model.n_solves
-    t_boot = 0.0
-    if n_boot:
-        t0 = time.perf_counter()
-        inv.bootstrap = bootstrap_refits(data, model, inv, n_boot)
-        t_boot = time.perf_counter() - t0
-    names = model.names
-    mats = {"Table 1 (case)": dict(zip(names, theta1))}
-    steady = fit_material
-    steady_summary = None
-    if steady is None and fit_dir is not None:
-        steady, steady_summary = steady_fit_material(fit_dir)
+def materials(names, theta_case, theta_inverted, steady, also) -> dict:
+    """{label: {parameter: value}}: the case's Table 1, the steady fit (if any), the
+    transient inversion and each ``--also`` variant of Table 1, in that order."""
+    mats = {"Table 1 (case)": dict(zip(names, theta_case))}
     if steady is not None:
         mats["steady fit"] = {k: float(steady[k]) for k in names}
-    mats["transient inversion"] = dict(zip(names, inv.theta))
+    mats["transient inversion"] = dict(zip(names, theta_inverted))
     for lab, over in parse_also(also).items():
-        th = dict(mats["Table 1 (case)"])
-        th.update(over)
-        mats[lab] = th
+        mats[lab] = {**mats["Table 1 (case)"], **over}
+    return mats
+
+
+def _predictions(model, mats: dict):
+    """iCIDR at each material; a material iCIDR cannot run (blow-up, bad case) goes into
+    ``failed`` {label: error}, a row of the report, not a crash."""
     preds, failed = {}, {}
     for lab, m in mats.items():
         try:
-            preds[lab] = model([m[k] for k in names])
-        except Exception as e:  # a bad material (blow-up, bad case) is a row, not a crash
+            preds[lab] = model([m[k] for k in model.names])
+        except Exception as e:
             failed[lab] = repr(e)
-    stats = vd.compare_materials(data, preds, case)
-    boot_sd = inv.bootstrap_sd()
-    honest, fisher = inv.honest, inv.result
-    cols = {"Table 1 (case)": {n: f"{theta1[k]:g}" for k, n in enumerate(names)}}
-    if steady is not None:
-        if steady_summary is not None and "errors" in steady_summary:
+    return preds, failed
+
+
+def material_columns(names, mats: dict, inv: Inversion, steady_summary) -> dict:
+    """The comparison table's cells {label: {parameter: text}}: values, the steady fit's
+    errors (or 'not constrained'), the inversion's jackknife errors with Fisher and
+    bootstrap errors beside them."""
+    boot_sd, honest, fisher = inv.bootstrap_sd(), inv.honest, inv.result
+    cols = {}
+    for lab, mat in mats.items():
+        if lab == "steady fit" and steady_summary is not None and "errors" in steady_summary:
             e, p = steady_summary["errors"], steady_summary["params"]
-            cols["steady fit"] = {
-                n: (f"{steady[n]:.4f} ± {e[n]:.4f}" if p.get(n) is not None and e.get(n)
-                    else f"not constrained (material.toml: {steady[n]:.4g})") for n in names}
+            cols[lab] = {n: (f"{mat[n]:.4f} ± {e[n]:.4f}" if p.get(n) is not None and e.get(n)
+                             else f"not constrained (material.toml: {mat[n]:.4g})")
+                         for n in names}
+        elif lab == "steady fit":
+            cols[lab] = {n: f"{mat[n]:.4f}" for n in names}
+        elif lab == "transient inversion":
+            cols[lab] = {}
+            for n in names:
+                txt = honest.formatted(n)
+                if honest.constrained(n):
+                    txt += f" (Fisher ± {fisher.errors.get(n, float('nan')):.4f}" + (
+                        f", bootstrap ± {boot_sd[n]:.4f})" if n in boot_sd else ")")
+                cols[lab][n] = txt
         else:
-            cols["steady fit"] = {n: f"{steady[n]:.4f}" for n in names}
-    cols["transient inversion"] = {}
+            cols[lab] = {n: f"{mat[n]:g}" for n in names}
+    return cols
+
+
+def _interval_and_correlation_rows(inv: Inversion, names) -> list[str]:
+    """Markdown: the Fisher profile intervals of the linearised fit and the jackknife
+    correlations of the inversion."""
+    lines = ["Fisher profile intervals (68.3 %, linearised residuals around the best fit):",
+             "", "| parameter | best | interval | constrained |", "|---|---|---|---|"]
     for n in names:
-        txt = honest.formatted(n)
-        if honest.constrained(n):
-            txt += f" (Fisher ± {fisher.errors.get(n, float('nan')):.4f}" + (
-                f", bootstrap ± {boot_sd[n]:.4f})" if n in boot_sd else ")")
-        cols["transient inversion"][n] = txt
-    for lab in mats:
-        if lab not in cols:
-            cols[lab] = {n: f"{mats[lab][n]:g}" for n in names}
-    cols = {k: v for k, v in cols.items() if k in stats}
-    table = comparison_table(names, cols, {k: stats[k] for k in cols}, case.compare.alpha)
+        iv = inv.result.intervals[n]
+        lines.append(f"| {n} | {iv.best:.4g} | [{iv.lo:.4g}, {iv.hi:.4g}] | "
+                     f"{'yes' if iv.constrained else 'no'} |")
+    hn, cc = inv.honest.names, inv.honest.corr
+    lines += ["", "Correlations of the inversion (jackknife):", "",
+              "| | " + " | ".join(hn) + " |", "|---|" + "---|" * len(hn)]
+    for i, n in enumerate(hn):
+        lines.append(f"| {n} | " + " | ".join(f"{cc[i, j]:+.2f}" for j in range(len(hn)))
+                     + " |")
+    return lines
+
+
+def invert_markdown(data, model, inv: Inversion, table, stats: dict, failed: dict,
+                    work: dict) -> str:
+    """invert.md: the comparison table, the error method, intervals, correlations, the
+    verdict at the inverted material and the work done (``work``: solves and seconds)."""
+    from compare import verdict as vd
+
+    names = model.names
+    at_inv = vd.per_field_markdown(stats["transient inversion"])
     lines = ["# icidr invert: the material from the transient DEM (iCIDR as forward model)", "",
              f"{data.n} DEM repeats, {data.flat().shape[1]} values (phi, u, w at t = "
              f"{', '.join(f'{t:g}' for t in data.t)}; the DEM bins). Objective: the "
@@ -422,49 +442,92 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
              "bound), applied to the quadratic (Gauss-Newton, linearised) chi^2 around the best "
              "fit. The Fisher errors beside them use the same covariance as the fit and are "
              "optimistic (95 % intervals cover 64-71 % on synthetic ensembles, the jackknife "
-             "92-98.5 %, bench/calibration.py).",
-             "", "Fisher profile intervals (68.3 %, linearised residuals around the best fit):",
-             "", "| parameter | best | interval | constrained |", "|---|---|---|---|"]
-    for n in names:
-        iv = fisher.intervals[n]
-        lines.append(f"| {n} | {iv.best:.4g} | [{iv.lo:.4g}, {iv.hi:.4g}] | "
-                     f"{'yes' if iv.constrained else 'no'} |")
-    lines += ["", "Correlations of the inversion (jackknife):", "",
-              "| | " + " | ".join(honest.names) + " |", "|---|" + "---|" * len(honest.names)]
-    cc = honest.corr
-    for i, n in enumerate(honest.names):
-        lines.append(f"| {n} | " + " | ".join(f"{cc[i, j]:+.2f}" for j in
-                                             range(len(honest.names))) + " |")
-    lines += ["", "At the inverted material. " + vd.per_field_markdown(
-        stats["transient inversion"])[0], *vd.per_field_markdown(stats["transient inversion"])[1:]]
-    lines += ["", *vd.explanation(stats["transient inversion"]), "",
-              f"Gauss-Newton: {inv.n_iter} iterations, converged: {inv.converged}; "
-              f"{n_fit} iCIDR solves (nz = {model.case.continuum.nz}) in {t_fit:.1f} s wall"
-              + (f"; bootstrap {n_boot} refits ({len(inv.bootstrap)} succeeded) "
-                 f"{model.n_solves - n_fit} solves in {t_boot:.1f} s" if n_boot else "") + "."]
+             "92-98.5 %, bench/calibration.py).", "",
+             *_interval_and_correlation_rows(inv, names),
+             "", "At the inverted material. " + at_inv[0], *at_inv[1:],
+             "", *vd.explanation(stats["transient inversion"]), "",
+             f"Gauss-Newton: {inv.n_iter} iterations, converged: {inv.converged}; "
+             f"{work['n_fit']} iCIDR solves (nz = {model.case.continuum.nz}) in "
+             f"{work['t_fit']:.1f} s wall"
+             + (f"; bootstrap {work['n_boot']} refits ({len(inv.bootstrap)} succeeded) "
+                f"{model.n_solves - work['n_fit']} solves in {work['t_boot']:.1f} s"
+                if work["n_boot"] else "") + "."]
     if failed:
         lines += ["", "Not evaluated (iCIDR failed): " + "; ".join(f"{k}: {v}" for k, v in
                                                                  failed.items())]
-    write_text_atomic(out / "invert.md", "\n".join(lines) + "\n")
-    mat = {n: float(inv.theta[k]) for k, n in enumerate(names)}
-    write_text_atomic(out / "material_inverted.toml",
-                      "# Fitted by `icidr invert` to the transient DEM (iCIDR forward model).\n"
-                      "# Parameters reported 'not constrained' are best-fit values without "
-                      "meaning.\n" + to_toml({"material": mat}))
-    summary = {
-        "materials": mats, "statistics": stats, "inverted": mat,
+    return "\n".join(lines) + "\n"
+
+
+def invert_summary(case, model, mats: dict, stats: dict, inv: Inversion, failed: dict,
+                   work: dict) -> dict:
+    """invert.json: the materials, their statistics, the inverted material with its
+    jackknife, Fisher and bootstrap errors, the verdict and the work done."""
+    from icidr.provenance import versions
+
+    names, honest, fisher = model.names, inv.honest, inv.result
+    best = stats["transient inversion"]
+    return {
+        "materials": mats, "statistics": stats,
+        "inverted": {n: float(inv.theta[k]) for k, n in enumerate(names)},
         "inverted_errors_jackknife": {n: honest.errors.get(n, float("nan")) for n in names},
         "inverted_errors_fisher": {n: fisher.errors.get(n, float("nan")) for n in names},
-        "inverted_errors_bootstrap": boot_sd,
+        "inverted_errors_bootstrap": inv.bootstrap_sd(),
         "not_constrained": [n for n in names if not honest.constrained(n)],
-        "statistical_verdict": stats["transient inversion"]["verdict"],
-        "statistic": stats["transient inversion"]["statistic"],
-        "p_value": stats["transient inversion"]["p_value"], "alpha": case.compare.alpha,
-        "n_solves_fit": n_fit, "n_solves_total": model.n_solves, "wall_s_fit": t_fit,
-        "wall_s_bootstrap": t_boot, "wall_s_total": time.perf_counter() - t_all,
+        "statistical_verdict": best["verdict"], "statistic": best["statistic"],
+        "p_value": best["p_value"], "alpha": case.compare.alpha,
+        "n_solves_fit": work["n_fit"], "n_solves_total": model.n_solves,
+        "wall_s_fit": work["t_fit"], "wall_s_bootstrap": work["t_boot"],
+        "wall_s_total": work["t_total"],
         "iterations": inv.n_iter, "converged": inv.converged, "failed": failed,
         "case": case.to_toml(), "versions": versions(),
     }
+
+
+def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
+               workers=None, repeats=None, fit_material=None) -> dict:
+    """``icidr invert``: write invert.md, invert.json, material_inverted.toml; -> summary."""
+    import json
+    import time
+    from pathlib import Path
+
+    from compare import verdict as vd
+    from compare.forward import ForwardModel
+    from icidr.case import to_toml
+    from icidr.provenance import write_text_atomic
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_all = time.perf_counter()
+    data = transient_data(case, out, progress=progress, workers=workers, repeats=repeats)
+    model = ForwardModel(case, data)
+    theta1 = model.theta()
+    _say(f"{data.n} repeats, {data.flat().shape[1]} values; Gauss-Newton from the case's "
+         "[material]", progress)
+    t0 = time.perf_counter()
+    inv = invert_data(data, model, theta1)
+    work = {"t_fit": time.perf_counter() - t0, "n_fit": model.n_solves, "t_boot": 0.0,
+            "n_boot": n_boot}
+    if n_boot:
+        t0 = time.perf_counter()
+        inv.bootstrap = bootstrap_refits(data, model, inv, n_boot)
+        work["t_boot"] = time.perf_counter() - t0
+    steady, steady_summary = fit_material, None
+    if steady is None and fit_dir is not None:
+        steady, steady_summary = steady_fit_material(fit_dir)
+    mats = materials(model.names, theta1, inv.theta, steady, also)
+    preds, failed = _predictions(model, mats)
+    stats = vd.compare_materials(data, preds, case)
+    cols = {k: v for k, v in material_columns(model.names, mats, inv, steady_summary).items()
+            if k in stats}
+    table = comparison_table(model.names, cols, {k: stats[k] for k in cols}, case.compare.alpha)
+    write_text_atomic(out / "invert.md", invert_markdown(data, model, inv, table, stats, failed,
+                                                         work))
+    summary = invert_summary(case, model, mats, stats, inv, failed,
+                             {**work, "t_total": time.perf_counter() - t_all})
+    write_text_atomic(out / "material_inverted.toml",
+                      "# Fitted by `icidr invert` to the transient DEM (iCIDR forward model).\n"
+                      "# Parameters reported 'not constrained' are best-fit values without "
+                      "meaning.\n" + to_toml({"material": summary["inverted"]}))
     for k in stats:
         stats[k].pop("residuals_se", None)
     write_text_atomic(out / "invert.json", json.dumps(summary, indent=1, default=float))
