@@ -24,13 +24,98 @@ def _say(msg, progress):
         print(f"loop: {msg}", file=sys.stderr, flush=True)
 
 
+def icidr_rows(case, out: Path, fitted: dict, nz: int) -> dict:
+    """{label: {"case", "sol"}}: iCIDR at ``nz`` for the case's material (``out``) and for
+    the fitted one (``out/fitted``); a fitted material iCIDR cannot run is a row with its
+    "error" (e.g. a fitted phi_c below the cell's phi0), not a crash."""
+    from compare.validate import run_continuum
+
+    rows = {"Table 1 (case)": {"case": case, "sol": run_continuum(case, out, nz,
+                                                                  progress=False)}}
+    (out / "fitted").mkdir(exist_ok=True)
+    try:
+        fcase = case.replace({f"material.{k}": v for k, v in fitted.items()})
+        rows["fitted (steady DEM)"] = {"case": fcase,
+                                      "sol": run_continuum(fcase, out / "fitted", nz,
+                                                           progress=False)}
+    except Exception as e:
+        rows["fitted (steady DEM)"] = {"case": None, "sol": None, "error": repr(e)}
+    return rows
+
+
+def evaluate_rows(rows: dict, ens, data, tolerance: float) -> dict:
+    """The prediction of each row's solution at the DEM values {label: (m,)}; each row gets
+    the paper's criterion ("paper", "worst") and the errors relative to the perturbation
+    amplitudes ("pert"), or the "error" of an iCIDR run that stopped before the DEM's last
+    time."""
+    from compare.validate import compare_to, perturbation_errors, verdict
+
+    preds = {}
+    for lab, r in rows.items():
+        if r["sol"] is None:
+            continue
+        try:
+            preds[lab] = data.predict(r["sol"])
+        except Exception as e:
+            r["error"] = repr(e)
+            continue
+        tab = compare_to(ens, r["sol"], r["case"])
+        r["paper"] = verdict(tab, tolerance)
+        r["worst"] = tab.worst
+        r["pert"] = perturbation_errors(ens, r["sol"], tab, r["case"])
+    return preds
+
+
+def _table_row(title: str, rows: dict, stats: dict, fn) -> str:
+    """One Markdown row: ``fn(row, statistics)`` per material, or why it was not evaluated."""
+    def cell(lab):
+        r = rows[lab]
+        if "error" in r or lab not in stats:
+            return "not evaluated: " + r.get("error", "")
+        return fn(r, stats[lab])
+
+    return f"| {title} | " + " | ".join(cell(lab) for lab in rows) + " |"
+
+
+def loop_markdown(case, out: Path, rows: dict, mats: dict, stats: dict) -> str:
+    """loop.md: the materials side by side, the paper's criterion, the errors relative to
+    the perturbations and the statistical verdict of each."""
+    from compare import verdict as vd
+
+    labels = list(rows)
+    lines = ["# icidr loop: steady DEM -> fitted material -> iCIDR -> transient DEM", "",
+             f"Fit: `{out / 'fit' / 'table1.md'}`; Table 1's full comparison: `report.md`.", "",
+             "| | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    for k in PARAMS:
+        lines.append(f"| {k} | " + " | ".join(f"{mats[lab][k]:.4g}" for lab in labels) + " |")
+    lines += [
+        _table_row("paper's criterion (largest relative error, our reading of the "
+                   "normalisation)", rows, stats,
+                   lambda r, s: f"{100 * r['worst'][0]:.2f} % ({r['worst'][1]} at "
+                                f"t = {r['worst'][2]:g})"),
+        _table_row("max error / a-hat (u), / b-hat (w), / phi perturbation", rows, stats,
+                   lambda r, s: ", ".join(f"{100 * r['pert'][f]['relative']:.0f} %"
+                                          for f in ("u", "w", "phi"))),
+        _table_row("statistic T (bootstrap SD)", rows, stats,
+                   lambda r, s: f"{s['statistic']:.1f} "
+                                f"({s.get('statistic_bootstrap_sd', float('nan')):.1f})"),
+        _table_row("p-value", rows, stats, lambda r, s: f"{s['p_value']:.4f}"),
+        _table_row(f"statistical verdict (alpha = {case.compare.alpha:g})", rows, stats,
+                   lambda r, s: s["verdict"]),
+        ""]
+    if stats:
+        lines += vd.explanation(next(iter(stats.values())))
+    return "\n".join(lines) + "\n"
+
+
 def run_loop(case, out_dir, *, progress=True, workers=None, repeats=None,
              fit_summary=None) -> dict:
+    """``icidr loop`` (module doc): loop.md, loop.json, fitted/; -> the summary.
+    ``fit_summary``: an ``icidr fit`` summary to use instead of running the fit."""
     from compare import verdict as vd
     from compare.forward import TransientData
     from compare.table1 import run_fit
-    from compare.validate import (compare_to, dem_ensemble_profiles, perturbation_errors,
-                                  run_continuum, validate, verdict)
+    from compare.validate import dem_ensemble_profiles, validate
     from dem import run_ensemble
     from icidr.provenance import versions, write_text_atomic
 
@@ -48,67 +133,13 @@ def run_loop(case, out_dir, *, progress=True, workers=None, repeats=None,
                        workers=workers, progress=False, repeats=repeats)
     ens = dem_ensemble_profiles(case, out / "dem", res.repeats, progress=False)
     data = TransientData.from_ensemble(ens, case)
-    nz = max(case.compare.validate_nz)
-    sol1 = run_continuum(case, out, nz, progress=False)
-    rows = {"Table 1 (case)": {"case": case, "sol": sol1}}
-    (out / "fitted").mkdir(exist_ok=True)
     _say("iCIDR on the fitted material", progress)
-    try:
-        fcase = case.replace({f"material.{k}": v for k, v in fitted.items()})
-        rows["fitted (steady DEM)"] = {"case": fcase,
-                                      "sol": run_continuum(fcase, out / "fitted", nz,
-                                                           progress=False)}
-    except Exception as e:  # e.g. a fitted phi_c below the cell's phi0: a row, not a crash
-        rows["fitted (steady DEM)"] = {"case": None, "sol": None, "error": repr(e)}
+    rows = icidr_rows(case, out, fitted, max(case.compare.validate_nz))
     mats = {"Table 1 (case)": {k: getattr(case.material, k) for k in PARAMS},
             "fitted (steady DEM)": fitted}
-    preds, errs = {}, {}
-    for lab, r in rows.items():
-        if r["sol"] is None:
-            continue
-        try:
-            preds[lab] = data.predict(r["sol"])
-        except Exception as e:  # iCIDR stopped before the DEM's last time
-            r["error"] = repr(e)
-            continue
-        tab = compare_to(ens, r["sol"], r["case"])
-        r["paper"] = verdict(tab, case.compare.tolerance)
-        r["worst"] = tab.worst
-        r["pert"] = perturbation_errors(ens, r["sol"], tab, r["case"])
-    stats = vd.compare_materials(data, preds, case)
-    labels = list(rows)
-    lines = ["# icidr loop: steady DEM -> fitted material -> iCIDR -> transient DEM", "",
-             f"Fit: `{out / 'fit' / 'table1.md'}`; Table 1's full comparison: `report.md`.", "",
-             "| | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
-    for k in PARAMS:
-        lines.append(f"| {k} | " + " | ".join(f"{mats[lab][k]:.4g}" for lab in labels) + " |")
-
-    def cell(lab, fn):
-        r = rows[lab]
-        if "error" in r or lab not in stats:
-            return "not evaluated: " + r.get("error", "")
-        return fn(r, stats[lab])
-
-    lines += [
-        "| paper's criterion (largest relative error, our reading of the normalisation) | " +
-        " | ".join(cell(lab, lambda r, s: f"{100 * r['worst'][0]:.2f} % ({r['worst'][1]} at "
-                                          f"t = {r['worst'][2]:g})") for lab in labels) + " |",
-        "| max error / a-hat (u), / b-hat (w), / phi perturbation | " +
-        " | ".join(cell(lab, lambda r, s: ", ".join(f"{100 * r['pert'][f]['relative']:.0f} %"
-                                                    for f in ("u", "w", "phi")))
-                   for lab in labels) + " |",
-        "| statistic T (bootstrap SD) | " +
-        " | ".join(cell(lab, lambda r, s: f"{s['statistic']:.1f} "
-                                          f"({s.get('statistic_bootstrap_sd', float('nan')):.1f})")
-                   for lab in labels) + " |",
-        "| p-value | " + " | ".join(cell(lab, lambda r, s: f"{s['p_value']:.4f}")
-                                    for lab in labels) + " |",
-        f"| statistical verdict (alpha = {case.compare.alpha:g}) | " +
-        " | ".join(cell(lab, lambda r, s: s["verdict"]) for lab in labels) + " |",
-        ""]
-    if stats:
-        lines += vd.explanation(next(iter(stats.values())))
-    write_text_atomic(out / "loop.md", "\n".join(lines) + "\n")
+    stats = vd.compare_materials(data, evaluate_rows(rows, ens, data, case.compare.tolerance),
+                                 case)
+    write_text_atomic(out / "loop.md", loop_markdown(case, out, rows, mats, stats))
     for s in stats.values():
         s.pop("residuals_se", None)
     summary = {"fitted_material": fitted, "fit_params": fit_summary.get("params"),
