@@ -72,22 +72,29 @@ def _case_of_repeat(rdir: Path) -> Case:
     return Case(validate(tomllib.loads(meta["case"])), str(rdir / "run.json"))
 
 
-def validate_movie(run_dir: Path, out: Path, *, fps: float = 4.0, repeat: int | None = None,
-                   progress=None) -> int:
-    """Particles and profiles at every transient frame of a validate run -> frames written."""
-    from compare.integrity import check_repeat, intact_profiles
-    from compare.ensemble import EnsembleProfiles
-    from continuum.io import read_profiles
+def _repeat_results(run_dir: Path) -> list:
+    """A RepeatResult per ``dem/repeat_NNN`` of a validate run, ok when its run.json says
+    finished."""
     from dem.ensemble import RepeatResult
 
-    reps = sorted((run_dir / "dem").glob("repeat_[0-9][0-9][0-9]"))
     results = []
-    for d in reps:
+    for d in sorted((run_dir / "dem").glob("repeat_[0-9][0-9][0-9]")):
         try:
             st = json.loads((d / "run.json").read_text()).get("status")
         except (OSError, ValueError):
             st = None
         results.append(RepeatResult(int(d.name[-3:]), 0, d, st == "finished"))
+    return results
+
+
+def validate_run(run_dir: Path, repeat: int | None, progress=None):
+    """(case, ensemble of the intact repeats, the repeat shown, its frames, the finest iCIDR
+    solution or None) of a validate run; a CaseError when nothing can be shown."""
+    from compare.ensemble import EnsembleProfiles
+    from compare.integrity import check_repeat, intact_profiles
+    from continuum.io import read_profiles
+
+    results = _repeat_results(run_dir)
     ok = [r for r in results if r.ok]
     if not ok:
         raise CaseError(f"{run_dir}: no finished DEM repeat under dem/ (run icidr validate)")
@@ -104,7 +111,43 @@ def validate_movie(run_dir: Path, out: Path, *, fps: float = 4.0, repeat: int | 
                         f"{[r.index for r in chk.used]}")
     frames, _ = check_repeat(pick.dir, case)
     ncs = sorted(run_dir.glob("icidr_nz*.nc"), key=lambda p: int(p.stem[8:]))
-    sol = read_profiles(ncs[-1]) if ncs else None
+    return case, ens, pick, frames, (read_profiles(ncs[-1]) if ncs else None)
+
+
+def _profile_limits(ens, sol) -> dict:
+    """x-range of each field's panel: DEM mean ± std and iCIDR, padded by 5 %."""
+    lims = {}
+    for name, _ in FIELDS:
+        lo = np.min(ens.mean[name] - ens.std[name])
+        hi = np.max(ens.mean[name] + ens.std[name])
+        if sol is not None:
+            v = getattr(sol, name)
+            lo, hi = min(lo, float(v.min())), max(hi, float(v.max()))
+        pad = 0.05 * (hi - lo or 1.0)
+        lims[name] = (lo - pad, hi + pad)
+    return lims
+
+
+def _plot_profiles(axs, ens, sol, t: float, lims: dict, H: float) -> None:
+    """The phi, u, w panels at time ``t``: DEM mean ± std at the nearest DEM time and iCIDR
+    at its nearest output time."""
+    k = int(np.argmin(np.abs(ens.t - t)))
+    for a, (name, label) in zip(axs, FIELDS):
+        a.cla()
+        a.errorbar(ens.mean[name][k], ens.z, xerr=ens.std[name][k], fmt="o", mfc="none",
+                   color="k", ms=4, label=f"DEM ({ens.n} repeats)")
+        if sol is not None:
+            j = int(np.argmin(np.abs(sol.t - t)))
+            a.plot(getattr(sol, name)[j], sol.z, "r-", label=f"iCIDR t = {sol.t[j]:.2f}")
+        a.set(xlim=lims[name], ylim=(0, H), xlabel=label)
+    axs[0].set_ylabel(r"$\hat z$")
+    axs[0].legend(fontsize=6, loc="lower left")
+
+
+def validate_movie(run_dir: Path, out: Path, *, fps: float = 4.0, repeat: int | None = None,
+                   progress=None) -> int:
+    """Particles and profiles at every transient frame of a validate run -> frames written."""
+    case, ens, pick, frames, sol = validate_run(run_dir, repeat, progress)
     H, V0 = case.cell.H, 1.0
 
     plt = _plt()
@@ -125,15 +168,7 @@ def validate_movie(run_dir: Path, out: Path, *, fps: float = 4.0, repeat: int | 
     axp.add_collection(coll)
     axp.set(xlim=(0, lx), ylim=(0, H), aspect="equal", xlabel="x", ylabel=r"$\hat z$")
     fig.colorbar(coll, cax=cax, label=r"$u_x - V_0 z/H$")
-    lims = {}
-    for name, _ in FIELDS:
-        lo = np.min(ens.mean[name] - ens.std[name])
-        hi = np.max(ens.mean[name] + ens.std[name])
-        if sol is not None:
-            v = getattr(sol, name)
-            lo, hi = min(lo, float(v.min())), max(hi, float(v.max()))
-        pad = 0.05 * (hi - lo or 1.0)
-        lims[name] = (lo - pad, hi + pad)
+    lims = _profile_limits(ens, sol)
 
     def update(i):
         t = float(np.atleast_1d(frames.time)[i])
@@ -142,17 +177,7 @@ def validate_movie(run_dir: Path, out: Path, *, fps: float = 4.0, repeat: int | 
         coll.set_offsets(np.column_stack([x, y]))
         coll.set_array(dv[i])
         axp.set_title(f"{pick.dir.name}: t = {t:.2f}", fontsize=9)
-        k = int(np.argmin(np.abs(ens.t - t)))
-        for a, (name, label) in zip(axs, FIELDS):
-            a.cla()
-            a.errorbar(ens.mean[name][k], ens.z, xerr=ens.std[name][k], fmt="o", mfc="none",
-                       color="k", ms=4, label=f"DEM ({ens.n} repeats)")
-            if sol is not None:
-                j = int(np.argmin(np.abs(sol.t - t)))
-                a.plot(getattr(sol, name)[j], sol.z, "r-", label=f"iCIDR t = {sol.t[j]:.2f}")
-            a.set(xlim=lims[name], ylim=(0, H), xlabel=label)
-        axs[0].set_ylabel(r"$\hat z$")
-        axs[0].legend(fontsize=6, loc="lower left")
+        _plot_profiles(axs, ens, sol, t, lims, H)
         fig.suptitle(f"DEM vs iCIDR, phi0 = {case.cell.phi0:g}, H = {H:g}, t = {t:.2f}",
                      fontsize=10)
 
