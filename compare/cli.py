@@ -168,7 +168,7 @@ def _common(p):
     add_dask_arg(p)
 
 
-def register(sub) -> None:
+def _validate_parser(sub) -> None:
     v = sub.add_parser("validate", help="transient DEM ensemble vs iCIDR (Figure 8): report, "
                        "errors, verdict vs the paper's 2.5 %%")
     add_case_args(v, optional=True, default="fig8_validate")
@@ -181,6 +181,9 @@ def register(sub) -> None:
     v.add_argument("--strict", action="store_true", help="exit code follows the statistical "
                    "verdict (0 only if 'consistent') instead of the paper's 2.5 %% criterion")
     v.set_defaults(func=_validate)
+
+
+def _fit_parser(sub) -> None:
     f = sub.add_parser("fit", help="steady DEM at several phi0 -> fit of mu(I), Phi(I) "
                        "(Table 1, Figure 1, [material] TOML)")
     add_case_args(f)
@@ -188,6 +191,9 @@ def register(sub) -> None:
                    "compare.fit_phi0 = 0.76..0.80)")
     _common(f)
     f.set_defaults(func=_fit)
+
+
+def _invert_parser(sub) -> None:
     i = sub.add_parser("invert", help="fit the material to the transient DEM with iCIDR as "
                        "forward model (reuses the repeats of `icidr validate --out DIR`)")
     add_case_args(i, optional=True, default="fig8_validate")
@@ -199,11 +205,17 @@ def register(sub) -> None:
     i.add_argument("--also", action="append", default=[], metavar="K=V[,K=V]",
                    help="another material to test, Table 1 with these changes, e.g. a=0.2")
     i.set_defaults(func=_invert)
+
+
+def _loop_parser(sub) -> None:
     lp = sub.add_parser("loop", help="closed loop: steady DEM fit -> fitted [material] -> "
                         "iCIDR -> transient comparison, Table 1 and fitted side by side")
     add_case_args(lp, optional=True, default="fig8_validate")
     _common(lp)
     lp.set_defaults(func=_loop)
+
+
+def _paper_parser(sub) -> None:
     p = sub.add_parser("paper", help="regenerate Figures 1-4, 6-8 and Table 1 in one report")
     p.add_argument("--out", default=None, help="output directory (default icidr_paper)")
     p.add_argument("--quick", action="store_true", help="reduced runs (fewer repeats, "
@@ -212,6 +224,9 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true")
     add_dask_arg(p)
     p.set_defaults(func=_paper)
+
+
+def _beyond_parser(sub) -> None:
     b = sub.add_parser("beyond", help="results beyond the paper: precision Figure 8 (phi, "
                        "stresses), the slow phi mode to t = 150")
     b.add_argument("--out", default=None, help="output directory (default icidr_beyond)")
@@ -223,6 +238,9 @@ def register(sub) -> None:
     b.add_argument("--quiet", action="store_true")
     add_dask_arg(b)
     b.set_defaults(func=_beyond)
+
+
+def _map_parser(sub) -> None:
     m = sub.add_parser("map", help="validation map: the transient comparison at phi0 0.76, "
                        "0.78, 0.80 x two amplitudes and a cell with H = 60")
     add_case_args(m, optional=True, default="fig8_validate")
@@ -231,10 +249,16 @@ def register(sub) -> None:
                    "phi0_<phi0>/ steady states the H = 30 states start from")
     _common(m)
     m.set_defaults(func=_map)
+
+
+def _smoke_parser(sub) -> None:
     s = sub.add_parser("smoke", help="small-N DEM run on 2 MPI ranks; non-zero exit if "
                        "anything is off")
     s.add_argument("--out", default=None, help="keep the run in this directory")
     s.set_defaults(func=_smoke)
+
+
+def _movie_parser(sub) -> None:
     m = sub.add_parser("movie", help="movie of a validate run (particles beside the phi, u, "
                        "w profiles, DEM vs iCIDR) or of a continuum run (profiles vs time)")
     m.add_argument("run_dir", metavar="RUN_DIR", help="an `icidr validate --out` directory, "
@@ -249,3 +273,10 @@ def register(sub) -> None:
                    "at most this many of the output times, evenly chosen (default 120)")
     m.add_argument("--quiet", action="store_true")
     m.set_defaults(func=_movie)
+
+
+def register(sub) -> None:
+    """The sub-commands of compare/ (entry point ``icidr.commands``: compare)."""
+    for add in (_validate_parser, _fit_parser, _invert_parser, _loop_parser, _paper_parser,
+                _beyond_parser, _map_parser, _smoke_parser, _movie_parser):
+        add(sub)
