@@ -108,6 +108,46 @@ def _profile_side(chi2_at, best, chi2_best, bound, step, delta, max_steps):
     return float("nan")
 
 
+def _covariance(J) -> np.ndarray:
+    """(J^T J)^-1 (pseudo-inverse; NaN if it cannot be formed): the covariance of the
+    stated errors."""
+    try:
+        return np.linalg.pinv(J.T @ J, rcond=1e-15)
+    except np.linalg.LinAlgError:
+        return np.full((J.shape[1], J.shape[1]), np.nan)
+
+
+def _profile_chi2(residuals, best, i: int, others: list, lower, upper):
+    """v -> the profile chi^2 of parameter ``i``: chi^2 minimised over ``others`` (from the
+    best fit) with x_i = v."""
+    def chi2_at(v):
+        x = best.copy()
+        x[i] = v
+        if not others:
+            return float(np.sum(residuals(x) ** 2))
+
+        def r(xo):
+            y = x.copy()
+            y[others] = xo
+            return residuals(y)
+
+        s = _solve(r, best[others], lower[others], upper[others])
+        return float(np.sum(s.fun ** 2))
+
+    return chi2_at
+
+
+def _profile_interval(chi2_at, best: float, chi2: float, lower: float, upper: float,
+                      sd: float, at_bound: bool, delta: float, max_steps: int) -> Interval:
+    """The interval where the profile chi^2 <= chi2 + delta, walked out on each side in
+    steps starting at the Fisher ``sd`` (at most half the value)."""
+    step = sd if np.isfinite(sd) and sd > 0 else 0.1 * max(abs(best), 1e-3)
+    step = min(step, 0.5 * max(abs(best), 1e-3)) if np.isfinite(step) else step
+    lo = _profile_side(chi2_at, best, chi2, lower, -step, delta, max_steps)
+    hi = _profile_side(chi2_at, best, chi2, upper, step, delta, max_steps)
+    return Interval(float(best), float(lo), float(hi), bool(at_bound))
+
+
 def fit(residuals, x0, names, lower, upper, *, fixed: dict | None = None, delta: float = 1.0,
         max_steps: int = 40, profiles: bool = True) -> FitResult:
     """Bounded least squares of ``residuals(x_all)`` over the parameters not in ``fixed``.
@@ -125,61 +165,32 @@ def fit(residuals, x0, names, lower, upper, *, fixed: dict | None = None, delta:
         if n in fixed:
             x_all[i] = fixed[n]
 
-    def full(xf, hold=None):
+    def full(xf):
         x = x_all.copy()
-        idx = [i for i in free if i != hold]
-        x[idx] = xf
+        x[free] = xf
         return x
 
-    def r_free(xf):
-        return residuals(full(xf))
-
     lo_f, up_f = lower[free], upper[free]
-    sol = _solve(r_free, x_all[free], lo_f, up_f)
+    sol = _solve(lambda xf: residuals(full(xf)), x_all[free], lo_f, up_f)
     best = full(sol.x)
-    x_all = best.copy()
     chi2 = float(np.sum(sol.fun ** 2))
-    J = sol.jac
-    try:
-        cov = np.linalg.pinv(J.T @ J, rcond=1e-15)
-    except np.linalg.LinAlgError:
-        cov = np.full((len(free), len(free)), np.nan)
+    cov = _covariance(sol.jac)
     sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     tol = 1e-6 * np.where(np.isfinite(up_f - lo_f), up_f - lo_f, np.maximum(1.0, abs(sol.x)))
     at_bound = (np.abs(sol.x - lo_f) <= tol) | (np.abs(sol.x - up_f) <= tol)
-
     intervals = {}
     for k, i in enumerate(free):
-        others = [j for j in free if j != i]
-
-        def chi2_at(v, i=i, others=others):
-            x = x_all.copy()
-            x[i] = v
-            if not others:
-                return float(np.sum(residuals(x) ** 2))
-
-            def r(xo):
-                y = x.copy()
-                y[others] = xo
-                return residuals(y)
-
-            s = _solve(r, best[others], lower[others], upper[others])
-            return float(np.sum(s.fun ** 2))
-
-        if not profiles:
+        if profiles:
+            chi2_at = _profile_chi2(residuals, best, i, [j for j in free if j != i], lower,
+                                    upper)
+            intervals[names[i]] = _profile_interval(chi2_at, best[i], chi2, lower[i],
+                                                    upper[i], sd[k], at_bound[k], delta,
+                                                    max_steps)
+        else:
             intervals[names[i]] = Interval(float(best[i]), float(best[i] - sd[k]),
                                            float(best[i] + sd[k]), bool(at_bound[k]))
-            continue
-        step = sd[k] if np.isfinite(sd[k]) and sd[k] > 0 else 0.1 * max(abs(best[i]), 1e-3)
-        step = min(step, 0.5 * max(abs(best[i]), 1e-3)) if np.isfinite(step) else step
-        lo = _profile_side(chi2_at, best[i], chi2, lower[i], -step, delta, max_steps)
-        hi = _profile_side(chi2_at, best[i], chi2, upper[i], step, delta, max_steps)
-        intervals[names[i]] = Interval(float(best[i]), float(lo), float(hi), bool(at_bound[k]))
-
     params = {n: float(best[i]) for i, n in enumerate(names)}
-    errors = {}
-    for k, i in enumerate(free):
-        n = names[i]
-        errors[n] = float(sd[k]) if intervals[n].constrained else float("nan")
+    errors = {names[i]: float(sd[k]) if intervals[names[i]].constrained else float("nan")
+              for k, i in enumerate(free)}
     return FitResult(tuple(names[i] for i in free), params, errors, cov, intervals, chi2,
                      len(sol.fun) - len(free), fixed)
