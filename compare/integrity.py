@@ -57,6 +57,48 @@ class _FrameScan:
     problems: list
 
 
+def _scan_frame(lines: list, i: int, n_atoms: int) -> tuple[_FrameScan, int | None]:
+    """The frame whose ``ITEM: TIMESTEP`` is ``lines[i]``: its header and atom lines
+    checked; with the index of the line after it, or None when the file cannot be read on
+    (a broken header)."""
+    n = len(lines)
+
+    def expect(k, head):
+        return k < n and lines[k].startswith(head)
+
+    fr = _FrameScan(None, i + 1, [])
+    try:
+        fr.step = int(lines[i + 1])
+    except (IndexError, ValueError):
+        fr.problems.append(f"line {i + 2}: the timestep is not an integer "
+                           f"({lines[i + 1][:40] if i + 1 < n else 'end of file'!r})")
+        return fr, None
+    if not expect(i + 2, "ITEM: NUMBER OF ATOMS"):
+        fr.problems.append(f"truncated or broken header at line {i + 3}")
+        return fr, None
+    try:
+        na = int(lines[i + 3])
+    except (IndexError, ValueError):
+        fr.problems.append(f"line {i + 4}: the number of atoms is not an integer")
+        return fr, None
+    if na != n_atoms:
+        fr.problems.append(f"line {i + 4}: {na} atoms, the case has {n_atoms}")
+    if not expect(i + 4, "ITEM: BOX BOUNDS") or not expect(i + 8, "ITEM: ATOMS"):
+        fr.problems.append(f"truncated or broken header at line {i + 5}")
+        return fr, None
+    ncol = len(lines[i + 8].split()) - 2
+    first = k = i + 9
+    while k < n and k < first + na and not lines[k].startswith("ITEM:"):
+        if len(lines[k].split()) != ncol and len(fr.problems) < 3:
+            fr.problems.append(f"line {k + 1}: {len(lines[k].split())} columns, expected "
+                               f"{ncol}")
+        k += 1
+    if k - first < na:
+        end = "the file ends" if k >= n else f"line {k + 1} starts a new frame"
+        fr.problems.append(f"truncated: {k - first} of {na} atom lines ({end})")
+    return fr, k
+
+
 def scan_dump(path: Path, n_atoms: int) -> tuple[list[_FrameScan], list[str]]:
     """Structure of every frame (header lines, atom-line count and columns), no values.
 
@@ -72,53 +114,16 @@ def scan_dump(path: Path, n_atoms: int) -> tuple[list[_FrameScan], list[str]]:
     lines = text.split("\n")
     if lines and lines[-1] == "":
         lines.pop()
-    i, n = 0, len(lines)
-
-    def expect(k, head):
-        return k < n and lines[k].startswith(head)
-
-    while i < n:
+    i = 0
+    while i is not None and i < len(lines):
         if not lines[i].startswith("ITEM: TIMESTEP"):
             msg = f"line {i + 1}: expected 'ITEM: TIMESTEP', found {lines[i][:40]!r}"
-            if frames:
-                frames[-1].problems.append(msg)
-            else:
+            if not frames:
                 return frames, [msg]
+            frames[-1].problems.append(msg)
             break
-        fr = _FrameScan(None, i + 1, [])
+        fr, i = _scan_frame(lines, i, n_atoms)
         frames.append(fr)
-        try:
-            fr.step = int(lines[i + 1])
-        except (IndexError, ValueError):
-            fr.problems.append(f"line {i + 2}: the timestep is not an integer "
-                               f"({lines[i + 1][:40] if i + 1 < n else 'end of file'!r})")
-            break
-        if not expect(i + 2, "ITEM: NUMBER OF ATOMS"):
-            fr.problems.append(f"truncated or broken header at line {i + 3}")
-            break
-        try:
-            na = int(lines[i + 3])
-        except (IndexError, ValueError):
-            fr.problems.append(f"line {i + 4}: the number of atoms is not an integer")
-            break
-        if na != n_atoms:
-            fr.problems.append(f"line {i + 4}: {na} atoms, the case has {n_atoms}")
-        if not expect(i + 4, "ITEM: BOX BOUNDS") or not expect(i + 8, "ITEM: ATOMS"):
-            fr.problems.append(f"truncated or broken header at line {i + 5}")
-            break
-        ncol = len(lines[i + 8].split()) - 2
-        first = i + 9
-        k = first
-        while k < n and k < first + na and not lines[k].startswith("ITEM:"):
-            if len(lines[k].split()) != ncol and len(fr.problems) < 3:
-                fr.problems.append(f"line {k + 1}: {len(lines[k].split())} columns, expected "
-                                   f"{ncol}")
-            k += 1
-        got = k - first
-        if got < na:
-            end = "the file ends" if k >= n else f"line {k + 1} starts a new frame"
-            fr.problems.append(f"truncated: {got} of {na} atom lines ({end})")
-        i = k
     return frames, []
 
 
@@ -146,52 +151,41 @@ def expected_steps(case, stage: str) -> list[int]:
     return list(sch.transient_frames if stage == "transient" else sch.steady_frames)
 
 
-def check_repeat(rdir, case, stage: str = "transient"):
-    """(stacked Frame or None, [Damage]) of ``<rdir>/<stage>.dump`` (see the module)."""
-    rdir = Path(rdir)
-    name = f"{rdir.name}/{stage}.dump"
-    path = rdir / f"{stage}.dump"
-    n_atoms = case.dem.n_particles
-    try:
-        meta = json.loads((rdir / "run.json").read_text())
-        dt = float(meta["dt"])
-        step0 = (int(meta["transient_t0_step"]) if stage == "transient"
-                 else int(meta.get("stage_end_steps", {}).get("prepare", 0)))
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        return None, [Damage(f"{rdir.name}/run.json", f"cannot be read: {e}")]
-    try:
-        scans, file_problems = scan_dump(path, n_atoms)
-    except FileNotFoundError:
-        return None, [Damage(name, "missing")]
-    except OSError as e:
-        return None, [Damage(name, f"cannot be read: {e.strerror or e}")]
-    damage = [Damage(name, p) for p in file_problems]
+def _stage_clock(rdir: Path, stage: str) -> tuple[float, int]:
+    """(dt, the step of t = 0) of ``stage`` from run.json: the transient's t0 step, or the
+    end of the preparation for the steady stage."""
+    meta = json.loads((rdir / "run.json").read_text())
+    step0 = (int(meta["transient_t0_step"]) if stage == "transient"
+             else int(meta.get("stage_end_steps", {}).get("prepare", 0)))
+    return float(meta["dt"]), step0
 
-    def t_of(step):
-        return None if step is None else round((step - step0) * dt, 9)
 
-    for k, fr in enumerate(scans):
-        damage += [Damage(name, p, k, t_of(fr.step)) for p in fr.problems]
-    frames = []
-    if not damage:
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                for f in iter_dump(path, dt=dt, step0=step0):
-                    frames.append(f)
-        except Exception as e:  # a value MDAnalysis cannot parse: name the line
-            k = len(frames)
-            what = _bad_value_line(path, scans[k], n_atoms) if k < len(scans) else str(e)
-            damage.append(Damage(name, what, k, t_of(scans[k].step) if k < len(scans)
-                                 else None))
-        for k, f in enumerate(frames):
-            arrays = [f.y, f.vx, f.vy, f.radius, f.mass] + ([f.stress] if f.stress is not None
-                                                           else [])
-            if not all(np.isfinite(a).all() for a in arrays):
-                damage.append(Damage(name, "non-finite value (nan or inf)", k,
-                                     t_of(scans[k].step)))
-    # times: exactly the scheduled frames
-    want = expected_steps(case, stage)
+def _value_damage(path: Path, name: str, scans: list, n_atoms: int, dt: float, step0: int,
+                  t_of) -> tuple[list, list[Damage]]:
+    """The frames of a structurally sound dump, and the damage of its values: a token that
+    is not a number (its line named) or a value that is not finite."""
+    frames, damage = [], []
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for f in iter_dump(path, dt=dt, step0=step0):
+                frames.append(f)
+    except Exception as e:  # a value MDAnalysis cannot parse: name the line
+        k = len(frames)
+        what = _bad_value_line(path, scans[k], n_atoms) if k < len(scans) else str(e)
+        damage.append(Damage(name, what, k, t_of(scans[k].step) if k < len(scans) else None))
+    for k, f in enumerate(frames):
+        arrays = [f.y, f.vx, f.vy, f.radius, f.mass] + ([f.stress] if f.stress is not None
+                                                       else [])
+        if not all(np.isfinite(a).all() for a in arrays):
+            damage.append(Damage(name, "non-finite value (nan or inf)", k, t_of(scans[k].step)))
+    return frames, damage
+
+
+def _time_damage(name: str, scans: list, want: list, t_of) -> list[Damage]:
+    """Frames at the wrong times: a step not in ``want`` (the scheduled output steps), a
+    repeated step, scheduled steps without a frame."""
+    damage = []
     have = [fr.step for fr in scans if fr.step is not None]
     for k, s in enumerate(have):
         if s not in want:
@@ -204,6 +198,36 @@ def check_repeat(rdir, case, stage: str = "transient"):
         ts = ", ".join(f"{t_of(s):g}" for s in missing)
         damage.append(Damage(name, f"no frame for t = {ts} ({len(have)} of {len(want)} "
                                "frames in the file)"))
+    return damage
+
+
+def check_repeat(rdir, case, stage: str = "transient"):
+    """(stacked Frame or None, [Damage]) of ``<rdir>/<stage>.dump`` (see the module)."""
+    rdir = Path(rdir)
+    name = f"{rdir.name}/{stage}.dump"
+    path = rdir / f"{stage}.dump"
+    n_atoms = case.dem.n_particles
+    try:
+        dt, step0 = _stage_clock(rdir, stage)
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        return None, [Damage(f"{rdir.name}/run.json", f"cannot be read: {e}")]
+    try:
+        scans, file_problems = scan_dump(path, n_atoms)
+    except FileNotFoundError:
+        return None, [Damage(name, "missing")]
+    except OSError as e:
+        return None, [Damage(name, f"cannot be read: {e.strerror or e}")]
+
+    def t_of(step):
+        return None if step is None else round((step - step0) * dt, 9)
+
+    damage = [Damage(name, p) for p in file_problems]
+    for k, fr in enumerate(scans):
+        damage += [Damage(name, p, k, t_of(fr.step)) for p in fr.problems]
+    frames = []
+    if not damage:
+        frames, damage = _value_damage(path, name, scans, n_atoms, dt, step0, t_of)
+    damage += _time_damage(name, scans, expected_steps(case, stage), t_of)
     if damage:
         return None, damage
     return stack(frames), []
