@@ -65,24 +65,29 @@ def sig(x: float, n: int = 3) -> str:
     return f"{x:.{n}g}"
 
 
-def continuum_rows(res: dict) -> list[Row]:
-    """Figures 2, 4a, 4b, 6, 7 from :func:`continuum.figures.make_figures`."""
+def _fig2_rows(res: dict) -> list[Row]:
+    """Figure 2d: the ill-posed region (chi > 0) of IC (3.16) lies in the domain's centre."""
+    if "fig2_chi_positive_range" not in res:
+        return []
+    lo, hi = res["fig2_chi_positive_range"]
+    return [Row("2d", "where mu(I),Phi(I) from IC (3.16) is ill-posed (chi > 0)",
+                f"{lo:.2f} ≤ z ≤ {hi:.2f}", "the centre of the domain (z = 15)",
+                _word(lo < 15.0 < hi))]
+
+
+def _fig4_rows(res: dict) -> list[Row]:
+    """Figure 4: the blow-up time t* of Chebyshev Nz = 201 (within T_STAR_TOL), FD Nz = 47
+    without blow-up, t* decreasing as Nz grows (ill-posedness)."""
     rows = []
-    if "fig2_chi_positive_range" in res:
-        lo, hi = res["fig2_chi_positive_range"]
-        rows.append(Row("2d", "where mu(I),Phi(I) from IC (3.16) is ill-posed (chi > 0)",
-                        f"{lo:.2f} ≤ z ≤ {hi:.2f}", "the centre of the domain (z = 15)",
-                        _word(lo < 15.0 < hi)))
     if "fig4a_t_star" in res:
         t = res["fig4a_t_star"]
         paper = res.get("fig4a_t_star_paper", 0.01052)
+        what = "blow-up time t* of Chebyshev Nz = 201, mu(I),Phi(I)"
         if t is None:
-            rows.append(Row("4a", "blow-up time t* of Chebyshev Nz = 201, mu(I),Phi(I)",
-                            "no blow-up", f"{paper:g}", DISAGREES))
+            rows.append(Row("4a", what, "no blow-up", f"{paper:g}", DISAGREES))
         else:
             rel = (t - paper) / paper
-            rows.append(Row("4a", "blow-up time t* of Chebyshev Nz = 201, mu(I),Phi(I)",
-                            f"{t:.5f} ({100 * rel:+.1f} %; tolerance ± "
+            rows.append(Row("4a", what, f"{t:.5f} ({100 * rel:+.1f} %; tolerance ± "
                             f"{100 * T_STAR_TOL:g} %)", f"{paper:g}",
                             _word(abs(rel) <= T_STAR_TOL)))
     st = res.get("fig4a_status", {})
@@ -99,33 +104,48 @@ def continuum_rows(res: dict) -> list[Row]:
                         ", ".join(f"{t:.3g}" for _, t in pairs) + " at Nz = " +
                         ", ".join(str(n) for n, _ in pairs),
                         "decreases (ill-posed)", _word(dec)))
-    for fig in ("fig6", "fig7"):
-        no = fig[3:]
-        if f"{fig}_status" in res:
-            s47, s201 = res[f"{fig}_status"]
-            rows.append(Row(no, "iCIDR Nz = 47 and 201 runs", f"{s47}, {s201}".replace("_", " "),
-                            "no blow-up", _word(s47 == s201 == "finished")))
-        diff = res.get(f"{fig}_max_diff_47_vs_201")
-        if diff:
-            ok = all(diff[f] < GRID_TOL[f] for f in diff)
-            rows.append(Row(no, "largest |Nz = 47 − Nz = 201| of phi, u, w",
-                            ", ".join(f"{f} {diff[f]:.1e}" for f in ("phi", "u", "w")
-                                      if f in diff) + " (tolerance " +
-                            ", ".join(f"{GRID_TOL[f]:.0e}" for f in ("phi", "u", "w")
-                                      if f in diff) + ")",
-                            "on top of one another", _word(ok)))
-        if f"{fig}_w_max_end" in res:
-            w = res[f"{fig}_w_max_end"]
-            rows.append(Row(no, "|w|max at the last time", f"{w:.1e} (tolerance "
-                            f"{W_END_TOL:.0e})", "decays to the steady state w = 0",
-                            _word(w < W_END_TOL)))
-    peaks = res.get("fig7_w_max_local_max_t")
-    if peaks is not None:
-        ok = len(peaks) == 1 and 2.0 <= peaks[0] <= 4.0
-        rows.append(Row("7e", "time of the local maximum of |w|max",
-                        ("t = " + ", ".join(f"{p:.1f}" for p in peaks)) if peaks else "none",
-                        "near t = 3", _word(ok)))
     return rows
+
+
+def _icidr_figure_rows(res: dict, fig: str) -> list[Row]:
+    """Figures 6, 7 (iCIDR): both grids finish, agree within GRID_TOL, and |w|max decays
+    below W_END_TOL."""
+    no, rows = fig[3:], []
+    if f"{fig}_status" in res:
+        s47, s201 = res[f"{fig}_status"]
+        rows.append(Row(no, "iCIDR Nz = 47 and 201 runs", f"{s47}, {s201}".replace("_", " "),
+                        "no blow-up", _word(s47 == s201 == "finished")))
+    diff = res.get(f"{fig}_max_diff_47_vs_201")
+    if diff:
+        fs = [f for f in ("phi", "u", "w") if f in diff]
+        rows.append(Row(no, "largest |Nz = 47 − Nz = 201| of phi, u, w",
+                        ", ".join(f"{f} {diff[f]:.1e}" for f in fs) + " (tolerance " +
+                        ", ".join(f"{GRID_TOL[f]:.0e}" for f in fs) + ")",
+                        "on top of one another", _word(all(diff[f] < GRID_TOL[f]
+                                                           for f in diff))))
+    if f"{fig}_w_max_end" in res:
+        w = res[f"{fig}_w_max_end"]
+        rows.append(Row(no, "|w|max at the last time", f"{w:.1e} (tolerance "
+                        f"{W_END_TOL:.0e})", "decays to the steady state w = 0",
+                        _word(w < W_END_TOL)))
+    return rows
+
+
+def _fig7e_rows(res: dict) -> list[Row]:
+    """Figure 7e: one local maximum of |w|max, near t = 3."""
+    peaks = res.get("fig7_w_max_local_max_t")
+    if peaks is None:
+        return []
+    ok = len(peaks) == 1 and 2.0 <= peaks[0] <= 4.0
+    return [Row("7e", "time of the local maximum of |w|max",
+                ("t = " + ", ".join(f"{p:.1f}" for p in peaks)) if peaks else "none",
+                "near t = 3", _word(ok))]
+
+
+def continuum_rows(res: dict) -> list[Row]:
+    """Figures 2, 4a, 4b, 6, 7 from :func:`continuum.figures.make_figures`."""
+    return (_fig2_rows(res) + _fig4_rows(res) + _icidr_figure_rows(res, "fig6")
+            + _icidr_figure_rows(res, "fig7") + _fig7e_rows(res))
 
 
 PARAM_WORDS = {
