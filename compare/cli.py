@@ -7,7 +7,8 @@ from pathlib import Path
 
 from icidr import errors
 from icidr.case import CaseError
-from icidr.arguments import add_case_args, add_dask_arg, case_from_args, positive_int, writable_dir
+from icidr.arguments import (add_case_args, add_dask_arg, case_from_args, positive_int,
+                             writable_dir)
 from icidr.provenance import begin_results, finish_results
 
 

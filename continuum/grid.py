@@ -80,9 +80,9 @@ def shear_cell_conditions(u_bottom: float = 0.0, u_top: float = 1.0) -> dict:
 
 
 class Walls:
-    """Dirichlet conditions at the wall nodes: ``fixed`` maps (field, wall) pairs, field in
-    :data:`FIELDS` and wall in :data:`WALLS`, to the value there; every other node value is
-    an unknown.
+    """Dirichlet conditions at the wall nodes: ``dirichlet`` maps (field, wall) pairs, field
+    in :data:`FIELDS` and wall in :data:`WALLS`, to the value there; every other node value
+    is an unknown.
 
     :meth:`shear_cell` (and ``Walls(n, u_top=...)``, which ShearCellModel calls) builds the
     shear cell's (3.9). :attr:`fixed` is the (3, n) mask of the (phi, u, w) x node values the
@@ -90,19 +90,18 @@ class Walls:
     order phi, u, w (:attr:`unknown`, indices into the flat (3 n) array)."""
 
     def __init__(self, n: int, u_bottom: float | None = None, u_top: float | None = None, *,
-                 fixed: dict | None = None):
-        if fixed is None:  # the shear cell
-            fixed = shear_cell_conditions(0.0 if u_bottom is None else u_bottom,
-                                          1.0 if u_top is None else u_top)
+                 dirichlet: dict | None = None):
+        if dirichlet is None:  # the shear cell
+            dirichlet = shear_cell_conditions(0.0 if u_bottom is None else u_bottom,
+                                              1.0 if u_top is None else u_top)
         elif u_bottom is not None or u_top is not None:
-            raise TypeError("Walls: give fixed={(field, wall): value} or the shear cell's "
-                            "u_bottom, u_top, not both")
-        self.conditions = dict(fixed)
+            raise TypeError("Walls: give dirichlet={(field, wall): value} or the shear "
+                            "cell's u_bottom, u_top, not both")
         self.values = np.zeros((3, n))
         self.fixed = np.zeros((3, n), dtype=bool)
-        for (name, wall), value in self.conditions.items():
+        for (name, wall), value in dirichlet.items():
             if name not in FIELDS or wall not in WALLS:
-                raise ValueError(f"Walls: fixed key {(name, wall)!r}: allowed is (field, "
+                raise ValueError(f"Walls: dirichlet key {(name, wall)!r}: allowed is (field, "
                                  f"wall) with field in {FIELDS} and wall in {tuple(WALLS)}")
             f, node = FIELDS.index(name), WALLS[wall]
             self.fixed[f, node] = True
@@ -112,7 +111,7 @@ class Walls:
     @classmethod
     def shear_cell(cls, n: int, u_bottom: float = 0.0, u_top: float = 1.0) -> Walls:
         """The shear cell's walls (3.9): u(0) = u_bottom, u(H) = u_top, w(0) = w(H) = 0."""
-        return cls(n, fixed=shear_cell_conditions(u_bottom, u_top))
+        return cls(n, dirichlet=shear_cell_conditions(u_bottom, u_top))
 
     def full(self, y, dtype=None):
         """(3, n) array of (phi, u, w) on all nodes: the unknowns ``y`` and the wall values."""

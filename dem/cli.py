@@ -6,7 +6,8 @@ import sys
 
 from icidr import errors
 from icidr.case import CaseError
-from icidr.arguments import add_case_args, add_dask_arg, case_from_args, positive_int, writable_dir
+from icidr.arguments import (add_case_args, add_dask_arg, case_from_args, positive_int,
+                             writable_dir)
 
 
 def _dem(args) -> int:

@@ -88,7 +88,7 @@ def test_shear_cell_walls_are_todays(n):
 def test_walls_declared_per_field_and_wall_round_trip():
     """Another geometry: w fixed at the top only (u and phi free everywhere)."""
     n = 5
-    w = Walls(n, fixed={("w", "top"): 0.25})
+    w = Walls(n, dirichlet={("w", "top"): 0.25})
     assert w.unknown.tolist() == list(range(3 * n - 1))
     y = np.random.default_rng(1).random(3 * n - 1)
     full = w.full(y)
@@ -96,14 +96,14 @@ def test_walls_declared_per_field_and_wall_round_trip():
     assert np.array_equal(full.reshape(-1)[:-1], y)
     assert np.array_equal(w.pack(full), y)
     assert np.array_equal(w.full(w.pack(full)), full)
-    both = Walls(n, fixed={("phi", "bottom"): 0.6, ("u", "top"): 2.0})
+    both = Walls(n, dirichlet={("phi", "bottom"): 0.6, ("u", "top"): 2.0})
     assert both.unknown.tolist() == [*range(1, n), *range(n, 2 * n - 1), *range(2 * n, 3 * n)]
     f = both.full(np.zeros(3 * n - 2))
     assert f[0, 0] == 0.6 and f[1, -1] == 2.0 and np.count_nonzero(f) == 2
     with pytest.raises(ValueError, match="'p', 'top'"):
-        Walls(n, fixed={("p", "top"): 0.0})
+        Walls(n, dirichlet={("p", "top"): 0.0})
     with pytest.raises(TypeError):
-        Walls(n, u_top=1.0, fixed={("w", "top"): 0.0})
+        Walls(n, u_top=1.0, dirichlet={("w", "top"): 0.0})
 
 
 @pytest.mark.parametrize("scheme", list(GRIDS))
