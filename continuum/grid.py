@@ -84,19 +84,11 @@ class Walls:
     in :data:`FIELDS` and wall in :data:`WALLS`, to the value there; every other node value
     is an unknown.
 
-    :meth:`shear_cell` (and ``Walls(n, u_top=...)``, which ShearCellModel calls) builds the
-    shear cell's (3.9). :attr:`fixed` is the (3, n) mask of the (phi, u, w) x node values the
+    :meth:`shear_cell` builds the shear cell's (3.9). :attr:`fixed` is the (3, n) mask of the (phi, u, w) x node values the
     walls set, :attr:`values` those values; the model's unknowns are the others, in the block
     order phi, u, w (:attr:`unknown`, indices into the flat (3 n) array)."""
 
-    def __init__(self, n: int, u_bottom: float | None = None, u_top: float | None = None, *,
-                 dirichlet: dict | None = None):
-        if dirichlet is None:  # the shear cell
-            dirichlet = shear_cell_conditions(0.0 if u_bottom is None else u_bottom,
-                                              1.0 if u_top is None else u_top)
-        elif u_bottom is not None or u_top is not None:
-            raise TypeError("Walls: give dirichlet={(field, wall): value} or the shear "
-                            "cell's u_bottom, u_top, not both")
+    def __init__(self, n: int, *, dirichlet: dict):
         self.values = np.zeros((3, n))
         self.fixed = np.zeros((3, n), dtype=bool)
         for (name, wall), value in dirichlet.items():

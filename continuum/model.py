@@ -73,7 +73,7 @@ class ShearCellModel:
     def __init__(self, grid, rheology: Rheology, u_top: float = 1.0):
         self.grid, self.rheo, self.u_top = grid, rheology, float(u_top)
         self.n = grid.n
-        self.walls = Walls(grid.n, u_top=self.u_top)
+        self.walls = Walls.shear_cell(grid.n, u_top=self.u_top)
         # indices of the unknowns in the full (phi, u, w) vector of length 3n
         self.unknown = self.walls.unknown
         self.size = self.unknown.size
@@ -96,7 +96,7 @@ class ShearCellModel:
     # -- state packing ----------------------------------------------------------------------
     def pack(self, phi, u, w):
         """The unknowns of the fields (phi, u, w) given on all nodes (the walls dropped)."""
-        return np.stack((phi, u, w)).reshape(-1)[self.unknown]
+        return self.walls.pack(np.stack((phi, u, w)))
 
     def unpack(self, y):
         """(phi, u, w) on all nodes, the walls set by (3.9)."""

@@ -61,7 +61,7 @@ def test_grid_interpolation_is_the_schemes_own(scheme):
 
 
 def test_walls_fix_u_and_w_at_the_walls_only():
-    w = Walls(6, u_top=1.0)
+    w = Walls.shear_cell(6, u_top=1.0)
     assert list(w.unknown) == list(range(6)) + [7, 8, 9, 10] + [13, 14, 15, 16]
     full = w.full(np.arange(14.0))
     assert full[1, 0] == 0 and full[1, -1] == 1 and full[2, 0] == full[2, -1] == 0
@@ -70,12 +70,12 @@ def test_walls_fix_u_and_w_at_the_walls_only():
 
 @pytest.mark.parametrize("n", [3, 6, 41])
 def test_shear_cell_walls_are_todays(n):
-    """The named constructor, the call ShearCellModel makes and a model's walls all give the
+    """The named constructor (what ShearCellModel builds) and a model's walls give the
     unknowns of (3.9): every phi, u and w without their two wall nodes, in that order."""
     today = [*range(n), *range(n + 1, 2 * n - 1), *range(2 * n + 1, 3 * n - 1)]
     values = np.zeros((3, n))
     values[1, -1] = 0.7
-    for w in (Walls.shear_cell(n, u_top=0.7), Walls(n, u_top=0.7), Walls(n, 0.0, 0.7)):
+    for w in (Walls.shear_cell(n, u_top=0.7), Walls.shear_cell(n, 0.0, 0.7)):
         assert w.unknown.tolist() == today
         assert np.array_equal(w.values, values)
         y = np.arange(len(today), dtype=float) + 1
@@ -103,7 +103,7 @@ def test_walls_declared_per_field_and_wall_round_trip():
     with pytest.raises(ValueError, match="'p', 'top'"):
         Walls(n, dirichlet={("p", "top"): 0.0})
     with pytest.raises(TypeError):
-        Walls(n, u_top=1.0, dirichlet={("w", "top"): 0.0})
+        Walls(n, u_top=1.0)                       # the shear cell is Walls.shear_cell
 
 
 @pytest.mark.parametrize("scheme", list(GRIDS))

@@ -14,8 +14,15 @@ from icidr.initial import InitialField
 
 needs_numba = pytest.mark.skipif(not jit.enabled(), reason="numba not installed")
 
-COMBOS = list(itertools.product(("icidr", "muI"), ("monotonic", "nonmonotonic"),
-                                ("linear", "saturating"), ("upwind", "centred")))
+# every model x mu form x Phi form (x transport); each is one compiled signature (~5 s
+# cold, numba's disk cache after): four in the default run cover every form and model,
+# the other four run with -m slow
+FAST = {("icidr", "monotonic", "linear", "upwind"), ("muI", "monotonic", "linear", "centred"),
+        ("icidr", "nonmonotonic", "saturating", "centred"),
+        ("muI", "nonmonotonic", "saturating", "upwind")}
+COMBOS = [c if c in FAST else pytest.param(*c, marks=pytest.mark.slow)
+          for c in itertools.product(("icidr", "muI"), ("monotonic", "nonmonotonic"),
+                                     ("linear", "saturating"), ("upwind", "centred"))]
 
 
 def _model(rheology, mu_form, phi_form, transport, scheme="fd", nz=41):
