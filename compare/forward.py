@@ -104,8 +104,15 @@ class ForwardModel:
         return np.array([getattr(m, k) for k in self.names], float)
 
     def case_at(self, theta):
-        return self.case.replace({f"material.{k}": float(v) for k, v in zip(self.names,
-                                                                              theta)})
+        """The case with the material ``theta``; :class:`BlowUp` (an infeasible trial, like
+        a blown-up one) where the material is not a valid case (e.g. mu_d < mu_s)."""
+        from icidr.case import CaseError
+
+        try:
+            return self.case.replace({f"material.{k}": float(v)
+                                      for k, v in zip(self.names, theta)})
+        except CaseError as e:
+            raise BlowUp(f"not a valid material: {e}") from None
 
     def solution(self, theta):
         import time
@@ -138,5 +145,17 @@ class ForwardModel:
             tp, tm = theta.copy(), theta.copy()
             tp[k] += h
             tm[k] -= h
-            cols.append((self(tp) - self(tm)).ravel() / (2 * h))
+            cols.append(self._difference(theta, tp, tm, h).ravel())
         return np.stack(cols, axis=1)
+
+    def _difference(self, theta, tp, tm, h):
+        """Central difference; one-sided where the other side is not a valid material or
+        does not run (a parameter at the edge of the region iCIDR accepts)."""
+        try:
+            up = self(tp)
+        except BlowUp:
+            return (self(theta) - self(tm)) / h
+        try:
+            return (up - self(tm)) / (2 * h)
+        except BlowUp:
+            return (up - self(theta)) / h

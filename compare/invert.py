@@ -210,7 +210,11 @@ def jackknife(data, inv: Inversion, *, fixed=None, bounds=None, level: float = 0
     loo = np.array(loo)
     d = loo[:, free] - loo[:, free].mean(axis=0)
     V = (R - 1) / R * d.T @ d
-    C = np.linalg.cholesky(np.linalg.pinv(V) + 1e-300 * np.eye(len(free))).T
+    # C^T C = pinv(V). With R <= the free parameters V is singular: its null directions
+    # cost nothing in quad, so their intervals come out "not constrained" (rightly).
+    lam, U = np.linalg.eigh(V)
+    keep = lam > 1e-12 * max(lam.max(), 0.0)
+    C = (U[:, keep] / np.sqrt(lam[keep])).T
     best = inv.theta.copy()
     lo, hi = _bounds(names, bounds)
 
@@ -496,9 +500,22 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
     from icidr.provenance import write_text_atomic
 
     out = Path(out_dir)
+    need = case.compare.min_repeats
+    asked = repeats or case.dem.repeats
+    if asked < need:
+        from icidr.case import CaseError
+
+        raise CaseError(f"dem.repeats = {asked}: icidr invert needs at least "
+                        f"compare.min_repeats = {need} repeats (its errors are a jackknife "
+                        "over repeats and its verdicts need that many)")
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     data = transient_data(case, out, progress=progress, workers=workers, repeats=repeats)
+    if data.n < need:
+        from icidr.errors import RunFailed
+
+        raise RunFailed(f"only {data.n} of {asked} DEM repeats usable in {out / 'dem'}: icidr "
+                        f"invert needs compare.min_repeats = {need}")
     model = ForwardModel(case, data)
     theta1 = model.theta()
     _say(f"{data.n} repeats, {data.flat().shape[1]} values; Gauss-Newton from the case's "

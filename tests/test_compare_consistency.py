@@ -125,6 +125,47 @@ def test_inversion_of_a_linear_model_recovers_the_truth_with_finite_errors():
     assert inv.statistic == pytest.approx(hotelling_shrunk(E)[0], rel=1e-8)
 
 
+def test_jackknife_over_as_few_repeats_as_parameters_says_not_constrained():
+    """R = 3 repeats, 3 parameters: the jackknife covariance has rank <= 2, so at least one
+    direction is not constrained by it -- reported so, not a linear-algebra crash."""
+    data, model, theta = _linear_problem(np.random.default_rng(8), R=3)
+    inv = invert_data(data, model, theta + 0.05, bounds={"mu_s": (0, 1), "mu_d": (0, 1),
+                                                         "I0": (0, 1)})
+    sv = np.linalg.svd(inv.jackknife - inv.jackknife.mean(0), compute_uv=False)
+    assert sv[-1] < 1e-10 * sv[0]                    # three centred points: rank 2
+    assert not all(inv.honest.constrained(n) for n in model.names)
+
+
+def test_an_invalid_trial_material_is_an_infeasible_point_not_an_error():
+    """A Gauss-Newton trial or a Jacobian step with mu_s > mu_d (not a valid case) counts
+    as a blown-up point (BlowUp), and the Jacobian falls back to a one-sided difference."""
+    from compare.forward import BlowUp, ForwardModel
+
+    class Linear(ForwardModel):
+        def __init__(self):
+            self.case, self.names = load_case(None), ("mu_s", "mu_d")
+
+        def __call__(self, theta):
+            if theta[0] > theta[1]:
+                self.case_at(theta)                  # raises BlowUp, as solving would
+            return np.array([2.0 * theta[0] + theta[1]])
+
+    fm = Linear()
+    with pytest.raises(BlowUp, match="mu_d"):
+        fm.case_at([0.46, 0.45])
+    J = fm.jacobian(np.array([0.45, 0.45]), steps={"mu_s": 0.01, "mu_d": 0.01})
+    assert J.ravel() == pytest.approx([2.0, 1.0])    # one-sided where the step is invalid
+
+
+def test_invert_refuses_fewer_repeats_than_compare_min_repeats(tmp_path):
+    from compare.invert import run_invert
+
+    case = load_case(None, ["compare.min_repeats=8", "dem.repeats=3"])
+    with pytest.raises(CaseError, match="dem.repeats = 3.*compare.min_repeats = 8"):
+        run_invert(case, tmp_path, progress=False)
+    assert not any(tmp_path.iterdir())               # refused before any DEM run
+
+
 def test_a_parameter_the_data_do_not_see_is_not_constrained():
     data, model, theta = _linear_problem(np.random.default_rng(7))
     model.J[:, 2] = 0.0
