@@ -487,6 +487,23 @@ def invert_summary(case, model, mats: dict, stats: dict, inv: Inversion, failed:
     }
 
 
+def _require_repeats(case, asked: int, *, usable: int | None = None, where=None) -> None:
+    """At least ``compare.min_repeats`` repeats asked for (else CaseError, before any DEM
+    run) and usable (else RunFailed): the errors are a jackknife over repeats."""
+    need = case.compare.min_repeats
+    if asked < need:
+        from icidr.case import CaseError
+
+        raise CaseError(f"dem.repeats = {asked}: icidr invert needs at least "
+                        f"compare.min_repeats = {need} repeats (its errors are a jackknife "
+                        "over repeats and its verdicts need that many)")
+    if usable is not None and usable < need:
+        from icidr.errors import RunFailed
+
+        raise RunFailed(f"only {usable} of {asked} DEM repeats usable in {where}: icidr "
+                        f"invert needs compare.min_repeats = {need}")
+
+
 def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
                workers=None, repeats=None, fit_material=None) -> dict:
     """``icidr invert``: write invert.md, invert.json, material_inverted.toml; -> summary."""
@@ -500,22 +517,11 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
     from icidr.provenance import write_text_atomic
 
     out = Path(out_dir)
-    need = case.compare.min_repeats
-    asked = repeats or case.dem.repeats
-    if asked < need:
-        from icidr.case import CaseError
-
-        raise CaseError(f"dem.repeats = {asked}: icidr invert needs at least "
-                        f"compare.min_repeats = {need} repeats (its errors are a jackknife "
-                        "over repeats and its verdicts need that many)")
+    _require_repeats(case, repeats or case.dem.repeats)
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     data = transient_data(case, out, progress=progress, workers=workers, repeats=repeats)
-    if data.n < need:
-        from icidr.errors import RunFailed
-
-        raise RunFailed(f"only {data.n} of {asked} DEM repeats usable in {out / 'dem'}: icidr "
-                        f"invert needs compare.min_repeats = {need}")
+    _require_repeats(case, repeats or case.dem.repeats, usable=data.n, where=out / "dem")
     model = ForwardModel(case, data)
     theta1 = model.theta()
     _say(f"{data.n} repeats, {data.flat().shape[1]} values; Gauss-Newton from the case's "

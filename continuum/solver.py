@@ -78,19 +78,7 @@ def solve(case, *, progress=None, jacobian: str | None = None, model=None,
             stop = w.handle(run, t, y, failure) or stop
         return stop
 
-    for t in t_out[t_out <= 0.0]:
-        notify(float(t), y0.copy())
-    times, counts = np.unique(t_out[t_out > 0.0], return_counts=True)
-    repeats = dict(zip(times.tolist(), counts.tolist()))          # output times may repeat
-    for t in sorted(set(repeats) | {float(c.t_end)}):
-        with np.errstate(all="ignore"):
-            y, failure = stepper.advance(t)
-        if failure is not None:
-            if notify(t, None, failure):
-                break
-            continue
-        if any([notify(t, y) for _ in range(repeats.get(t, 0))]):
-            break
+    _advance(stepper, y0, t_out, float(c.t_end), notify)
     elapsed = time.perf_counter() - run.start
     p, u, w = model.unpack(stepper.y_good)
     sol = Solution(t=np.empty(0), z=model.grid.z.copy(), phi=None, u=None, w=None,
@@ -101,3 +89,21 @@ def solve(case, *, progress=None, jacobian: str | None = None, model=None,
     for w_ in watchers:
         w_.finish(run, sol)
     return sol
+
+
+def _advance(stepper, y0, t_out, t_end: float, notify) -> None:
+    """Step to each output time (and to t_end), telling the trackers (``notify``) the state
+    or the failure there, until one of them stops the run."""
+    for t in t_out[t_out <= 0.0]:
+        notify(float(t), y0.copy())
+    times, counts = np.unique(t_out[t_out > 0.0], return_counts=True)
+    repeats = dict(zip(times.tolist(), counts.tolist()))          # output times may repeat
+    for t in sorted(set(repeats) | {t_end}):
+        with np.errstate(all="ignore"):
+            y, failure = stepper.advance(t)
+        if failure is not None:
+            if notify(t, None, failure):
+                return
+            continue
+        if any([notify(t, y) for _ in range(repeats.get(t, 0))]):
+            return
