@@ -84,9 +84,10 @@ class Walls:
     in :data:`FIELDS` and wall in :data:`WALLS`, to the value there; every other node value
     is an unknown.
 
-    :meth:`shear_cell` builds the shear cell's (3.9). :attr:`fixed` is the (3, n) mask of the (phi, u, w) x node values the
-    walls set, :attr:`values` those values; the model's unknowns are the others, in the block
-    order phi, u, w (:attr:`unknown`, indices into the flat (3 n) array)."""
+    :meth:`shear_cell` builds the shear cell's (3.9). :attr:`fixed` is the (3, n) mask of
+    the (phi, u, w) x node values the walls set, :attr:`values` those values; the model's
+    unknowns are the others, in the block order phi, u, w (:attr:`unknown`, indices into
+    the flat (3 n) array)."""
 
     def __init__(self, n: int, *, dirichlet: dict):
         self.values = np.zeros((3, n))

@@ -16,8 +16,11 @@ node-major order of the unknowns, where the Jacobian is banded (half-bandwidth 5
 difference-quotient Jacobian was measured 6-13 % slower at Nz = 201 and 25 % faster at
 Nz = 1601, but it breaks the exact mass conservation: q^T J_dq != 0 at the 1e-8 level, and
 the mass drifted by 1e-12 over fig. 7 against 2e-14 with the exact Jacobian. Chebyshev uses
-GMRES preconditioned by the exact LU of I - gamma J (:class:`_LUPreconditioner`), which lets
-the LU be reused over larger changes of gamma than CVODE's dense solver does.
+GMRES preconditioned by a single-precision LU of I - gamma J with the exact J
+(:class:`_LUPreconditioner`, mass-conserving), which lets the LU be reused over larger
+changes of gamma than CVODE's dense solver does. CVODE's right-hand side is the model's
+compiled kernel when numba is present (:meth:`ShearCellModel.rhs_kernel`,
+:mod:`continuum.jit`), and so is its events function (:func:`continuum.model.domain_margins`).
 """
 
 from __future__ import annotations
