@@ -43,7 +43,7 @@ import numpy as np
 
 from icidr.case import CaseError
 from icidr.provenance import versions, write_text_atomic
-from dem import identity, outputs, steady
+from dem import guard, identity, outputs, steady
 from dem.contact import check_time_step
 from dem.deck import STAGES, deck_text, schedule
 from dem.lammps_env import Launcher, launcher as default_launcher
@@ -251,10 +251,12 @@ def adopt_steady(rdir: Path, src: Path, ids: dict) -> bool:
 
 
 def _run_lammps(cmd, rdir: Path, stop, procs, index, progress_info) -> int | None:
-    """Run LAMMPS in ``rdir`` in its own session; its exit code, or None if ``stop`` was set
+    """Run LAMMPS in ``rdir`` in its own session, under :mod:`dem.guard` (so it dies with
+    this process, whatever launcher starts it); its exit code, or None if ``stop`` was set
     (then the whole process group was terminated)."""
     with open(rdir / "lammps.out", "w") as out:
-        p = subprocess.Popen(cmd, cwd=rdir, stdout=out, stderr=subprocess.STDOUT,
+        p = subprocess.Popen(guard.command(cmd), cwd=rdir, stdout=out,
+                             stderr=subprocess.STDOUT,
                              env={**os.environ, "OMP_NUM_THREADS": "1"},
                              start_new_session=True)
         if procs is not None:

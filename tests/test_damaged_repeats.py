@@ -182,3 +182,86 @@ def test_ctrl_c_marks_the_run_interrupted_and_a_rerun_finishes_it(tmp_path):
     for name in ("steady.dump", "transient.dump", "series.csv", "transient.restart"):
         assert ((out / "dem/repeat_000" / name).read_bytes()
                 == (ref / "dem/repeat_000" / name).read_bytes()), name
+
+
+def _gone_within(check, seconds: float) -> bool:
+    t0 = time.time()
+    while time.time() - t0 < seconds:
+        if check():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_guard_takes_its_command_down_when_the_driver_is_killed(tmp_path):
+    """A driver starts `sleep` under dem.guard (as it starts LAMMPS) and is SIGKILLed: no
+    handler of the driver runs, yet the guard's process group is gone within 3 s; while the
+    driver lives, the command runs and its exit code comes back (3 for `exit 3`)."""
+    from dem import guard
+
+    assert subprocess.run(guard.command(["sh", "-c", "exit 3"])).returncode == 3
+    code = ("import subprocess, sys; sys.path.insert(0, sys.argv[1]); import guard; "
+            "p = subprocess.Popen(guard.command(['sleep', '300']), start_new_session=True); "
+            "print(p.pid, flush=True); p.wait()")
+    d = subprocess.Popen([sys.executable, "-c", code, str(Path(guard.__file__).parent)],
+                         stdout=subprocess.PIPE, text=True)
+    group = int(d.stdout.readline())
+
+    def sleeping():
+        return any((Path("/proc") / p / "cmdline").read_bytes().startswith(b"sleep")
+                   for p in os.listdir("/proc") if p.isdigit() and _in_group(int(p), group))
+
+    assert _gone_within(sleeping, 5.0)                       # the command runs
+    time.sleep(1.5)
+    assert sleeping()                                        # and keeps running
+    os.kill(d.pid, signal.SIGKILL)
+    d.wait()
+
+    def group_empty():
+        try:
+            os.killpg(group, 0)
+        except ProcessLookupError:
+            return True
+        return False
+
+    assert _gone_within(group_empty, 3.0 + guard.POLL_SECONDS)
+
+
+def _in_group(pid: int, group: int) -> bool:
+    try:
+        return os.getpgid(pid) == group
+    except OSError:
+        return False
+
+
+@pytest.mark.slow
+def test_a_killed_driver_leaves_no_lammps_behind(tmp_path):
+    from dem import guard
+
+    """SIGKILL to a real `icidr dem` while LAMMPS runs a long steady stage (minutes): no
+    handler runs, and yet no process is left in the repeat's directory within 5 s
+    (dem.guard), where without the guard LAMMPS runs on as an orphan. The launcher is a
+    plain exec, as a cluster's launcher may be."""
+    over = [s for s in SMALL if not s.startswith(("dem.steady_time", "dem.repeats"))]
+    over += ["dem.steady_time=3000.0", "dem.repeats=1"]
+    launch = tmp_path / "exec_launcher"
+    launch.write_text('#!/bin/sh\nshift 2\nexec "$@"\n')       # drops "-n 1"
+    launch.chmod(0o755)
+    args = [sys.executable, "-m", "icidr.cli", "dem", "fig8_validate", "--quiet",
+            "--mpiexec", str(launch)]
+    for s in over:
+        args += ["--set", s]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    out = tmp_path / "d"
+    p = subprocess.Popen(args + ["--out", str(out)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, env=env)
+    rdir = out / "repeat_000"
+    assert _gone_within(lambda: (rdir / "prepare.restart").exists()
+                        and len(_processes_in(rdir)) >= 2, 120)   # guard + LAMMPS
+    time.sleep(1.0)
+    os.kill(p.pid, signal.SIGKILL)
+    p.communicate(timeout=30)
+    left = _gone_within(lambda: _processes_in(rdir) == [], 3.0 + 2 * guard.POLL_SECONDS)
+    for pid in _processes_in(rdir):                 # (without the guard) clean up
+        os.kill(pid, signal.SIGKILL)
+    assert left, "LAMMPS outlived its driver"
