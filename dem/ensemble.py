@@ -219,8 +219,8 @@ def _reuse_or_refuse(rdir: Path, meta: dict, ids: dict, stages) -> None:
         diff = identity.differences(stored.get(s, {}), ids[s])
         if s == "transient" and stored.get("steady") == ids["steady"]:
             if "transient" in stages:
-                print(f"dem: {rdir.name}: new transient ({'; '.join(diff)}) from the same "
-                      "steady state", file=sys.stderr, flush=True)
+                _say(f"dem: {rdir.name}: new transient ({'; '.join(diff)}) from the same "
+                     "steady state")
                 for name in STAGE_FILES["transient"]:
                     (rdir / name).unlink(missing_ok=True)
                 meta["status"] = "running"
@@ -248,6 +248,16 @@ def adopt_steady(rdir: Path, src: Path, ids: dict) -> bool:
             "stage_ranks": {s: sm.get("stage_ranks", {}).get(s) for s in ("prepare", "steady")}}
     write_text_atomic(rdir / "run.json", json.dumps(meta, indent=1))
     return True
+
+
+_say_lock = threading.Lock()
+
+
+def _say(line: str) -> None:
+    """One progress line to stderr, whole: repeats finish in several threads at once."""
+    with _say_lock:
+        sys.stderr.write(line + "\n")
+        sys.stderr.flush()
 
 
 def _run_lammps(cmd, rdir: Path, stop, procs, index, progress_info) -> int | None:
@@ -421,15 +431,14 @@ class _Progress(threading.Thread):
             rate = done_steps / el if el > 0 else 0.0
             eta = (self.total - done_steps) / rate if rate > 0 else float("nan")
             sims = " ".join(f"{r[1].name}:t={(r[2] + c) * dt:.1f}" for r, c in zip(running, cur))
-            print(f"dem: {len(self.done)}/{self.n} repeats done | {sims} | "
-                  f"{rate:,.0f} steps/s | ETA {_fmt_s(eta) if eta == eta else '?'}",
-                  file=sys.stderr, flush=True)
+            _say(f"dem: {len(self.done)}/{self.n} repeats done | {sims} | "
+                 f"{rate:,.0f} steps/s | ETA {_fmt_s(eta) if eta == eta else '?'}")
 
     def repeat_done(self, r: RepeatResult, steps: int) -> None:
         """Count a finished (or failed) repeat's ``steps`` and say how it ended."""
         self.finished_steps += steps
         msg = "ok" if r.ok else f"FAILED: {r.error}"
-        print(f"dem: {r.dir.name} (seed {r.seed}) {msg}", file=sys.stderr, flush=True)
+        _say(f"dem: {r.dir.name} (seed {r.seed}) {msg}")
 
 
 def dask_address(dask: str | None = None) -> str | None:
@@ -458,8 +467,8 @@ def _warn_unsteady(results) -> None:
     for r in results:
         v = _read_json(r.dir / "run.json").get("steady")
         if r.ok and v and not v.get("steady", True):
-            print(f"dem: warning: {r.dir.name} not steady by the plateau test "
-                  f"({v.get('reason')}); consider a longer dem.steady_time", file=sys.stderr)
+            _say(f"dem: warning: {r.dir.name} not steady by the plateau test "
+                 f"({v.get('reason')}); consider a longer dem.steady_time")
 
 
 def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
@@ -488,7 +497,7 @@ def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
     if mon:
         where = f"on Dask ({address})" if address else f"{workers} at a time"
         print(f"dem: {len(ks)} repeats x {ranks} rank(s), {where}, {todo_steps:,} steps "
-              f"to run -> {out_dir}", file=sys.stderr, flush=True)
+              f"to run -> {out_dir}")
         mon.start()
 
     def report(r):
