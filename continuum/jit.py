@@ -65,8 +65,11 @@ def _overload_by_record(fn, table):
     same choice from the record's type at compile time."""
     from numba.extending import overload, register_jitable
 
+    for impl in set(table.values()):       # each implementation registered once
+        _jitable(impl, register_jitable)
+
     def pick(q):
-        return register_jitable(table[q.instance_class])
+        return table[q.instance_class]
 
     n = fn.__code__.co_argcount
     if n == 2:
@@ -88,6 +91,14 @@ def _overload_by_record(fn, table):
         raise TypeError(f"{fn.__name__}: dispatch of {n} arguments not supported")
 
 
+def _jitable(fn, register_jitable) -> None:
+    """``register_jitable(fn)`` once per function and process."""
+    done = _state.setdefault("jitable", set())
+    if fn not in done:
+        register_jitable(fn)
+        done.add(fn)
+
+
 def _register():
     """Register the right-hand side's call tree with numba (once per process)."""
     from numba.extending import register_jitable
@@ -95,17 +106,13 @@ def _register():
     from continuum import grid, model, rheology
     from icidr import forms
 
-    for f in forms.MU_FORMS.values():
-        register_jitable(f.f)
-    for f in forms.PHI_FORMS.values():
-        register_jitable(f.inverse)
-    register_jitable(rheology._icidr_sqrt_pressure)
+    _jitable(rheology._icidr_sqrt_pressure, register_jitable)
     _overload_by_record(forms.mu_of, forms.MU_BY_RECORD)
     _overload_by_record(forms.psi_of, forms.PSI_BY_RECORD)
     _overload_by_record(rheology.stresses_of, rheology.FLUX_BY_RECORD)
     for op in grid.OPERATORS:
         _overload_by_record(getattr(grid, op), grid.BY_RECORD[op])
-    register_jitable(model.rates)
+    _jitable(model.rates, register_jitable)
     _state["registered"] = True
 
 

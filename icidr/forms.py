@@ -14,7 +14,8 @@ One place for everything a case may choose about the material and the model:
 A form is a pure function of I (or phi) and a parameter mapping ``p`` (a
 :class:`continuum.rheology.Material` or anything with the attributes it names), written
 in arithmetic and numpy ufuncs only, so that the compiled right-hand side
-(:mod:`continuum.jit`) runs the same function. Each form also has a parameter record
+(:mod:`continuum.jit`) runs the same function; a form may call numpy and other forms
+of these registries, nothing else. Each form also has a parameter record
 (:attr:`Form.params_type`, a namedtuple of its ``params``); :func:`mu_of` and
 :func:`psi_of` pick the form from the record's type. Adding a
 form: write the function, add a :class:`Form` entry and the :class:`Param` rows of any new
