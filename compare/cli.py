@@ -55,9 +55,13 @@ def _fit(args) -> int:
         s = run_fit(case, out, progress=not args.quiet, workers=args.workers,
                     repeats=args.repeats)
     bad = unfinished_fit_repeats(out, case, args.repeats)
-    if bad:  # the fit is on the others; the set is incomplete
-        print(f"icidr fit: failed: {len(bad)} repeat(s) did not finish ({', '.join(bad)}); "
-              "the fit is on the others; see their run.json", file=sys.stderr)
+    for d in s.get("damaged_repeats", []):
+        print(f"icidr fit: damaged, left out: {d}", file=sys.stderr)
+    if bad or s.get("damaged_repeats"):  # the fit is on the others; the set is incomplete
+        n = len(bad) + len({"/".join(d.split("/")[:2]) for d in s.get("damaged_repeats", [])})
+        print(f"icidr fit: failed: {n} repeat(s) did not finish or are damaged"
+              f"{' (' + ', '.join(bad) + ')' if bad else ''}; the fit is on the others; see "
+              "their run.json and report.md", file=sys.stderr)
     else:
         finish_results(out, [p for p in out.iterdir() if p.is_file()], "icidr fit")
     p, e = s["params"], s["errors"]
@@ -65,7 +69,7 @@ def _fit(args) -> int:
         (f"{k} = {p[k]:.4f} +- {e[k]:.4f}" if p[k] is not None else f"{k} not constrained") +
         f" (paper {s['paper'][k]})" for k in p))
     print(f"icidr fit: Table 1 in {out / 'table1.md'}, [material] in {out / 'material.toml'}")
-    return errors.FAILED if bad else errors.OK
+    return errors.FAILED if bad or s.get("damaged_repeats") else errors.OK
 
 
 

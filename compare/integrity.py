@@ -17,6 +17,10 @@ damage found:
 (:class:`Damage`, ``file: frame k (t = ...): what``) and left out, so the compared times of
 the others never change (before, MDAnalysis silently dropped a truncated last frame and the
 ensemble was cut to the shortest repeat for all).
+
+:func:`steady_series_damage` does the same for the inputs of ``icidr fit``: a finished
+repeat's ``series.csv`` and ``slabs_steady.dat`` must be readable, every value a finite
+number, and the steady rows must reach the end of the steady stage.
 """
 
 from __future__ import annotations
@@ -349,3 +353,60 @@ def unfinished_fit_repeats(out_dir, case, repeats: int | None = None) -> list[st
             if st != "finished":
                 bad.append(name)
     return bad
+
+
+def steady_series_damage(rdir, case) -> list[Damage]:
+    """[Damage] of a finished repeat's steady inputs of ``icidr fit`` (module doc)."""
+    from dem.outputs import read_series_csv, read_slabs
+
+    rdir = Path(rdir)
+    name = f"{rdir.name}/series.csv"
+    try:
+        rows = (rdir / "series.csv").read_text().splitlines()
+    except FileNotFoundError:
+        return [Damage(name, "missing")]
+    except (OSError, UnicodeDecodeError) as e:
+        return [Damage(name, f"cannot be read: {getattr(e, 'strerror', None) or e}")]
+    width = len(rows[0].split(",")) if rows else 0
+    for i, row in enumerate(rows[1:], start=2):
+        if len(row.split(",")) != width:             # e.g. a truncated last row
+            return [Damage(name, f"line {i}: {len(row.split(','))} of {width} columns")]
+    try:
+        ser = read_series_csv(rdir / "series.csv")
+    except (ValueError, TypeError) as e:
+        return [Damage(name, f"not a table of numbers ({e})")]
+    damage = []
+    for k, v in ser.items():
+        bad = np.flatnonzero(~np.isfinite(v)) if k != "stage" else []
+        if len(bad):
+            damage.append(Damage(name, f"line {bad[0] + 2}: {k} = {v[bad[0]]} is not finite"))
+    st = ser.get("stage", np.array([])) == "steady"
+    end = case.dem.steady_time - case.dem.series_interval      # the last row's window
+    if not np.any(st) or float(np.max(ser["t"][st])) <= end + 1e-9:
+        last = float(np.max(ser["t"][st])) if np.any(st) else None
+        damage.append(Damage(name, f"steady rows end at t = {last} before the stage's end "
+                                   f"(dem.steady_time = {case.dem.steady_time:g})"))
+    elif np.any(np.diff(ser["step"][st]) <= 0):
+        damage.append(Damage(name, "steady rows not in increasing step order"))
+    sname = f"{rdir.name}/slabs_steady.dat"
+    try:
+        sl = read_slabs(rdir / "slabs_steady.dat", length=1.0, height=case.cell.H,
+                        density=case.dem.density)
+    except FileNotFoundError:
+        return damage + [Damage(sname, "missing")]
+    except OSError as e:
+        return damage + [Damage(sname, f"cannot be read: {e.strerror or e}")]
+    except (ValueError, IndexError) as e:
+        return damage + [Damage(sname, f"not a fix ave/chunk table ({e})")]
+    try:
+        end_step = json.loads((rdir / "run.json").read_text())["stage_end_steps"]["steady"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        return damage + [Damage(f"{rdir.name}/run.json", f"cannot be read: {e}")]
+    short = end_step - round(case.dem.slab_interval / case.dem.dt)   # a block missing
+    if not len(sl["step"]) or sl["step"][-1] <= short:
+        last = int(sl["step"][-1]) if len(sl["step"]) else None
+        damage.append(Damage(sname, f"complete blocks end at step {last} before the steady "
+                                    f"stage's end (step {end_step})"))
+    elif not all(np.isfinite(sl[k]).all() for k in ("u", "phi")):
+        damage.append(Damage(sname, "a value is not finite"))
+    return damage

@@ -49,9 +49,10 @@ def _fit_section(out: Path, quick: bool, case, progress, workers):
     fit_dir = begin_results(out / "fit")
     s = run_fit(case, fit_dir, progress=progress, workers=workers)
     keep = {"params": s["params"], "errors": s["errors"]}
-    bad = unfinished_fit_repeats(fit_dir, case)
+    bad = unfinished_fit_repeats(fit_dir, case) + s.get("damaged_repeats", [])
     if bad:
-        keep["failed"] = f"{len(bad)} steady DEM repeat(s) did not finish: {', '.join(bad)}"
+        keep["failed"] = (f"{len(bad)} steady DEM repeat(s) did not finish or are damaged: "
+                          f"{', '.join(bad)}")
     else:
         finish_results(fit_dir, [p for p in fit_dir.iterdir() if p.is_file()], "icidr fit")
     return (keep, rows.fit_rows(s),

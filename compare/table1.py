@@ -37,11 +37,14 @@ def phi0_case(case, phi0: float):
 
 
 def measure(case, out_dir, *, progress=True, workers=None, repeats=None, run=True):
-    """Steady points (one per phi0) from the (run or reused) DEM ensembles."""
+    """Steady points (one per phi0) from the (run or reused) DEM ensembles, the timings,
+    and the finished repeats left out because their steady inputs are damaged
+    (:func:`compare.integrity.steady_series_damage`, one line each)."""
+    from compare.integrity import steady_series_damage
     from dem import run_ensemble
 
     out = Path(out_dir)
-    points, timings = [], {"DEM (LAMMPS)": 0.0, "analysis": 0.0}
+    points, timings, damaged = [], {"DEM (LAMMPS)": 0.0, "analysis": 0.0}, []
     for phi0 in case.compare.fit_phi0:
         c = phi0_case(case, phi0)
         sub = out / f"phi0_{phi0:.4f}"
@@ -51,7 +54,14 @@ def measure(case, out_dir, *, progress=True, workers=None, repeats=None, run=Tru
                            progress=progress, repeats=repeats)
         timings["DEM (LAMMPS)"] += time.perf_counter() - t0
         t0 = time.perf_counter()
-        reps = [rheometry.read_repeat(r.dir, c) for r in res.repeats if r.ok]
+        reps = []
+        for r in (r for r in res.repeats if r.ok):
+            dmg = steady_series_damage(r.dir, c)
+            damaged += [f"{sub.name}/{d}" for d in dmg]
+            for d in dmg:
+                _say(f"phi0 = {phi0:g}: damaged, left out: {d}", progress)
+            if not dmg:
+                reps.append(rheometry.read_repeat(r.dir, c))
         if not reps:
             _say(f"phi0 = {phi0:g}: no repeat finished; left out of the fit", progress)
             continue
@@ -61,7 +71,7 @@ def measure(case, out_dir, *, progress=True, workers=None, repeats=None, run=Tru
         _say(f"phi0 = {phi0:g}: I = {p.I:.4f} +- {p.sI:.4f}, mu = {p.mu:.4f} +- "
              f"{p.smu:.4f}, gamma_dot H/V0 = {p.gamma_dot / p.gamma_dot_nominal:.3f} "
              f"({p.n_repeats} repeats)", progress)
-    return points, timings
+    return points, timings, damaged
 
 
 def steadiness(points, alpha: float) -> tuple[list[str], bool]:
@@ -124,8 +134,9 @@ def fit_block(f) -> dict:
             "names": list(f.names)}
 
 
-def write_fit(points, out_dir, *, case=None, timings=None) -> dict:
-    """Fit and write every output file; return the summary."""
+def write_fit(points, out_dir, *, case=None, timings=None, damaged=()) -> dict:
+    """Fit and write every output file; return the summary (``damaged_repeats``: the
+    finished repeats left out for damaged inputs, also listed in report.md)."""
     out = Path(out_dir)
     if len(points) < 3:
         raise RuntimeError(f"only {len(points)} steady point(s): the mu(I) fit needs >= 3")
@@ -139,8 +150,11 @@ def write_fit(points, out_dir, *, case=None, timings=None) -> dict:
     write_text_atomic(out / "material.toml", material_toml(fit))
     alpha = case.compare.drift_alpha if case is not None else 0.01
     steady_rows, steady_ok = steadiness(points, alpha)
-    write_text_atomic(out / "report.md", report_markdown(fit, table, points, steady_rows,
-                                                          timings))
+    report = report_markdown(fit, table, points, steady_rows, timings)
+    if damaged:
+        report += ("\n## Repeats left out (damaged inputs)\n\n"
+                   + "".join(f"- {d}\n" for d in damaged))
+    write_text_atomic(out / "report.md", report)
     mu, phi = fit_block(fit.mu), fit_block(fit.phi)
     summary = {"params": {k: {**mu["params"], **phi["params"]}[k] for k in PAPER_TABLE_1},
                "errors": {k: {**mu["errors"], **phi["errors"]}[k] for k in PAPER_TABLE_1},
@@ -153,15 +167,16 @@ def write_fit(points, out_dir, *, case=None, timings=None) -> dict:
                "material": fit.material(), "steady": steady_ok,
                "points": [{k: v for k, v in p.__dict__.items() if k != "repeats"}
                           for p in points],
-               "timings_s": timings or {}, "versions": versions(),
+               "timings_s": timings or {}, "damaged_repeats": list(damaged),
+               "versions": versions(),
                "case": case.to_toml() if case is not None else ""}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float))
     return summary
 
 
 def run_fit(case, out_dir, *, progress=True, workers=None, repeats=None) -> dict:
-    points, timings = measure(case, out_dir, progress=progress, workers=workers,
-                              repeats=repeats)
-    summary = write_fit(points, out_dir, case=case, timings=timings)
+    points, timings, damaged = measure(case, out_dir, progress=progress, workers=workers,
+                                       repeats=repeats)
+    summary = write_fit(points, out_dir, case=case, timings=timings, damaged=damaged)
     _say(f"table: {Path(out_dir) / 'table1.md'}", progress)
     return summary

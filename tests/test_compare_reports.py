@@ -118,6 +118,18 @@ def test_fit_end_to_end_on_a_tiny_case(tmp_path):
     assert I[0] > I[1] > I[2] > 0  # denser -> slower (2.11)
     assert all(0 < p["mu"] < 1 for p in s["points"])
     assert (tmp_path / "fig1.png").exists() and (tmp_path / "material.toml").exists()
+    assert s["damaged_repeats"] == []
+    # a damaged input of a finished repeat: named, left out, the fit on the others
+    series = tmp_path / "phi0_0.7800" / "repeat_001" / "series.csv"
+    series.write_text(series.read_text()[:-30])
+    s2 = run_fit(case, tmp_path, progress=False, workers=1)
+    (d,) = s2["damaged_repeats"]
+    n_lines = len(series.read_text().splitlines())
+    assert d.startswith(f"phi0_0.7800/repeat_001/series.csv: line {n_lines}: ")
+    assert d.endswith(" of 13 columns")
+    assert [p["n_repeats"] for p in s2["points"]] == [
+        p["n_repeats"] - (p["phi0"] == 0.78) for p in s["points"]]
+    assert "phi0_0.7800/repeat_001/series.csv" in (tmp_path / "report.md").read_text()
 
 
 def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path, monkeypatch):

@@ -114,6 +114,44 @@ def test_wrong_times_missing_file_and_non_finite_values(base, tmp_path):
     assert dmg == [] and frames.n_frames == 5
 
 
+def test_steady_inputs_of_the_fit_damaged_each_way_are_named(base, tmp_path):
+    """icidr fit's inputs (series.csv, slabs_steady.dat) of a real finished repeat: intact,
+    no damage; each way of damaging them gives one line naming the file (and the line)."""
+    from compare.integrity import steady_series_damage
+
+    src = base / "dem" / "repeat_000"
+    assert steady_series_damage(src, CASE) == []
+    lines = (src / "series.csv").read_text().splitlines(keepends=True)
+    n_steady = sum(",steady," in ln for ln in lines)
+    cut = 1 + n_steady // 2                                   # rows kept: half the steady
+    variants = {
+        "truncated row": ("series.csv", "".join(lines[:-1]) + lines[-1][:9]),
+        "nan": ("series.csv", "".join(lines[:3]) + "nan" + lines[3][lines[3].index(","):]
+                + "".join(lines[4:])),
+        "not a number": ("series.csv", "".join(lines[:2]) + "0.1x" +
+                         lines[2][lines[2].index(","):] + "".join(lines[3:])),
+        "short": ("series.csv", "".join(lines[:cut])),
+        "slabs garbage": ("slabs_steady.dat", "# x\n1 2 3\nnot numbers here\n"),
+        "slabs truncated": ("slabs_steady.dat", "".join(
+            (src / "slabs_steady.dat").read_text().splitlines(keepends=True)[:-2])),
+    }
+    expect = {"truncated row": f"series.csv: line {len(lines)}: 2 of 13 columns",
+              "not a number": "series.csv: not a table of numbers",
+              "nan": "series.csv: line 4: t = nan is not finite",
+              "short": "series.csv: steady rows end at t =",
+              "slabs garbage": "slabs_steady.dat: complete blocks end at step None",
+              "slabs truncated": "slabs_steady.dat: complete blocks end at step"}
+    for what, (name, text) in variants.items():
+        d = tmp_path / what.replace(" ", "_") / "repeat_000"
+        shutil.copytree(src, d)
+        (d / name).write_text(text)
+        dmg = [str(x) for x in steady_series_damage(d, CASE)]
+        assert len(dmg) == 1 and dmg[0].startswith("repeat_000/" + expect[what]), (what, dmg)
+    (d / "slabs_steady.dat").unlink()
+    assert [str(x) for x in steady_series_damage(d, CASE)] == [
+        "repeat_000/slabs_steady.dat: missing"]
+
+
 def test_unreadable_dump(base):
     top = Path(tempfile.mkdtemp(prefix="icidr-chmod-"))
     try:
