@@ -165,10 +165,13 @@ def _smoke(args) -> int:
     return run_smoke(args.out)
 
 
-def _common(p):
+def _common(p, *, repeats: bool = True):
+    """--workers, --repeats (unless the command sets its own), --quiet, --dask."""
     p.add_argument("--workers", type=positive_int, default=None, help="DEM repeats run at "
                    "once (default: cores // dem.ranks; with --dask local: worker processes)")
-    p.add_argument("--repeats", type=positive_int, default=None, help="override dem.repeats")
+    if repeats:
+        p.add_argument("--repeats", type=positive_int, default=None,
+                       help="override dem.repeats")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     add_dask_arg(p)
 
@@ -225,9 +228,7 @@ def _paper_parser(sub) -> None:
     p.add_argument("--out", default=None, help="output directory (default icidr_paper)")
     p.add_argument("--quick", action="store_true", help="reduced runs (fewer repeats, "
                    "shorter continuum figures) for a fast look")
-    p.add_argument("--workers", type=positive_int, default=None)
-    p.add_argument("--quiet", action="store_true")
-    add_dask_arg(p)
+    _common(p, repeats=False)
     p.set_defaults(func=_paper)
 
 
@@ -239,9 +240,7 @@ def _beyond_parser(sub) -> None:
                    "slow, residual")
     b.add_argument("--fit", default=None, help="an icidr fit directory: the residual part "
                    "also compares with its material.toml")
-    b.add_argument("--workers", type=positive_int, default=None)
-    b.add_argument("--quiet", action="store_true")
-    add_dask_arg(b)
+    _common(b, repeats=False)
     b.set_defaults(func=_beyond)
 
 
