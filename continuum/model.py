@@ -149,10 +149,6 @@ class ShearCellModel:
         an integrator calling it thousands of times (the CVODE backend)."""
         return self._rhs_into, index, self._full, self.grid.params, self.rheo.params
 
-    def _rates(self, Y):
-        """(phi_t, u_t, w_t) at all nodes from the full fields Y = (phi, u, w) (3, N)."""
-        return rates(Y, self.grid.params, self.rheo.params)
-
     # -- Jacobian ---------------------------------------------------------------------------
     def jacobian_node_major(self, t, y, out):
         """Write the Jacobian, rows and columns in the node-major order ``band_order`` (a
