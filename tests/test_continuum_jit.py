@@ -12,7 +12,8 @@ from continuum.model import ShearCellModel, domain_margins, rhs_into
 from icidr.case import load_case
 from icidr.initial import InitialField
 
-needs_numba = pytest.mark.skipif(not jit.enabled(), reason="numba not installed")
+needs_numba = pytest.mark.skipif(not jit.enabled(), reason="numba not installed (icidr[jit]) "
+                                 "or ICIDR_JIT=0")
 
 # every model x mu form x Phi form (x transport); each is one compiled signature (~5 s
 # cold, numba's disk cache after): four in the default run cover every form and model,

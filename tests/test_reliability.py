@@ -105,8 +105,23 @@ def not_root():
         os.setegid(0)
 
 
+def _nobody_can_reach(path: Path) -> bool:
+    """Every directory above ``path`` lets other users through (o+x)."""
+    return all(os.stat(d).st_mode & stat.S_IXOTH for d in Path(path).resolve().parents)
+
+
 def test_unwritable_out_is_one_line(capsys):
-    import compare.table1  # noqa: F401  (imported before the permissions drop)
+    import compare.integrity  # noqa: F401  (imported before the permissions drop: nobody
+    import compare.table1  # noqa: F401  may not reach the interpreter's stdlib)
+    import icidr
+    from icidr.case import packaged_case
+
+    load_case(packaged_case("fig8_validate"))  # its importlib.resources readers, too
+    if os.geteuid() == 0 and not all(_nobody_can_reach(p) for p in
+                                     (Path(icidr.__file__), Path(sys.prefix) / "lib")):
+        pytest.skip("root in a checkout or venv that user nobody cannot enter (e.g. a "
+                    "`mktemp -d` clone, mode 700): the test drops to nobody to make --out "
+                    "unwritable, and nobody must still read the package and its metadata")
 
     ro = Path(tempfile.mkdtemp(prefix="icidr-ro-"))
     try:
