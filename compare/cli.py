@@ -29,8 +29,8 @@ def _validate(args) -> int:
                  repeats=args.repeats, steady_from=args.steady_from,
                  rerun_damaged=args.rerun_damaged)
     print(f"icidr validate: {s['verdict']}\nicidr validate: statistical verdict "
-          f"{s['statistical_verdict']} (T = {s['statistic']:.1f}, p = {s['p_value']:.4f}, "
-          f"alpha = {s['alpha']:g})\nicidr validate: report in {out / 'report.md'}")
+          f"{s.get('statistical_verdict_line', s['statistical_verdict'])}\n"
+          f"icidr validate: report in {out / 'report.md'}")
     if s["repeats_failed"]:  # the verdict is on the others; the run is not complete
         print(f"icidr validate: failed: {len(s['repeats_failed'])} repeat(s) failed or "
               f"damaged ({', '.join(s['repeats_failed'])}), the verdict is on the other "
@@ -89,6 +89,7 @@ def _invert(args) -> int:
 
 
 def _loop(args) -> int:
+    from compare import verdict as vd
     from compare.loop import run_loop
 
     case = case_from_args(args)
@@ -98,7 +99,7 @@ def _loop(args) -> int:
                      repeats=args.repeats)
     for lab, st in s["statistics"].items():
         print(f"icidr loop: {lab}: {s['paper_criterion'][lab]}; statistical verdict "
-              f"{st['verdict']} (T = {st['statistic']:.1f}, p = {st['p_value']:.4f})")
+              f"{vd.verdict_line(st)}")
     print(f"icidr loop: report in {out / 'loop.md'}")
     return 0
 

@@ -29,6 +29,20 @@ fields and times (they are carried along within each repeat), whatever lambda tu
 be. Its smallest p-value is 2 / 2^R (the all-flipped pattern gives the same T), so a
 verdict at ``alpha`` needs 2^(R-1) >= 1/alpha (R >= 8 at alpha = 0.01) besides
 ``compare.min_repeats``; below that the verdict is "too few repeats".
+
+**The spread of T** (:func:`statistic_variance`). T is a quadratic form in the repeats with a
+covariance estimated from the same repeats; a bootstrap that resamples the repeats keeps the
+resampled means in their span, the directions Sigma_lambda^-1 down-weights, and quoted
+spreads 5-10x too small. The quoted SD is the delete-one **jackknife** of T (covariance and
+lambda re-estimated at each deletion), minus the jackknife's own excess over the true
+variance, measured where the answer is known: on sign-flipped copies of the same deviations
+(exactly null, same noise), the excess is mean_k Var_jack(eps_k E) - Var_flip(T). Without
+the correction the jackknife overstates the SD by ~1.6x under the null (the quadratic
+noise-noise term counted twice) and ~1.2x far from it; with it the RMS quoted SD is within
+10 % of the SD over independent ensembles at R = 10 and 40, T from the null to ~3000
+(``tests/test_compare_calibration.py``). Paired differences between predictions on the same
+repeats (:func:`delta_statistic_sd`) are nearly linear in the data: plain delete-one
+jackknife with the same deletions.
 """
 
 from __future__ import annotations
@@ -137,6 +151,12 @@ class Consistency:
     naive_chi2_per_value: float  # sum t_i^2 / m (expected (R-1)/(R-3) under the null)
     n_patterns: int
     reason: str = ""
+    statistic_sd: float = float("nan")  # calibrated SD of T (statistic_variance)
+    null_mean: float = float("nan")     # mean of T over the sign flips (its null expectation)
+    skewness: float = float("nan")      # pooled skewness of the standardised deviations
+    skewness_se: float = float("nan")   # its delete-one jackknife SE
+    skewness_tolerated: float = float("nan")  # |skewness| up to which the size <= 1.5 alpha
+    symmetric_enough: bool = True       # |skewness| within the tolerated range
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -169,6 +189,7 @@ def consistency_test(E: np.ndarray, *, alpha: float = 0.01, min_repeats: int = 8
                          for i in range(0, len(eps), chunk)])
     # ties within round-off count as >= (the global flip gives the identical T)
     p = float(np.mean(Ts >= t_obs * (1 - 1e-10)))
+    sd = statistic_sd(E, flip_variance=float(np.var(Ts)), rng=rng)
     reason = ""
     if R < min_repeats:
         verdict, reason = TOO_FEW, f"{R} repeats < compare.min_repeats = {min_repeats}"
@@ -177,29 +198,113 @@ def consistency_test(E: np.ndarray, *, alpha: float = 0.01, min_repeats: int = 8
                                     f"{min_p_value(R):.3g} > alpha = {alpha:g}")
     else:
         verdict = CONSISTENT if p > alpha else INCONSISTENT
+    g, g_se = pooled_skewness(E)
+    tol = tolerated_skewness(alpha)
     return Consistency(float(t_obs), p, alpha, verdict, R, m, float(lam), float(chi),
-                       len(eps), reason)
+                       len(eps), reason, sd, float(np.mean(Ts)), g, g_se, tol,
+                       bool(abs(g) <= tol))
 
 
-def bootstrap_statistic(Y: np.ndarray, predictions, n_boot: int = 400, rng=1) -> np.ndarray:
-    """Bootstrap spread of T: (n_boot, n_predictions) values of ``||W(ybar_b - mu)||^2`` over
-    resamplings of the repeats ``Y`` (R, m) with replacement, for each prediction ``mu``
-    (m,) on the same resamples (so differences are paired).
+# |pooled skewness G1| up to which the sign-flip test's size stays <= 1.5 alpha, measured on
+# the synthetic Figure 8 noise (315 values, R = 10, correlated; bench/verdict_calibration.py,
+# figures in the README): alpha -> tolerated |G1| (conservative for R > 10, where G1 is less
+# biased and the mean of the repeats more nearly symmetric).
+SKEWNESS_TOLERATED = {0.01: 0.4, 0.05: 0.6}
 
-    ``W`` (the shrunk covariance of the mean) is that of all repeats, held fixed: a resample
-    with repeated rows would otherwise re-estimate the covariance from fewer distinct repeats.
-    """
-    Y = np.asarray(Y, float)
-    W = whitener(Y)
+
+def tolerated_skewness(alpha: float) -> float:
+    """The tolerated |skewness| at ``alpha`` (SKEWNESS_TOLERATED, interpolated in log alpha
+    and held constant outside the measured range)."""
+    a = sorted(SKEWNESS_TOLERATED)
+    return float(np.interp(np.log(alpha), np.log(a), [SKEWNESS_TOLERATED[k] for k in a]))
+
+
+def pooled_skewness(E: np.ndarray) -> tuple[float, float]:
+    """Mean over values of the adjusted sample skewness of the deviations ``E`` (R, m) about
+    their mean, G1 = sqrt(R (R - 1))/(R - 2) m3/m2^(3/2), and its delete-one jackknife SE
+    over repeats. The sign-flip null assumes each repeat's deviation symmetric: a common
+    skewness is what breaks it. G1 of 10 repeats underestimates a skewed population's
+    skewness (0.45 for 0.8), so the tolerated range is calibrated on G1 itself."""
+    E = np.asarray(E, float)
+    R = E.shape[0]
+
+    def g(Z):
+        Zc = Z - Z.mean(axis=-2, keepdims=True)
+        m2 = np.mean(Zc ** 2, axis=-2)
+        ok = m2 > 0
+        n = Z.shape[-2]
+        g1 = np.where(ok, np.mean(Zc ** 3, axis=-2) / np.where(ok, m2, 1.0) ** 1.5, 0.0)
+        return np.sqrt(n * (n - 1)) / (n - 2) * g1.sum(axis=-1) / np.maximum(ok.sum(axis=-1), 1)
+
+    if R < 3:
+        return float("nan"), float("nan")
+    return float(g(E)), float(np.sqrt(jackknife_variance(g(E[_deletions(R)]))))
+
+
+N_EXCESS_FLIPS = 16
+
+
+def _deletions(R: int) -> np.ndarray:
+    """(R, R - 1) row indices: row i lists the repeats without repeat i."""
+    return np.array([[j for j in range(R) if j != i] for i in range(R)])
+
+
+def jackknife_statistics(Z: np.ndarray) -> np.ndarray:
+    """T of each delete-one sample of the deviations ``Z`` (..., R, m), covariance and
+    lambda re-estimated: (..., R)."""
+    return hotelling_shrunk(np.asarray(Z, float)[..., _deletions(Z.shape[-2]), :])[0]
+
+
+def jackknife_variance(theta: np.ndarray) -> np.ndarray:
+    """Delete-one jackknife variance (R - 1)/R sum_i (theta_i - theta_bar)^2 over the last
+    axis of ``theta``."""
+    R = theta.shape[-1]
+    return (R - 1) / R * np.sum((theta - theta.mean(axis=-1, keepdims=True)) ** 2, axis=-1)
+
+
+def statistic_variance(E: np.ndarray, flip_variance: float, *, rng=0,
+                       n_flips: int = N_EXCESS_FLIPS) -> float:
+    """Calibrated variance of T for the deviations ``E`` (R, m) (module doc): the delete-one
+    jackknife minus its excess on ``n_flips`` sign-flipped copies of ``E``, whose true
+    variance is ``flip_variance`` (the variance of T over the sign-flip null); floored at 0
+    (a floor at ``flip_variance`` would bias the quoted SD up by ~30 % under the null)."""
+    E = np.asarray(E, float)
+    R = E.shape[0]
+    v = float(jackknife_variance(jackknife_statistics(E)))
     rng = np.random.default_rng(rng)
-    R = Y.shape[0]
-    out = np.empty((n_boot, len(predictions)))
-    for b in range(n_boot):
-        yb = Y[rng.integers(0, R, size=R)].mean(axis=0)
-        for k, mu in enumerate(predictions):
-            v = W(yb - np.asarray(mu, float))
-            out[b, k] = v @ v
-    return out
+    eps = rng.choice((1.0, -1.0), size=(n_flips, R))
+    excess = float(np.mean(jackknife_variance(jackknife_statistics(eps[:, :, None] * E[None]))))
+    return max(v - (excess - flip_variance), 0.0)
+
+
+N_FLIP_VARIANCE = 256
+
+
+def statistic_sd(E: np.ndarray, *, flip_variance: float | None = None, rng=0) -> float:
+    """The calibrated SD of T of the deviations ``E`` (R, m) (:func:`statistic_variance`);
+    ``flip_variance``: the variance of T over the sign flips if already known (else from
+    ``N_FLIP_VARIANCE`` random patterns). Columns without variance are dropped, as in the
+    test; NaN below 3 repeats."""
+    E = np.asarray(E, float)
+    E = E[:, np.std(E, axis=0) > 0]
+    if E.shape[0] < 3:
+        return float("nan")
+    if flip_variance is None:
+        eps = np.random.default_rng(rng).choice((1.0, -1.0), size=(N_FLIP_VARIANCE, len(E)))
+        flip_variance = float(np.var(hotelling_shrunk(eps[:, :, None] * E[None])[0]))
+    return float(np.sqrt(statistic_variance(E, flip_variance, rng=rng)))
+
+
+def delta_statistic_sd(Y: np.ndarray, predictions) -> np.ndarray:
+    """SD of T_k - T_0 for predictions ``mu_k`` (m,) against the same repeats ``Y`` (R, m):
+    the paired delete-one jackknife (covariance and lambda re-estimated, shared by all
+    predictions because it is that of the centred repeats). Entry 0 is 0."""
+    Y = np.asarray(Y, float)
+    mus = np.array([np.asarray(mu, float) for mu in predictions])
+    E = Y[None] - mus[:, None]
+    keep = np.std(Y, axis=0) > 0
+    Td = jackknife_statistics(E[:, :, keep])             # (n_predictions, R)
+    return np.sqrt(jackknife_variance(Td - Td[:1]))
 
 
 def shrunk_covariance(Y: np.ndarray):
@@ -242,3 +347,53 @@ def whitener(Y: np.ndarray, *, of_mean: bool = True, s_floor: float = 0.0):
     W.matrix = W_matrix
     W.lam = lam
     return W
+
+
+@dataclass
+class GlobalTest:
+    """:func:`global_test` over several states that share their repeat index."""
+
+    statistic: float      # sum over states of T_s
+    p_value: float
+    alpha: float
+    verdict: str
+    n_states: int
+    n_repeats: int
+    n_patterns: int
+    reason: str = ""
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def global_test(Es: list, *, alpha: float = 0.01, min_repeats: int = 8, rng=0,
+                chunk: int = 256) -> GlobalTest:
+    """One test of "every state's DEM mean is its prediction": T_global = sum_s T_s, each
+    state's T with its own shrunk covariance, and the null by flipping repeat k in every
+    state together (``Es``: per state the deviations (R, m_s), row k = repeat k in all).
+    Valid when repeats with the same index are independent of other indices, whatever their
+    dependence across states (states that share steady states share the index), so the
+    states' correlations need no model; exact like the per-state test."""
+    Es = [np.asarray(E, float) for E in Es]
+    Es = [E[:, np.std(E, axis=0) > 0] for E in Es]
+    R = Es[0].shape[0]
+    if any(E.shape[0] != R for E in Es):
+        raise ValueError("global_test: every state needs the same repeats (rows)")
+    if R < 3:
+        return GlobalTest(float("nan"), float("nan"), alpha, TOO_FEW, len(Es), R, 0,
+                          f"{R} repeat(s): no covariance")
+    eps = sign_patterns(R, rng)
+    Ts = np.zeros(len(eps))
+    for E in Es:
+        Ts += np.concatenate([hotelling_shrunk(eps[i:i + chunk, :, None] * E[None])[0]
+                              for i in range(0, len(eps), chunk)])
+    p = float(np.mean(Ts >= Ts[0] * (1 - 1e-10)))
+    reason = ""
+    if R < min_repeats:
+        verdict, reason = TOO_FEW, f"{R} repeats < compare.min_repeats = {min_repeats}"
+    elif min_p_value(R) > alpha:
+        verdict, reason = TOO_FEW, (f"with {R} repeats the smallest sign-flip p-value is "
+                                    f"{min_p_value(R):.3g} > alpha = {alpha:g}")
+    else:
+        verdict = CONSISTENT if p > alpha else INCONSISTENT
+    return GlobalTest(float(Ts[0]), p, alpha, verdict, len(Es), R, len(eps), reason)

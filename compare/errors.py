@@ -132,5 +132,6 @@ def relative_errors(dem_z, dem_t, dem_fields: dict, cont_z, cont_t, cont_fields:
         diff = np.abs(d - c) / scales[name]
         mx[name] = diff.max(axis=1) if diff.size else np.zeros(0)
         rms[name] = np.sqrt(np.mean(diff ** 2, axis=1)) if diff.size else np.zeros(0)
-    return ErrorTable(np.asarray(dem_t)[idem], mx, rms, {n: scales[n] for n in fields},
+    # labelled by the continuum's (the case's) output times: 10, not the DEM frame's 9.9999
+    return ErrorTable(np.asarray(cont_t, float)[icon], mx, rms, {n: scales[n] for n in fields},
                       missing)

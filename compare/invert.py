@@ -338,17 +338,15 @@ def comparison_table(names, columns: dict, stats: dict, alpha) -> list[str]:
     def cell(lab, what):
         r = stats[lab]
         if what == "T":
-            return (f"{r['statistic']:.1f} ({r.get('statistic_bootstrap_sd', float('nan')):.1f})")
+            return vd.statistic_text(r)
         if what == "dT":
-            return "—" if lab == first else (
-                f"{r['statistic'] - stats[first]['statistic']:+.1f} "
-                f"({r.get(f'minus_{first}_bootstrap_sd', float('nan')):.1f})")
+            return "—" if lab == first else vd.delta_text(r)
         if what == "p":
             return f"{r['p_value']:.4f}"
         return r["verdict"]
 
-    rows.append("| statistic T (bootstrap SD) | " + " | ".join(cell(c, "T") for c in labels) + " |")
-    rows.append(f"| T - T({first}) (paired bootstrap SD) | " +
+    rows.append("| statistic T ± SD | " + " | ".join(cell(c, "T") for c in labels) + " |")
+    rows.append(f"| T - T({first}) ± paired SD | " +
                 " | ".join(cell(c, "dT") for c in labels) + " |")
     rows.append("| p-value | " + " | ".join(cell(c, "p") for c in labels) + " |")
     rows.append(f"| verdict (alpha = {alpha:g}) | " + " | ".join(cell(c, "v") for c in labels)
@@ -440,8 +438,11 @@ def invert_markdown(data, model, inv: Inversion, table, stats: dict, failed: dic
              "shrunk covariance, fixed), bounds "
              + ", ".join(f"{n} in [{BOUNDS[n][0]:g}, {BOUNDS[n][1]:g}]" for n in names) + ".",
              "", *table, "",
-             "Inversion errors: delete-one jackknife over the repeats (covariance re-estimated "
-             "each time), Student t_{R-1}, 68.3 % intervals; 'not constrained' by the rule of "
+             "Inversion errors: **linearised** delete-one jackknife over the repeats (covariance "
+             "re-estimated each time, but the refits are linear about the best fit, with its "
+             "Jacobian: no iCIDR solve per deletion; where the mu_d-I0 valley is curved these "
+             "intervals are approximate), Student t_{R-1}, 68.3 % intervals; 'not constrained' "
+             "by the rule of "
              "`compare.profile` (interval does not close inside the bounds, or best fit on a "
              "bound), applied to the quadratic (Gauss-Newton, linearised) chi^2 around the best "
              "fit. The Fisher errors beside them use the same covariance as the fit and are "
@@ -452,7 +453,9 @@ def invert_markdown(data, model, inv: Inversion, table, stats: dict, failed: dic
              "", *vd.explanation(stats["transient inversion"]), "",
              f"Gauss-Newton: {inv.n_iter} iterations, converged: {inv.converged}; "
              f"{work['n_fit']} iCIDR solves (nz = {model.case.continuum.nz}) in "
-             f"{work['t_fit']:.1f} s wall"
+             f"{work['t_fit']:.1f} s wall. The p-value at the inverted material is not "
+             "adjusted for the 5 fitted parameters (the material was chosen to minimise T on "
+             "these repeats, so it is smaller than a fresh test would give)"
              + (f"; bootstrap {work['n_boot']} refits ({len(inv.bootstrap)} succeeded) "
                 f"{model.n_solves - work['n_fit']} solves in {work['t_boot']:.1f} s"
                 if work["n_boot"] else "") + "."]
@@ -474,11 +477,16 @@ def invert_summary(case, model, mats: dict, stats: dict, inv: Inversion, failed:
         "materials": mats, "statistics": stats,
         "inverted": {n: float(inv.theta[k]) for k, n in enumerate(names)},
         "inverted_errors_jackknife": {n: honest.errors.get(n, float("nan")) for n in names},
+        "inverted_errors_method": "delete-one jackknife, linearised about the best fit "
+                                  "(covariance re-estimated, Jacobian held fixed)",
         "inverted_errors_fisher": {n: fisher.errors.get(n, float("nan")) for n in names},
         "inverted_errors_bootstrap": inv.bootstrap_sd(),
         "not_constrained": [n for n in names if not honest.constrained(n)],
         "statistical_verdict": best["verdict"], "statistic": best["statistic"],
-        "p_value": best["p_value"], "alpha": case.compare.alpha,
+        "statistic_sd": best["statistic_sd"], "p_value": best["p_value"],
+        "p_value_note": "not adjusted for the fitted parameters (the inverted material was "
+                        "chosen to minimise T on these repeats)",
+        "alpha": case.compare.alpha,
         "n_solves_fit": work["n_fit"], "n_solves_total": model.n_solves,
         "wall_s_fit": work["t_fit"], "wall_s_bootstrap": work["t_boot"],
         "wall_s_total": work["t_total"],

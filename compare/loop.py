@@ -96,9 +96,9 @@ def loop_markdown(case, out: Path, rows: dict, mats: dict, stats: dict) -> str:
         _table_row("max error / a-hat (u), / b-hat (w), / phi perturbation", rows, stats,
                    lambda r, s: ", ".join(f"{100 * r['pert'][f]['relative']:.0f} %"
                                           for f in ("u", "w", "phi"))),
-        _table_row("statistic T (bootstrap SD)", rows, stats,
-                   lambda r, s: f"{s['statistic']:.1f} "
-                                f"({s.get('statistic_bootstrap_sd', float('nan')):.1f})"),
+        _table_row("statistic T ± SD", rows, stats, lambda r, s: vd.statistic_text(s)),
+        _table_row(f"T - T({labels[0]}) ± paired SD", rows, stats,
+                   lambda r, s: vd.delta_text(s)),
         _table_row("p-value", rows, stats, lambda r, s: f"{s['p_value']:.4f}"),
         _table_row(f"statistical verdict (alpha = {case.compare.alpha:g})", rows, stats,
                    lambda r, s: s["verdict"]),

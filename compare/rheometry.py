@@ -12,9 +12,10 @@ steady window (the last ``dem.steady_window`` of the stage):
   shear-banding check (``gamma_dot``, the column's meaning since protocol 1);
 * errors by the delta method: mu and I are linearised about the means, giving one
   correlated series each per repeat (g_t = (n.tau_t - mu p_t)/p, h_t = -I (p_t - p)/(2p));
-  their standard errors come from the integrated autocorrelation time within each repeat
-  and from the scatter of the independent repeats (the larger is quoted,
-  :func:`compare.timeseries.ensemble_mean`); cov(I, mu) from the series g + h.
+  their joint covariance (SE(mu), SE(I), cov(I, mu)) is one estimate, either the
+  within-repeat long-run covariance (one Sokal window) or the between-repeat covariance of
+  the repeat means, whichever is the larger (:func:`compare.timeseries.ensemble_covariance`),
+  so |corr(I, mu)| <= 1 always.
 
 Steadiness (:func:`drift_tests`): for p, mu and the kinetic energy, the window's first half
 against its second half, and the window against the one before it (so the stage must be at
@@ -30,7 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.timeseries import drift_p_value, ensemble_mean, standard_error
+from compare.timeseries import (drift_p_value, ensemble_covariance, ensemble_mean,
+                                integrated_time, standard_error)
 from dem.lees_edwards import cell_length, shear_rate
 from dem.outputs import read_series_csv, read_slabs
 
@@ -145,10 +147,8 @@ def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
     T, w = case.dem.steady_time, case.dem.steady_window
     sel = [_window(r.t, T, w) for r in reps]
     lin = linearise(reps, sel, gamma_dot=gd, d=d, rho=rho)
-    em_mu, em_I = ensemble_mean(lin.g), ensemble_mean(lin.h)
-    em_sum = ensemble_mean([a + b for a, b in zip(lin.g, lin.h)])
+    joint = ensemble_covariance(lin.g, lin.h)                 # (mu, I)
     em_p = ensemble_mean([r.p[m] for r, m in zip(reps, sel)])
-    cov = 0.5 * (em_sum.se ** 2 - em_mu.se ** 2 - em_I.se ** 2)
     # shear-banding check and phi uniformity from the slab averages over the window
     slopes, phis, nonu = [], [], []
     for r in reps:
@@ -169,13 +169,13 @@ def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
                     "smu": standard_error(one.g[0]), "p": one.p,
                     "gamma_dot": float(slopes[k])})
     return Measurement(
-        phi0=phi0, I=lin.I, mu=lin.mu, p=lin.p, sI=em_I.se, smu=em_mu.se, sp=em_p.se,
-        cov_I_mu=float(cov), N1_over_p=2 * lin.N / lin.p, gamma_dot=float(slopes.mean()),
+        phi0=phi0, I=lin.I, mu=lin.mu, p=lin.p, sI=float(joint.se[1]), smu=float(joint.se[0]),
+        sp=em_p.se, cov_I_mu=float(joint.cov[0, 1]), N1_over_p=2 * lin.N / lin.p, gamma_dot=float(slopes.mean()),
         s_gamma_dot=sg, gamma_dot_nominal=gd, phi=float(np.mean(phis)),
         sphi=float(np.std(phis, ddof=1) / np.sqrt(n)) if n > 1 else 0.0,
         phi_nonuniformity=float(np.mean(nonu)), n_samples=int(sum(m.sum() for m in sel)),
-        n_repeats=n, tau_int=float(np.median(em_mu.tau) * dt_row),
-        se_from="between" if em_mu.se > em_mu.se_within else "within",
+        n_repeats=n, tau_int=float(np.median([integrated_time(x) for x in lin.g]) * dt_row),
+        se_from=joint.source,
         drift_p=drift_tests(reps, case), repeats=per)
 
 

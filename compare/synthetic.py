@@ -50,6 +50,19 @@ def noise_covariance(nt: int, nb: int, *, corr_bins: float = 2.0, corr_time: flo
     return C + 1e-12 * np.eye(m) * max(scatter.values()) ** 2
 
 
+def skewed(z: np.ndarray, skewness: float) -> np.ndarray:
+    """Unit-variance, zero-mean noise of the given skewness from standard normal ``z``:
+    (z + c (z^2 - 1)) / sqrt(1 + 2 c^2), whose skewness (6c + 8c^3)/(1 + 2c^2)^(3/2) is
+    solved for c; correlations of ``z`` are carried over (slightly weakened)."""
+    from scipy.optimize import brentq
+
+    if skewness == 0:
+        return z
+    sk = lambda c: (6 * c + 8 * c ** 3) / (1 + 2 * c ** 2) ** 1.5 - abs(skewness)
+    c = np.sign(skewness) * brentq(sk, 0.0, 0.5 if abs(skewness) < 2.5 else 50.0)
+    return (z + c * (z * z - 1)) / np.sqrt(1 + 2 * c * c)
+
+
 @dataclass
 class Synthetic:
     """A synthetic experiment: truth, its prediction, the noise, and data like the DEM's."""
@@ -99,4 +112,4 @@ class Synthetic:
         return lambda th: mu0 + J @ (np.asarray(th, float) - th0)
 
 
-__all__ = ["PARAMS", "Synthetic", "noise_covariance", "synthetic_case"]
+__all__ = ["PARAMS", "Synthetic", "noise_covariance", "skewed", "synthetic_case"]

@@ -9,7 +9,8 @@ Sokal's automatic window (the first M with M >= c tau(M), c = 5) by
 Ensembles of independent repeats give a second, assumption-free error: the scatter of the
 repeat means. :func:`ensemble_mean` reports both and uses the larger (slow fluctuations
 longer than a repeat's window, as in the pressure near jamming, are only seen by the
-repeat scatter).
+repeat scatter). Two series measured together (mu and I of a steady point) get one joint
+2 x 2 covariance of their means (:func:`ensemble_covariance`), never a mix of estimators.
 """
 
 from __future__ import annotations
@@ -66,6 +67,71 @@ def ensemble_mean(series: list) -> EnsembleMean:
     between = float(np.std(means, ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
     se = max(within, between) if np.isfinite(between) else within
     return EnsembleMean(float(means.mean()), se, within, between, means, ses, taus)
+
+
+def sokal_window(x) -> int:
+    """Sokal's window M ~ c tau of ``x`` (samples): the lags the autocorrelation sum keeps."""
+    return int(np.ceil(SOKAL_C * integrated_time(x)))
+
+
+def long_run_covariance(X: np.ndarray, window: int) -> np.ndarray:
+    """Covariance of the column means of ``X`` (n, k), one correlated series per column:
+    (Gamma_0 + sum_{l=1}^{M} (Gamma_l + Gamma_l^T))/n with the same window M for every
+    pair (so the diagonal is the autocorrelation error at window M), projected on the
+    positive semi-definite matrices (negative eigenvalues set to 0), so |r| <= 1."""
+    X = np.asarray(X, float)
+    n = len(X)
+    Xc = X - X.mean(axis=0)
+    G = Xc.T @ Xc / n
+    for lag in range(1, min(int(window), n - 1) + 1):
+        g = Xc[lag:].T @ Xc[:-lag] / n
+        G += g + g.T
+    w, V = np.linalg.eigh(G / n)
+    return (V * np.clip(w, 0.0, None)) @ V.T
+
+
+@dataclass(frozen=True)
+class EnsembleCovariance:
+    """Joint mean of k quantities over repeats and one covariance of it (k x k)."""
+
+    mean: np.ndarray
+    cov: np.ndarray          # the one quoted: cov_within or cov_between, whole
+    cov_within: np.ndarray   # sum of the repeats' long-run covariances / n^2
+    cov_between: np.ndarray  # sample covariance of the repeat means / n; NaN for one repeat
+    source: str              # "within" | "between"
+
+    @property
+    def se(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.cov))
+
+    @property
+    def correlation(self) -> float:
+        """r of the first two quantities (0 when either has no variance)."""
+        d = self.se[0] * self.se[1]
+        return float(self.cov[0, 1] / d) if d > 0 else 0.0
+
+
+def ensemble_covariance(*series: list) -> EnsembleCovariance:
+    """Means of k quantities, each given as per-repeat series (equal length per repeat),
+    with one joint covariance of the means: the within-repeat long-run covariance (one
+    Sokal window per repeat, the widest of its k series) or the between-repeat covariance
+    of the repeat means, whichever is larger on average over the quantities' variances
+    (the larger says fluctuations slower than the window exist); each is positive
+    semi-definite, so the quoted correlation is within [-1, 1]."""
+    per = [np.column_stack(rows) for rows in zip(*series)]   # per repeat: (n_t, k)
+    n = len(per)
+    means = np.array([x.mean(axis=0) for x in per])
+    within = sum(long_run_covariance(x, max(sokal_window(c) for c in x.T)) for x in per) / n**2
+    k = means.shape[1]
+    if n < 2:
+        return EnsembleCovariance(means.mean(axis=0), within, within,
+                                  np.full((k, k), np.nan), "within")
+    between = np.atleast_2d(np.cov(means.T, ddof=1)) / n
+    dw = np.diag(within)
+    ratio = np.mean(np.where(dw > 0, np.diag(between) / np.where(dw > 0, dw, 1.0), np.inf))
+    use_between = ratio > 1.0
+    return EnsembleCovariance(means.mean(axis=0), between if use_between else within, within,
+                              between, "between" if use_between else "within")
 
 
 def drift_p_value(series: list, split: float = 0.5) -> float:

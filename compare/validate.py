@@ -158,13 +158,16 @@ def noise_floor(ens: EnsembleProfiles, table: ErrorTable) -> dict:
 def phi_shape_rows(ens: EnsembleProfiles, sol, table: ErrorTable, phi0: float) -> list:
     """Markdown rows: phi error relative to the iCIDR phi perturbation at each time."""
     rows = ["| t | max abs(phi_iCIDR - phi0) | phi error / perturbation |", "|---|---|---|"]
+    got = []
     for t in table.t:
         i = int(np.argmin(np.abs(ens.t - t)))
         j = int(np.argmin(np.abs(sol.t - t)))
         c = bin_average(sol.z, sol.phi[j], ens.edges)
-        pert = float(np.max(np.abs(c - phi0)))
-        err = float(np.max(np.abs(ens.mean["phi"][i] - c)))
-        ratio = f"{err / pert:.2f}" if pert > 1e-12 else "(no perturbation)"
+        got.append((t, float(np.max(np.abs(c - phi0))), float(np.max(np.abs(ens.mean["phi"][i]
+                                                                          - c)))))
+    largest = max((p for _, p, _ in got), default=0.0)
+    for t, pert, err in got:  # no ratio to a perturbation that is (nearly) not there
+        ratio = f"{err / pert:.2f}" if pert > 1e-2 * largest > 0 else "(no perturbation yet)"
         rows.append(f"| {t:g} | {pert:.4f} | {ratio} |")
     return rows
 
@@ -205,9 +208,23 @@ def perturbation_rows(pert: dict) -> list[str]:
     return rows
 
 
-def statistical_section(case, data, model, sol, out: Path, *, sens=True):
+def _intact_names(chk) -> list[str]:
+    """Names of the repeats in the checked ensemble, in its order."""
+    bad = {r.dir.name for r in chk.failed}
+    return [r.dir.name for r in chk.repeats if r.dir.name not in bad]
+
+
+def write_deviations(path: Path, data, pred, repeats: list[str]) -> None:
+    """``deviations.npz``: the per-repeat deviations DEM - iCIDR the statistic is computed
+    on (``E`` (R, m), ``repeats`` their names), for tests that join states (``icidr map``)."""
+    with atomic_path(path, suffix=".part.npz") as tmp:
+        np.savez(tmp, E=data.flat() - np.asarray(pred, float).ravel()[None],
+                 repeats=np.array(repeats))
+
+
+def statistical_section(case, data, model, sol, out: Path, *, sens=True, repeats=()):
     """Statistical verdict of ``sol`` and (``sens``) the Fisher matrix of the material;
-    -> (summary dict, Markdown lines)."""
+    -> (summary dict, Markdown lines). Writes ``deviations.npz``."""
     from compare import sensitivity as sn
     from compare import verdict as vd
 
@@ -219,17 +236,16 @@ def statistical_section(case, data, model, sol, out: Path, *, sens=True):
                  "p_value": float("nan"), "alpha": case.compare.alpha},
                 ["## Statistical verdict", "", msg, ""])
     res = vd.compare_materials(data, {"this case": pred}, case)["this case"]
+    write_deviations(out / "deviations.npz", data, pred, list(repeats))
     lines = ["## Statistical verdict (beside the paper's criterion)", "",
-             f"**{res['verdict'].upper()}**: T = {res['statistic']:.1f} "
-             f"(bootstrap SD {res.get('statistic_bootstrap_sd', float('nan')):.1f}), "
-             f"p = {res['p_value']:.4f} at alpha = {res['alpha']:g}"
-             + (f" ({res['reason']})" if res["reason"] else "") + ".", "",
+             f"**{res['verdict'].upper()}**: {vd.verdict_line(res)}.", "",
              *vd.explanation(res), "",
              *vd.per_field_markdown(res), "",
              "Residuals DEM mean - iCIDR in units of their standard error (std/sqrt(R)):", "",
              *vd.residual_markdown(res), ""]
     summary = {"statistical_verdict": res["verdict"], "statistic": res["statistic"],
-               "p_value": res["p_value"], "alpha": res["alpha"],
+               "statistic_sd": res["statistic_sd"], "p_value": res["p_value"],
+               "statistical_verdict_line": vd.verdict_line(res), "alpha": res["alpha"],
                "statistical": {k: v for k, v in res.items() if k != "residuals_se"},
                "residuals_se": res["residuals_se"]}
     if sens and data.n < 2:  # the shrunk covariance needs 2 repeats
@@ -403,9 +419,8 @@ def summary_dict(case, ens, tables: dict, sols: dict, chk, timings: dict, lammps
 
 def _say_verdicts(summary: dict, out: Path, progress: bool) -> None:
     _say(summary["verdict"], progress)
-    _say(f"statistical verdict: {summary['statistical_verdict']} (T = "
-         f"{summary['statistic']:.1f}, p = {summary['p_value']:.4f}, alpha = "
-         f"{summary['alpha']:g})", progress)
+    _say("statistical verdict: " + summary.get("statistical_verdict_line",
+                                                summary["statistical_verdict"]), progress)
     _say(f"report: {out / 'report.md'}", progress)
 
 
@@ -443,7 +458,7 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
         data = TransientData.from_ensemble(ens, case)
         stat, stat_lines = statistical_section(
             case, data, ForwardModel(case, data, nz=nz_fine), sols[nz_fine], out,
-            sens=sensitivity)
+            sens=sensitivity, repeats=_intact_names(chk))
         pert = perturbation_errors(ens, sols[nz_fine], tables[nz_fine], case)
     with _timed(timings, "report (figure, files)"):
         write_profile_files(ens, sols, tables[nz_fine], case, out)

@@ -10,9 +10,14 @@ reused); ``--steady-from FITDIR`` starts the H = 30 states from the steady state
 then share their steady states, so their transients are correlated with each other, while
 the repeats within each state stay independent.
 
-Per state: the statistical verdict and p-value of ``validate`` (when it reports one), the
-smallest detectable change of each material parameter (the marginal Fisher standard
-deviation), and the worst relative error of the paper's criterion. Outputs: ``map.md``,
+Per state: the statistical verdict and p-value of ``validate`` (when it reports one;
+*uncorrected* for the number of states), the smallest detectable change of each material parameter (the marginal Fisher standard
+deviation), and the worst relative error of the paper's criterion. Beside them **one
+global test** of all states (:func:`compare.consistency.global_test`: T summed over states,
+repeat k flipped in every state together, valid because states that share steady states
+share the repeat index), the answer to "is iCIDR consistent with the DEM over the map" that
+per-state p-values cannot give (with 10 repeats, Holm over 7 states at alpha = 0.01 could
+never reject: the smallest p is 0.00195). Outputs: ``map.md``,
 ``map.csv``, ``map.png`` (heat map of p-values with the verdicts), ``summary.json``.
 """
 
@@ -72,18 +77,45 @@ def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, worker
                   file=sys.stderr, flush=True)
         s = validate(case, out / name, progress=progress, workers=workers, steady_from=src)
         rows.append(_row(name, case, s))
-    write_text_atomic(out / "map.md", markdown(rows))
+    glob = global_result([out / r["state"] for r in rows], base)
+    write_text_atomic(out / "map.md", markdown(rows, glob))
     write_text_atomic(out / "map.csv", csv(rows))
     figure(rows, out / "map.png")
-    write_text_atomic(out / "summary.json", json.dumps(rows, indent=1, default=float))
-    return {"states": rows}
+    write_text_atomic(out / "summary.json", json.dumps({"states": rows, "global_test": glob},
+                                                       indent=1, default=float))
+    return {"states": rows, "global_test": glob}
+
+
+def global_result(dirs, base) -> dict:
+    """The global test over the states' ``deviations.npz`` on the repeats every state has."""
+    from compare.consistency import global_test
+
+    devs = []
+    for d in dirs:
+        f = Path(d) / "deviations.npz"
+        if not f.exists():
+            return {"verdict": "not computed", "reason": f"no {f} (state without a statistic)"}
+        with np.load(f) as z:
+            devs.append((list(z["repeats"]), z["E"]))
+    common = sorted(set.intersection(*(set(n) for n, _ in devs)))
+    Es = [E[[names.index(c) for c in common]] for names, E in devs]
+    g = global_test(Es, alpha=base.compare.alpha, min_repeats=base.compare.min_repeats)
+    return {**g.as_dict(), "repeats": common}
 
 
 PARAMS = ("mu_s", "mu_d", "I0", "phi_c", "a")
 
 
-def markdown(rows) -> str:
-    lines = ["| state | phi0 | H | a-hat | repeats | statistical verdict | p | worst rel. "
+def markdown(rows, glob=None) -> str:
+    lines = []
+    if glob:
+        lines += ["**Global test** (all states, repeat k flipped in every state together): "
+                  + (f"{glob['verdict']}, T = {glob['statistic']:.1f}, p = "
+                     f"{glob['p_value']:.4f} at alpha = {glob['alpha']:g} over "
+                     f"{glob['n_states']} states and {glob['n_repeats']} repeats"
+                     if "statistic" in glob else f"{glob['verdict']} ({glob['reason']})")
+                  + ". Per-state p-values below are uncorrected for the number of states.", ""]
+    lines += ["| state | phi0 | H | a-hat | repeats | statistical verdict | p (uncorrected) | worst rel. "
              "error (field) | paper's < 2.5 % | smallest detectable change: " +
              ", ".join(PARAMS) + " |", "|---" * 10 + "|"]
     for r in rows:

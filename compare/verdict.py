@@ -1,9 +1,9 @@
 """The statistical verdict of a transient comparison, for one or several iCIDR materials.
 
 Shared by ``icidr validate``, ``icidr invert`` and ``icidr loop``: for each prediction the
-test of :mod:`compare.consistency` (statistic T, sign-flip p-value, verdict at
-``compare.alpha``, "too few repeats" below ``compare.min_repeats``), the bootstrap spread of
-T (paired over predictions), and the residuals DEM mean - iCIDR in units of their standard
+test of :mod:`compare.consistency` (statistic T with its calibrated SD, sign-flip
+p-value, verdict at ``compare.alpha``, "too few repeats" below ``compare.min_repeats``), the
+paired difference T - T(first) with its jackknife SD, and the residuals DEM mean - iCIDR in units of their standard
 error (std/sqrt(R)) per field and time.
 """
 
@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from compare.consistency import bootstrap_statistic, consistency_test
-
-N_BOOT = 400
+from compare.consistency import consistency_test, delta_statistic_sd
 
 
 def residual_table(data, mu) -> dict:
@@ -31,27 +29,60 @@ def residual_table(data, mu) -> dict:
             "t_values": t}
 
 
-def compare_materials(data, predictions: dict, case, *, n_boot: int = N_BOOT) -> dict:
-    """{label: result dict} for predictions {label: (n_fields, nt, nb) or flat}."""
+def compare_materials(data, predictions: dict, case) -> dict:
+    """{label: result dict} for predictions {label: (n_fields, nt, nb) or flat}; each has
+    ``delta_statistic`` = T - T(first label) and its paired ``delta_statistic_sd``."""
     labels = list(predictions)
     mus = [np.asarray(predictions[k], float).ravel() for k in labels]
     Y = data.flat()
-    boot = bootstrap_statistic(Y, mus, n_boot) if data.n >= 3 else None
+    dsd = delta_statistic_sd(Y, mus) if data.n >= 3 else np.full(len(mus), np.nan)
     out = {}
-    first = labels[0]
     for k, lab in enumerate(labels):
         c = consistency_test(Y - mus[k][None], alpha=case.compare.alpha,
                              min_repeats=case.compare.min_repeats)
         r = c.as_dict()
-        if boot is not None:
-            r["statistic_bootstrap_sd"] = float(np.std(boot[:, k], ddof=1))
-            r[f"minus_{first}_bootstrap_sd"] = float(np.std(boot[:, k] - boot[:, 0], ddof=1))
+        r["delta_statistic_sd"] = float(dsd[k])
         res = residual_table(data, mus[k])
         r["residuals_se"] = {"t": res["t"], "max_abs": res["max_abs"],
                              "mean_sq": res["mean_sq"]}
         r["per_field"] = per_field(data, mus[k], case)
         out[lab] = r
+    for r in out.values():
+        r["delta_statistic"] = r["statistic"] - out[labels[0]]["statistic"]
     return out
+
+
+def _number(x: float, fmt: str) -> str:
+    return format(x, fmt) if np.isfinite(x) else "too few repeats"
+
+
+def statistic_text(r: dict) -> str:
+    """'T ± SD' of a result (its SD: :func:`compare.consistency.statistic_variance`)."""
+    if not np.isfinite(r["statistic"]):
+        return "too few repeats"
+    return f"{r['statistic']:.1f} ± {_number(r['statistic_sd'], '.1f')}"
+
+
+def delta_text(r: dict) -> str:
+    """'ΔT ± SD' against the first material (paired jackknife)."""
+    if not np.isfinite(r["delta_statistic"]):
+        return "too few repeats"
+    return f"{r['delta_statistic']:+.1f} ± {_number(r['delta_statistic_sd'], '.1f')}"
+
+
+def verdict_line(r: dict) -> str:
+    """One line: verdict (T ± SD, p, alpha), and a warning when the noise is more skewed
+    than the sign-flip test tolerates (its p-value may then be too small)."""
+    if not np.isfinite(r["statistic"]):
+        return f"{r['verdict']} ({r.get('reason', '')})"
+    line = (f"{r['verdict']} (T = {statistic_text(r)}, p = {r['p_value']:.4f}, alpha = "
+            f"{r['alpha']:g}" + (f"; {r['reason']}" if r.get("reason") else "") + ")")
+    if not r.get("symmetric_enough", True):
+        line += (f"; WARNING: the repeats' noise is skewed (pooled skewness "
+                 f"{r['skewness']:+.2f} ± {r['skewness_se']:.2f}) beyond the |skewness| <= "
+                 f"{r['skewness_tolerated']:.2f} the sign-flip test tolerates: its p-value "
+                 "may be too small")
+    return line
 
 
 def per_field(data, mu, case) -> dict:
@@ -62,16 +93,17 @@ def per_field(data, mu, case) -> dict:
     for k, f in enumerate(data.fields):
         c = consistency_test(E[:, k].reshape(data.n, -1), alpha=case.compare.alpha,
                              min_repeats=case.compare.min_repeats)
-        out[f] = {"statistic": c.statistic, "p_value": c.p_value, "verdict": c.verdict,
+        out[f] = {"statistic": c.statistic, "statistic_sd": c.statistic_sd,
+                  "p_value": c.p_value, "verdict": c.verdict,
                   "n_values": c.n_values, "naive_chi2_per_value": c.naive_chi2_per_value}
     return out
 
 
 def per_field_markdown(result: dict) -> list[str]:
     rows = ["Each field alone (diagnostic, same test; not corrected for three tests):", "",
-            "| field | values | T | mean t^2 | p-value | verdict |", "|---|---|---|---|---|---|"]
+            "| field | values | T ± SD | mean t^2 | p-value | verdict |", "|---|---|---|---|---|---|"]
     for f, r in result["per_field"].items():
-        rows.append(f"| {f} | {r['n_values']} | {r['statistic']:.1f} | "
+        rows.append(f"| {f} | {r['n_values']} | {statistic_text(r)} | "
                     f"{r['naive_chi2_per_value']:.2f} | {r['p_value']:.4f} | {r['verdict']} |")
     return rows
 
@@ -99,7 +131,15 @@ def explanation(result: dict) -> list[str]:
             f"distribution: all {result['n_patterns']} sign flips of the {R} repeats' deviations "
             "(exact for independent repeats with symmetric noise, whatever the correlations "
             "between bins and times); the smallest attainable p-value is "
-            f"{2 / result['n_patterns']:.4f}. Bootstrap SD: {N_BOOT} resamplings of the "
-            "repeats with the covariance held fixed, paired across materials. 'mean t^2' is "
+            f"{2 / result['n_patterns']:.4f}. SD of T: delete-one jackknife over repeats "
+            "(covariance and lambda re-estimated) less its excess measured on sign-flipped "
+            "copies of the deviations (calibrated on synthetic ensembles); differences "
+            "between materials: paired delete-one jackknife. 'mean t^2' is "
             "the naive chi^2 per value, (R - 1)/(R - 3) = "
-            f"{(R - 1) / (R - 3) if R > 3 else float('nan'):.2f} in expectation under the null."]
+            + (f"{(R - 1) / (R - 3):.2f}" if R > 3 else "(too few repeats)")
+            + " in expectation under the null. Symmetry of the noise (the test's one "
+            f"assumption): pooled skewness of the deviations {result['skewness']:+.2f} ± "
+            f"{result['skewness_se']:.2f} (jackknife), tolerated |skewness| <= "
+            f"{result['skewness_tolerated']:.2f} (size <= 1.5 alpha on synthetic Figure 8 "
+            "noise): " + ("within it." if result["symmetric_enough"] else
+                          "OUTSIDE it, the p-value may be too small.")]

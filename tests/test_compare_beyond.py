@@ -81,6 +81,11 @@ def test_validation_map_on_a_tiny_case_reuses_steady_states(tmp_path):
     assert list(run["wall_seconds"]) == ["transient"]  # LAMMPS ran the transient only
     assert (tmp_path / "map" / "map.png").exists() and "phi0_0.78_half" in \
         (tmp_path / "map" / "map.md").read_text()
+    # the global test sums the states' T (repeat k flipped in both together)
+    g = s["global_test"]
+    assert g["n_states"] == 2 and g["repeats"] == ["repeat_000", "repeat_001", "repeat_002"]
+    assert g["statistic"] == pytest.approx(sum(r["statistic"] for r in s["states"]), rel=1e-9)
+    assert g["verdict"] == "too few repeats" and g["n_patterns"] == 8
 
 
 def test_residual_modes_recover_a_known_coherent_departure():

@@ -72,3 +72,129 @@ def test_inversion_95_percent_intervals_cover_the_truth():
     cov = hits / N
     band = 3 * np.sqrt(0.95 * 0.05 / N)
     assert np.all(np.abs(cov - 0.95) <= band), dict(zip(PARAMS, cov))
+
+
+# ------------------------------------------------- the spread of T and Delta T (issue 16)
+
+def _figure8_noise(nt=7, nb=15):
+    """Cholesky factor of the synthetic Figure 8 noise and two smooth offset patterns
+    (amplitudes like the Figure 8 residual: a fraction of each field's scatter)."""
+    from compare.synthetic import noise_covariance
+
+    L = np.linalg.cholesky(noise_covariance(nt, nb))
+    z, t = np.linspace(0, 1, nb), np.arange(nt)
+    sc = (SCATTER["phi"], SCATTER["u"], SCATTER["w"])
+    a = np.concatenate([np.outer(np.exp(-0.3 * t), np.sin(2 * np.pi * z)).ravel() * s
+                        for s in sc])
+    b = np.concatenate([np.outer(np.exp(-0.2 * t), np.cos(np.pi * z)).ravel() * s for s in sc])
+    return L, a, b
+
+
+def _calibration(draw, second, n):
+    """RMS quoted SD / SD over n ensembles, for T and for Delta T = T(second) - T(first)."""
+    from compare.consistency import delta_statistic_sd, hotelling_shrunk, statistic_sd
+
+    rows = []
+    for k in range(n):
+        Y = draw()
+        rows.append((hotelling_shrunk(Y)[0], statistic_sd(Y, rng=k),
+                     hotelling_shrunk(Y - second[None])[0] - hotelling_shrunk(Y)[0],
+                     delta_statistic_sd(Y, [np.zeros(Y.shape[1]), second])[1]))
+    T, sT, dT, sdT = np.array(rows).T
+    return (np.sqrt(np.mean(sT ** 2)) / np.std(T, ddof=1), np.mean(T),
+            np.sqrt(np.mean(sdT ** 2)) / np.std(dT, ddof=1))
+
+
+@pytest.mark.parametrize("R, nt, scale", [(10, 7, 1.0), (10, 7, 2.0), (40, 3, 0.5),
+                                          (40, 3, 1.0)])
+def test_quoted_sd_of_T_and_delta_T_is_calibrated_away_from_the_null(R, nt, scale):
+    """400 ensembles of the synthetic Figure 8 noise (315 values at nt = 7, lambda ~ 0.85;
+    135 at nt = 3 for R = 40), offset so that T ~ 300-3000 as on the real data: the RMS
+    quoted SD of T (flip-corrected jackknife) and of the paired Delta T (jackknife) within
+    25 % of their SD over the ensembles (measured 0.97-1.06 and 1.08-1.15 at R = 10)."""
+    L, a, b = _figure8_noise(nt)
+    rng = np.random.default_rng(31 + R)
+    r_T, T_mean, r_dT = _calibration(
+        lambda: rng.standard_normal((R, len(a))) @ L.T + scale * a[None], 0.3 * b, 400)
+    assert 300 < T_mean < 4000
+    assert abs(r_T - 1) < 0.25, (r_T, T_mean)
+    assert abs(r_dT - 1) < 0.25, r_dT
+
+
+def test_quoted_sd_of_T_under_the_null_is_conservative():
+    """Under the null the single-ensemble variance estimate is as noisy as the variance
+    itself and is floored at 0, so its RMS overstates the SD: measured 1.2-1.3 over 400
+    ensembles (R = 10, 315 values). Asserted: not below 0.9, not above 1.5 (stated in the
+    README's table of error bars)."""
+    L, a, b = _figure8_noise()
+    rng = np.random.default_rng(30)
+    r_T, T_mean, r_dT = _calibration(lambda: rng.standard_normal((10, len(a))) @ L.T,
+                                     0.3 * b, 400)
+    assert 0.9 < r_T < 1.5, r_T
+    assert abs(r_dT - 1) < 0.25, r_dT
+
+
+def test_quoted_sd_is_calibrated_on_icidr_based_ensembles(synth):
+    """Data from iCIDR at a material 8 Fisher SD away in a (Synthetic, 225 values, R = 10),
+    compared against Table 1's iCIDR (T ~ 10^3) and Delta T against mu_s + 0.05: quoted
+    SDs within 25 % of the SD over 400 ensembles."""
+    s, J = synth
+    F = s.fisher(J)
+    th = s.theta.copy()
+    k = PARAMS.index("a")
+    th[k] += 8 / np.sqrt(F[k, k])
+    truth = s.model(th).ravel()
+    th2 = s.theta.copy()
+    th2[PARAMS.index("mu_s")] += 0.05
+    second = s.model(th2).ravel() - s.mu0
+    rng = np.random.default_rng(33)
+    r_T, T_mean, r_dT = _calibration(lambda: s.draw(rng, mean=truth) - s.mu0, second, 400)
+    assert T_mean > 300
+    assert abs(r_T - 1) < 0.25, (r_T, T_mean)
+    assert abs(r_dT - 1) < 0.25, r_dT
+
+
+# ------------------------------------------- the sign-flip test's one assumption: symmetry
+
+def _null_size(R, skew, alpha, n, rng, nt=3, nb=15, corr=0.9):
+    """Rejection rate at alpha of n null ensembles of skewed correlated noise."""
+    from compare.synthetic import noise_covariance, skewed
+
+    C = noise_covariance(nt, nb, corr_time=corr)
+    d = np.sqrt(np.diag(C))
+    L = np.linalg.cholesky(C / np.outer(d, d))
+    rej = 0
+    for _ in range(n):
+        E = skewed(rng.standard_normal((R, len(d))) @ L.T, skew) * d
+        rej += consistency_test(E, alpha=alpha, min_repeats=5).verdict == INCONSISTENT
+    return rej / n
+
+
+@pytest.mark.parametrize("R, skew", [(10, 0.0), (10, 0.3), (16, 0.0)])
+def test_sign_flip_size_under_skewed_noise_and_random_flips(R, skew):
+    """600 null ensembles (135 values, time correlation 0.9): at alpha = 0.05 the size is
+    <= 1.5 alpha within 2 binomial SE for skewness inside the tolerated range, and the
+    random-flip branch (R = 16 > 14, 8192 patterns) holds the level within 3 SE."""
+    alpha, n = 0.05, 600
+    size = _null_size(R, skew, alpha, n, np.random.default_rng(40 + R + int(10 * skew)))
+    se = np.sqrt(alpha * (1 - alpha) / n)
+    assert size <= 1.5 * alpha + 2 * se, size
+    if skew == 0.0:
+        assert abs(size - alpha) <= 3 * se, size
+
+
+def test_pooled_skewness_is_measured():
+    """The pooled skewness of noise with skewness 0.8 per value is found within 3 of its
+    jackknife SEs, and the verdict flags it as outside the tolerated range at alpha = 0.01;
+    symmetric noise is within it."""
+    from compare.synthetic import skewed
+
+    rng = np.random.default_rng(41)
+    L, a, _ = _figure8_noise()
+    z = rng.standard_normal((10, len(a))) @ L.T
+    d = np.sqrt(np.sum(L * L, axis=1))
+    c = consistency_test(skewed(z / d, 0.8) * d, alpha=0.01)
+    assert abs(c.skewness - 0.8) < 3 * c.skewness_se + 0.15, (c.skewness, c.skewness_se)
+    assert not c.symmetric_enough
+    c0 = consistency_test(z, alpha=0.01)
+    assert c0.symmetric_enough and abs(c0.skewness) < 3 * c0.skewness_se + 0.1

@@ -5,8 +5,8 @@ ensembles is in test_compare_calibration.py (slow)."""
 import numpy as np
 import pytest
 
-from compare.consistency import (CONSISTENT, INCONSISTENT, TOO_FEW, bootstrap_statistic,
-                                 consistency_test, hotelling_shrunk, naive_chi2,
+from compare.consistency import (CONSISTENT, INCONSISTENT, TOO_FEW, consistency_test,
+                                 delta_statistic_sd, hotelling_shrunk, naive_chi2,
                                  shrinkage_lambda, whitener)
 from compare.invert import LinearModel, gauss_newton, invert_data
 from compare.forward import TransientData
@@ -52,11 +52,12 @@ def test_shrinkage_intensity_is_schaefer_strimmer():
     assert shrinkage_lambda(X) == pytest.approx(var[off].sum() / (r[off] ** 2).sum(), rel=1e-10)
 
 
+@pytest.mark.slow
 def test_sign_flip_test_holds_its_level_under_correlated_noise():
-    """300 ensembles of 8 repeats, strongly correlated values: rejected at alpha = 0.05 in
-    5 % of them within 3 binomial SE (the test is exact; a naive chi^2 would not be)."""
+    """2000 ensembles of 8 repeats, strongly correlated values: rejected at alpha = 0.05 in
+    5 % of them within 3 binomial SE (+-1.5 %; the test is exact)."""
     rng = np.random.default_rng(2)
-    n, alpha = 300, 0.05
+    n, alpha = 2000, 0.05
     rej = 0
     for _ in range(n):
         E, _ = _correlated(rng, 8, 30, rho=0.9)
@@ -87,16 +88,32 @@ def test_bad_statistics_keys_name_the_key(over):
         load_case(None, over)
 
 
-def test_bootstrap_spread_is_paired_and_centred_near_the_statistic():
-    rng = np.random.default_rng(5)
-    E, _ = _correlated(rng, 10, 40)
-    Y = E + 1.0
-    b = bootstrap_statistic(Y, [np.zeros(40), np.full(40, 0.1)], n_boot=300)
-    T = hotelling_shrunk(Y)[0]
-    assert b.shape == (300, 2)
-    assert abs(np.median(b[:, 0]) - T) < 3 * np.std(b[:, 0])
-    # paired: the difference varies less than either statistic
-    assert np.std(b[:, 1] - b[:, 0]) < np.std(b[:, 0])
+def _spread_over_ensembles(rng, offset, second, n=100, R=10, m=40):
+    """T, its quoted SD, Delta T = T(second) - T(0) and its quoted SD over n ensembles."""
+    out = []
+    for k in range(n):
+        E, _ = _correlated(rng, R, m, rho=0.8)
+        Y = E + offset
+        c0 = consistency_test(Y, rng=k)
+        c1 = consistency_test(Y - second, rng=k)
+        out.append((c0.statistic, c0.statistic_sd, c1.statistic - c0.statistic,
+                    delta_statistic_sd(Y, [np.zeros(m), second])[1]))
+    return np.array(out).T
+
+
+def test_quoted_sd_of_T_and_delta_T_match_the_spread_over_ensembles():
+    """100 ensembles of 10 repeats, 40 correlated values, away from the null (T ~ 3x its
+    null mean): the RMS quoted SD of T and of the paired Delta T within 25 % of their SD
+    over ensembles (measured 1.24, 1.16: few values are the hard case; the Figure 8 size is
+    calibrated in test_compare_calibration.py). The fixed-covariance bootstrap this
+    replaced quoted a 5-10x too small SD."""
+    size = 0.8
+    rng = np.random.default_rng(21)
+    x = np.linspace(0, 1, 40)
+    T, sT, dT, sdT = _spread_over_ensembles(rng, size * np.sin(2 * np.pi * x),
+                                            0.3 * np.cos(np.pi * x))
+    assert np.sqrt(np.mean(sT ** 2)) / np.std(T, ddof=1) == pytest.approx(1.0, abs=0.25)
+    assert np.sqrt(np.mean(sdT ** 2)) / np.std(dT, ddof=1) == pytest.approx(1.0, abs=0.25)
 
 
 def _linear_problem(rng, R=10, m=60, noise=0.01):
@@ -112,17 +129,24 @@ def _linear_problem(rng, R=10, m=60, noise=0.01):
     return data, LinearModel(names, theta, mu0, J), theta
 
 
-def test_inversion_of_a_linear_model_recovers_the_truth_with_finite_errors():
-    data, model, theta = _linear_problem(np.random.default_rng(6))
-    inv = invert_data(data, model, theta + 0.05, bounds={"mu_s": (0, 1), "mu_d": (0, 1),
-                                                         "I0": (0, 1)})
-    assert inv.converged and inv.n_iter <= 3
-    for k, n in enumerate(model.names):
-        assert inv.honest.constrained(n)
-        assert abs(inv.theta[k] - theta[k]) < 5 * inv.honest.errors[n]
-    # the objective is the consistency statistic itself
+@pytest.mark.slow
+def test_inversion_of_a_linear_model_covers_the_truth_at_the_stated_rate():
+    """200 ensembles of a 3-parameter linear model with correlated noise: the jackknife
+    t_9 95 % intervals cover the truth in 95 % +- 3 binomial SE for each parameter; the fit
+    converges in <= 3 iterations and its objective is the statistic itself."""
+    rng = np.random.default_rng(6)
+    hits, n = np.zeros(3), 200
+    for k in range(n):
+        data, model, theta = _linear_problem(rng)
+        inv = invert_data(data, model, theta + 0.05, profile=False, level=0.95,
+                          bounds={"mu_s": (-1, 2), "mu_d": (-1, 2), "I0": (-1, 2)})
+        assert inv.converged and inv.n_iter <= 3
+        hits += [inv.honest.intervals[nm].lo <= theta[i] <= inv.honest.intervals[nm].hi
+                 for i, nm in enumerate(model.names)]
     E = data.flat() - model(inv.theta)[None]
     assert inv.statistic == pytest.approx(hotelling_shrunk(E)[0], rel=1e-8)
+    se = np.sqrt(0.95 * 0.05 / n)
+    assert np.all(np.abs(hits / n - 0.95) <= 3 * se), hits / n
 
 
 def test_jackknife_over_as_few_repeats_as_parameters_says_not_constrained():
@@ -209,7 +233,8 @@ def test_per_field_diagnostic_finds_the_field_that_departs():
 
 def test_fisher_errors_match_the_known_answer_for_independent_noise():
     """compare.sensitivity on a linear model with known i.i.d. noise: the marginal SDs equal
-    sigma/sqrt(R) sqrt(diag((J^T J)^-1)) within 15 %, the conditional ones 1/sqrt(F_kk)."""
+    sigma/sqrt(R) sqrt(diag((J^T J)^-1)) within 15 %, the conditional ones (the others
+    known) sigma/(sqrt(R) |J_k|), both from the noise model, not from the Fisher matrix."""
     from types import SimpleNamespace
 
     from compare.sensitivity import sensitivity
@@ -223,4 +248,6 @@ def test_fisher_errors_match_the_known_answer_for_independent_noise():
     s = sensitivity(data, model, theta=np.zeros(2), J=J)
     expect = sigma / np.sqrt(R) * np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
     np.testing.assert_allclose(s.marginal_sd, expect, rtol=0.15)
-    np.testing.assert_allclose(s.conditional_sd, 1 / np.sqrt(np.diag(s.F)), rtol=1e-12)
+    # one parameter alone with i.i.d. noise: sigma / (sqrt(R) |J_k|)
+    np.testing.assert_allclose(s.conditional_sd,
+                               sigma / np.sqrt(R) / np.linalg.norm(J, axis=0), rtol=0.15)

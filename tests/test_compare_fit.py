@@ -88,11 +88,14 @@ def _ar1(rng, n, rho=0.8):
     return lfilter([1.0], [1.0, -rho], rng.standard_normal(n)) * np.sqrt(1 - rho ** 2)
 
 
-def synthetic_repeat(rng, p=0.1, tau=0.04, noise=0.01, n1=0.0):
+def synthetic_repeat(rng, p=0.1, tau=0.04, noise=0.01, n1=0.0, shared=0.0):
+    """AR(1) stress series; ``shared``: the fraction of the shear stress's noise that is
+    the pressure's (so that mu and I are correlated)."""
     t = np.arange(1, 1001) * 0.1
-    pp = p + noise * _ar1(rng, len(t))
+    dp = _ar1(rng, len(t))
+    pp = p + noise * dp
     N = n1 * p + noise * _ar1(rng, len(t))  # (pyy - pxx)/2
-    S = tau + noise * _ar1(rng, len(t))
+    S = tau + noise * (shared * dp + np.sqrt(1 - shared ** 2) * _ar1(rng, len(t)))
     ts = np.arange(1, 101) * 1.0
     z = (np.arange(15) + 0.5) * 2.0
     return RepeatSeries(t, pxx=pp - N, pyy=pp + N, pxy=-S, kinetic_energy=1 + 0 * t,
@@ -112,16 +115,34 @@ def test_mu_is_the_norm_of_the_averaged_stress_and_I_uses_the_imposed_rate():
     assert naive - 0.4 > 0.01
 
 
-def test_rheometry_errors_are_honest():
-    """Over 120 synthetic ensembles the quoted SE of mu and I match the scatter of the
-    estimates within 20 %, and the quoted cov(I, mu) has the right sign and size."""
-    mus, Is, smu, sI, cov = [], [], [], [], []
+@pytest.mark.slow
+def test_rheometry_errors_are_honest_and_joint():
+    """Over 150 synthetic ensembles of 10 repeats whose shear stress and pressure share
+    noise (so I and mu are correlated): the quoted SE of mu and I match the scatter of the
+    estimates within 20 %, the quoted correlation is within [-1, 1] every time and near the
+    scatter's, and the quoted 95 % ellipse of (I, mu) (chi^2_2 quantile) covers the
+    ensemble-average point in 88-99 % of ensembles (measured 0.915: the covariance is
+    estimated, so a little under 0.95)."""
+    from scipy import stats
+
+    est, covs, srcs = [], [], []
     rng = np.random.default_rng(3)
-    for _ in range(120):
-        m = measure(0.78, [synthetic_repeat(rng) for _ in range(5)], CASE)
-        mus.append(m.mu), Is.append(m.I), smu.append(m.smu), sI.append(m.sI)
-        cov.append(m.cov_I_mu)
-    assert abs(np.std(mus, ddof=1) / np.sqrt(np.mean(np.square(smu))) - 1) < 0.2
-    assert abs(np.std(Is, ddof=1) / np.sqrt(np.mean(np.square(sI))) - 1) < 0.2
-    emp = np.cov(Is, mus)[0, 1]
-    assert emp > 0 and abs(np.mean(cov) / emp - 1) < 0.35
+    for _ in range(150):
+        reps = [synthetic_repeat(rng, shared=0.7) for _ in range(10)]
+        m = measure(0.78, reps, CASE)
+        est.append((m.I, m.mu))
+        covs.append(np.array([[m.sI ** 2, m.cov_I_mu], [m.cov_I_mu, m.smu ** 2]]))
+        srcs.append(m.se_from)
+    est = np.array(est)
+    sd = est.std(axis=0, ddof=1)
+    quoted = np.sqrt(np.mean([np.diag(c) for c in covs], axis=0))
+    np.testing.assert_allclose(quoted / sd, 1.0, atol=0.2)
+    r = np.array([c[0, 1] / np.sqrt(c[0, 0] * c[1, 1]) for c in covs])
+    assert np.all(np.abs(r) <= 1 + 1e-12)
+    emp_r = np.corrcoef(est.T)[0, 1]
+    assert emp_r < -0.3 and abs(np.mean(r) - emp_r) < 0.25, (np.mean(r), emp_r)
+    assert set(srcs) <= {"within", "between"}
+    truth = est.mean(axis=0)
+    d2 = [(e - truth) @ np.linalg.solve(c, e - truth) for e, c in zip(est, covs)]
+    cover = np.mean(np.array(d2) <= stats.chi2.ppf(0.95, 2))
+    assert 0.88 <= cover <= 0.99, cover

@@ -1,9 +1,11 @@
 """Errors of correlated series and the drift test, on synthetic AR(1) data with known answers."""
 
 import numpy as np
+import pytest
 from scipy.signal import lfilter
 
-from compare.timeseries import drift_p_value, ensemble_mean, integrated_time, standard_error
+from compare.timeseries import (drift_p_value, ensemble_covariance, ensemble_mean,
+                                integrated_time, standard_error)
 
 RHO = 0.9
 TAU = (1 + RHO) / (1 - RHO)  # integrated autocorrelation time of AR(1), in samples
@@ -65,3 +67,27 @@ def test_drift_test_size_and_power():
     power = stats.nct.sf(tc, reps - 1, nc) + stats.nct.cdf(-tc, reps - 1, nc)
     got = np.mean(p_drift < alpha)
     assert power > 0.8 and abs(got - power) <= 3 * np.sqrt(power * (1 - power) / m)
+
+
+def test_joint_covariance_of_two_correlated_series_has_the_known_answer():
+    """a, b = AR(1) series sharing a fraction c of their innovations: the long-run
+    covariance of their means is known (c TAU / n off the diagonal); the joint estimate
+    recovers it, and its correlation stays within [-1, 1] for every ensemble, including
+    nearly collinear series where three separate estimates gave |r| > 1."""
+    rng = np.random.default_rng(7)
+    n, R, c = 4000, 10, 0.8
+    rs = []
+    for k in range(40):
+        e1, e2 = rng.standard_normal((2, R, n))
+        cc = 0.999 if k % 2 else c
+        a = lfilter([1.0], [1.0, -RHO], e1, axis=-1) * np.sqrt(1 - RHO ** 2)
+        b = lfilter([1.0], [1.0, -RHO], cc * e1 + np.sqrt(1 - cc ** 2) * e2,
+                    axis=-1) * np.sqrt(1 - RHO ** 2)
+        j = ensemble_covariance(list(a), list(b))
+        assert abs(j.correlation) <= 1 + 1e-12
+        assert j.source in ("within", "between")
+        if k % 2 == 0:
+            rs.append(j.correlation)
+            np.testing.assert_allclose(np.diag(j.cov_within), TAU / n / R, rtol=0.25)
+            assert j.cov_within[0, 1] == pytest.approx(c * TAU / n / R, rel=0.3)
+    assert np.mean(rs) == pytest.approx(c, abs=0.05)
