@@ -229,7 +229,10 @@ def table_1_markdown(fit: Table1Fit) -> str:
     head = ["| parameter | fitted | std. error | 68 % profile interval | paper (Table 1) | "
             "(fitted - paper)/error |", "|---|---|---|---|---|---|"]
     I = [p.I for p in fit.points]
-    rows = [f"mu(I) (2.10), free fit ({len(fit.points)} points, I in [{min(I):.3g}, "
+    rows = ["Errors and intervals are from the points' own standard errors (mu, I and "
+            "cov(I, mu) of each steady point, one joint estimate); they are not scaled by "
+            "chi^2/dof.", "",
+            f"mu(I) (2.10), free fit ({len(fit.points)} points, I in [{min(I):.3g}, "
             f"{max(I):.3g}]):", "", *head, *_fmt_fit_rows(fit.mu, MU_NAMES, P), "",
             f"chi^2/dof {fit.mu.chi2:.2f}/{fit.mu.dof} (p = {chi2_p_value(fit.mu):.3g})", "",
             "mu(I) (2.10) with mu_d held at Table 1's 0.588:", "", *head,

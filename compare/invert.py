@@ -329,6 +329,8 @@ def parse_also(items) -> dict:
 def comparison_table(names, columns: dict, stats: dict, alpha) -> list[str]:
     """Markdown: parameters as rows, one column per material (already formatted strings),
     then the statistic, p-value and verdict of each."""
+    from compare import verdict as vd
+
     labels = list(columns)
     first = labels[0]
     rows = ["| | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]

@@ -16,28 +16,35 @@ TINY = {"dem.n_particles": 250, "cell.H": 10.0, "dem.steady_time": 10.0,
         "compare.validate_nz": [41], "initial.kind": "sine"}
 
 
-def test_control_variate_removes_frozen_packing_noise():
-    """phi_r(z, t) = phi0 + signal(t) + c_r(z) (frozen, from t = 0) + fresh noise: the
-    control variate keeps the signal unbiased and cuts the SE to the fresh noise."""
-    rng = np.random.default_rng(0)
-    R, nt, nb = 10, 6, 15
-    sig = 0.01 * np.sin(np.linspace(0, 2 * np.pi, nb))[None, :] * np.linspace(0, 1, nt)[:, None]
+def _cv_ensemble(rng, sig, R=10, nt=6, nb=15):
+    """phi_r(z, t) = phi0 + signal(t) + c_r(z) (frozen, from t = 0) + fresh noise."""
     frozen = 0.005 * rng.standard_normal((R, 1, nb))
-    runs = []
-    for r in range(R):
-        phi = 0.78 + sig + frozen[r] + 0.001 * rng.standard_normal((nt, nb)) * (np.arange(nt)
-                                                                                 > 0)[:, None]
-        z = np.arange(nb) + 0.5
-        zero = np.zeros((nt, nb))
-        runs.append(Profiles(z, np.arange(nt) * 1.0, phi, phi, zero, zero,
-                             np.zeros((nt, nb, 3)), np.zeros((nt, nb, 3)),
-                             np.zeros((nt, nb, 3)), "area", 1.0, 15.0))
-    cv = phi_control_variate(runs, 0.78)
+    fresh = 0.001 * rng.standard_normal((R, nt, nb)) * (np.arange(nt) > 0)[None, :, None]
+    z, zero = np.arange(nb) + 0.5, np.zeros((nt, nb))
+    return [Profiles(z, np.arange(nt) * 1.0, phi, phi, zero, zero, np.zeros((nt, nb, 3)),
+                     np.zeros((nt, nb, 3)), np.zeros((nt, nb, 3)), "area", 1.0, 15.0)
+            for phi in 0.78 + sig[None] + frozen + fresh]
+
+
+def test_control_variate_removes_frozen_packing_noise():
+    """Over 300 synthetic ensembles of 10 repeats (frozen packing noise 5x the fresh
+    noise): the control-variate mean is unbiased (mean error over ensembles within 3 of its
+    SEs in every bin), its quoted SE matches its scatter over ensembles within 20 % at each
+    time, and is a fraction of the plain SE (the frozen part removed)."""
+    rng = np.random.default_rng(0)
+    nt, nb = 6, 15
+    sig = 0.01 * np.sin(np.linspace(0, 2 * np.pi, nb))[None, :] * np.linspace(0, 1, nt)[:, None]
+    res = [phi_control_variate(_cv_ensemble(rng, sig), 0.78) for _ in range(300)]
     late = slice(1, None)
-    assert np.all(cv["se"][late].max(axis=1) < 0.4 * cv["se_plain"][late].max(axis=1))
-    z = (cv["mean"][late] - 0.78 - sig[late]) / cv["se"][late]
-    assert np.sqrt(np.mean(z ** 2)) < 2.0  # unbiased within its (smaller) error
-    np.testing.assert_allclose(cv["beta"][late], 1.0, atol=0.15)
+    err = np.array([r["mean"] - 0.78 - sig for r in res])[:, late]       # (n, nt-1, nb)
+    se = np.array([r["se"] for r in res])[:, late]
+    n = len(res)
+    assert np.all(np.abs(err.mean(axis=0)) < 3 * err.std(axis=0, ddof=1) / np.sqrt(n))
+    ratio = np.sqrt(np.mean(se ** 2, axis=(0, 2))) / err.std(axis=0, ddof=1).mean(axis=1)
+    np.testing.assert_allclose(ratio, 1.0, atol=0.2)
+    plain = np.array([r["se_plain"] for r in res])[:, late]
+    assert np.sqrt(np.mean(se ** 2)) < 0.4 * np.sqrt(np.mean(plain ** 2))
+    np.testing.assert_allclose(np.mean([r["beta"][late] for r in res], axis=0), 1.0, atol=0.05)
 
 
 @pytest.mark.slow

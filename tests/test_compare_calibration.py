@@ -170,13 +170,14 @@ def _null_size(R, skew, alpha, n, rng, nt=3, nb=15, corr=0.9):
     return rej / n
 
 
-@pytest.mark.parametrize("R, skew", [(10, 0.0), (10, 0.3), (16, 0.0)])
-def test_sign_flip_size_under_skewed_noise_and_random_flips(R, skew):
-    """600 null ensembles (135 values, time correlation 0.9): at alpha = 0.05 the size is
-    <= 1.5 alpha within 2 binomial SE for skewness inside the tolerated range, and the
-    random-flip branch (R = 16 > 14, 8192 patterns) holds the level within 3 SE."""
+@pytest.mark.parametrize("R, skew, nt", [(10, 0.0, 3), (10, 0.3, 3), (16, 0.0, 1)])
+def test_sign_flip_size_under_skewed_noise_and_random_flips(R, skew, nt):
+    """600 null ensembles (15 nt values per field, time correlation 0.9): at alpha = 0.05
+    the size is <= 1.5 alpha within 2 binomial SE for skewness inside the tolerated range,
+    and the random-flip branch (R = 16 > 14, 8192 patterns) holds the level within 3 SE."""
     alpha, n = 0.05, 600
-    size = _null_size(R, skew, alpha, n, np.random.default_rng(40 + R + int(10 * skew)))
+    size = _null_size(R, skew, alpha, n, np.random.default_rng(40 + R + int(10 * skew)),
+                      nt=nt)
     se = np.sqrt(alpha * (1 - alpha) / n)
     assert size <= 1.5 * alpha + 2 * se, size
     if skew == 0.0:
