@@ -344,7 +344,7 @@ def comparison_table(names, columns: dict, stats: dict, alpha) -> list[str]:
         if what == "dT":
             return "—" if lab == first else vd.delta_text(r)
         if what == "p":
-            return f"{r['p_value']:.4f}"
+            return vd.p_text(r["p_value"])
         return r["verdict"]
 
     rows.append("| statistic T ± SD | " + " | ".join(cell(c, "T") for c in labels) + " |")

@@ -99,7 +99,7 @@ def loop_markdown(case, out: Path, rows: dict, mats: dict, stats: dict) -> str:
         _table_row("statistic T ± SD", rows, stats, lambda r, s: vd.statistic_text(s)),
         _table_row(f"T - T({labels[0]}) ± paired SD", rows, stats,
                    lambda r, s: vd.delta_text(s)),
-        _table_row("p-value", rows, stats, lambda r, s: f"{s['p_value']:.4f}"),
+        _table_row("p-value", rows, stats, lambda r, s: vd.p_text(s["p_value"])),
         _table_row(f"statistical verdict (alpha = {case.compare.alpha:g})", rows, stats,
                    lambda r, s: s["verdict"]),
         ""]

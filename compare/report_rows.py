@@ -194,8 +194,10 @@ def validate_rows(s: dict) -> list[Row]:
                         f"< {100 * tol:g} %", NO_VERDICT))
     if s.get("statistical_verdict") is not None and s.get("statistic") is not None:
         rows.append(Row("8", "statistical test of DEM mean = iCIDR over the repeats "
-                        "(sign-flip null)", f"T = {s['statistic']:.1f}, p = {s['p_value']:.3g} "
-                        f"at alpha = {s['alpha']:g}", "— (not in the paper)",
+                        "(sign-flip null)",
+                        s.get("statistical_verdict_line", f"T = {s['statistic']:.1f}, "
+                              f"p = {s['p_value']:.3g} at alpha = {s['alpha']:g}"),
+                        "— (not in the paper)",
                         str(s["statistical_verdict"])))
     if "repeats_ok" in s:
         bad = s.get("repeats_failed", [])

@@ -55,6 +55,7 @@ def _row(name, case, s) -> dict:
             "statistical_verdict": s.get("statistical_verdict", "n/a"),
             "p_value": s.get("p_value", float("nan")),
             "statistic": s.get("statistic", float("nan")),
+            "statistic_sd": s.get("statistic_sd", float("nan")),
             "worst_relative_error": s["worst_relative_error"],
             "worst_field": s["worst_field"], "paper_criterion": s["verdict"].split(":")[0],
             "detectable": {k: v["marginal_sd"] for k, v in fisher.items() if isinstance(v, dict)}}
@@ -107,6 +108,8 @@ PARAMS = ("mu_s", "mu_d", "I0", "phi_c", "a")
 
 
 def markdown(rows, glob=None) -> str:
+    from compare.verdict import p_text
+
     lines = []
     if glob:
         lines += ["**Global test** (all states, repeat k flipped in every state together): "
@@ -122,7 +125,7 @@ def markdown(rows, glob=None) -> str:
         det = ", ".join(f"{r['detectable'][k]:.3g}" if k in r["detectable"] else "n/a"
                         for k in PARAMS)
         lines.append(f"| {r['state']} | {r['phi0']:g} | {r['H']:g} | {r['u_amplitude']:g} | "
-                     f"{r['repeats']} | {r['statistical_verdict']} | {r['p_value']:.3g} | "
+                     f"{r['repeats']} | {r['statistical_verdict']} | {p_text(r['p_value'], '.3g')} | "
                      f"{100 * r['worst_relative_error']:.2f} % ({r['worst_field']}) | "
                      f"{r['paper_criterion']} | {det} |")
     return "\n".join(lines) + "\n"

@@ -56,6 +56,11 @@ def _number(x: float, fmt: str) -> str:
     return format(x, fmt) if np.isfinite(x) else "too few repeats"
 
 
+def p_text(p: float, fmt: str = ".4f") -> str:
+    """A p-value, or 'too few repeats' where there is none."""
+    return _number(p, fmt)
+
+
 def statistic_text(r: dict) -> str:
     """'T ± SD' of a result (its SD: :func:`compare.consistency.statistic_variance`)."""
     if not np.isfinite(r["statistic"]):
@@ -104,7 +109,7 @@ def per_field_markdown(result: dict) -> list[str]:
             "| field | values | T ± SD | mean t^2 | p-value | verdict |", "|---|---|---|---|---|---|"]
     for f, r in result["per_field"].items():
         rows.append(f"| {f} | {r['n_values']} | {statistic_text(r)} | "
-                    f"{r['naive_chi2_per_value']:.2f} | {r['p_value']:.4f} | {r['verdict']} |")
+                    f"{r['naive_chi2_per_value']:.2f} | {p_text(r['p_value'])} | {r['verdict']} |")
     return rows
 
 

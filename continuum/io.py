@@ -14,7 +14,6 @@ result, and a change elsewhere (command line, figures, DEM, comparison) never re
 
 from __future__ import annotations
 
-import hashlib
 import json
 import tomllib
 from pathlib import Path
@@ -23,30 +22,19 @@ import numpy as np
 from scipy.io import netcdf_file
 
 from continuum.solver import Solution
+from continuum.sources import numerics_files, numerics_hash
 from icidr.case import Case, validate
 from icidr.provenance import atomic_path, versions
 
 
-# continuum modules that do not change a solution (everything else in continuum/ does)
-NOT_NUMERICS = ("__init__.py", "cli.py", "convergence.py", "figures.py", "io.py",
-                "stability.py")
-
-
 def code_files(root: Path | None = None) -> list[Path]:
-    """The sources a solution depends on: continuum/*.py but :data:`NOT_NUMERICS`, and the
-    initial fields (icidr/initial.py)."""
-    root = Path(root) if root is not None else Path(__file__).resolve().parents[1]
-    files = sorted(p for p in (root / "continuum").glob("*.py") if p.name not in NOT_NUMERICS)
-    return files + [root / "icidr" / "initial.py"]
+    """The sources a solution depends on (:func:`continuum.sources.numerics_files`)."""
+    return numerics_files(root)
 
 
 def code_hash(root: Path | None = None) -> str:
     """SHA-256 (first 16 hex digits) of :func:`code_files`, names and contents."""
-    h = hashlib.sha256()
-    base = Path(root) if root is not None else Path(__file__).resolve().parents[1]
-    for p in code_files(root):
-        h.update(str(p.relative_to(base)).encode() + b"\0" + p.read_bytes() + b"\0")
-    return h.hexdigest()[:16]
+    return numerics_hash(root)
 
 
 def stored_code(path) -> str:

@@ -20,8 +20,6 @@ is dominated by its dense products, which numpy already does in BLAS).
 
 from __future__ import annotations
 
-import hashlib
-import inspect
 import os
 import time
 from pathlib import Path
@@ -44,20 +42,13 @@ def enabled() -> bool:
     return True
 
 
-def _sources():
-    from continuum import chebyshev, grid, model, rheology
-    from icidr import forms
-
-    return (forms, rheology, grid, fd, chebyshev, model, inspect.getmodule(_sources))
-
-
 def cache_dir() -> Path:
-    """Where compiled code goes: a directory per hash of the compiled modules' sources."""
-    h = hashlib.sha256()
-    for mod in _sources():
-        h.update(Path(mod.__file__).read_bytes())
+    """Where compiled code goes: a directory per hash of the numerics' sources
+    (:func:`continuum.sources.numerics_hash`, the list the ``.nc`` cache keys on too)."""
+    from continuum.sources import numerics_hash
+
     base = os.environ.get("ICIDR_JIT_CACHE") or Path.home() / ".cache" / "icidr" / "jit"
-    return Path(base) / h.hexdigest()[:16]
+    return Path(base) / numerics_hash()
 
 
 def _overload_by_record(fn, table):

@@ -141,3 +141,28 @@ def test_cache_key_is_the_code_of_the_solver(tmp_path, monkeypatch, capsys):
     out = capsys.readouterr().out
     assert "computed by other continuum code; recomputing" in out
     assert cio.stored_code(path) == "0123456789abcdef"
+
+
+def test_both_code_caches_key_on_one_list_that_includes_the_forms(tmp_path):
+    """The .nc cache and the numba cache key on the same hash; editing icidr/forms.py
+    (where mu(I), Phi(I) live), a continuum numerics module or icidr/initial.py changes it,
+    editing the figures does not."""
+    import shutil
+
+    from continuum import io, jit
+    from continuum.sources import numerics_files, numerics_hash
+
+    assert jit.cache_dir().name == io.code_hash() == numerics_hash()
+    root = Path(io.__file__).resolve().parents[1]
+    for part in ("continuum", "icidr"):
+        shutil.copytree(root / part, tmp_path / part, ignore=shutil.ignore_patterns("__pycache__"))
+    names = {p.relative_to(tmp_path).as_posix() for p in numerics_files(tmp_path)}
+    assert {"icidr/forms.py", "icidr/initial.py", "continuum/model.py"} <= names
+    before = numerics_hash(tmp_path)
+    for f in ("icidr/forms.py", "continuum/fd.py", "icidr/initial.py"):
+        p = tmp_path / f
+        p.write_text(p.read_text() + "\n# edited\n")
+        assert numerics_hash(tmp_path) != before, f
+        before = numerics_hash(tmp_path)
+    (tmp_path / "continuum" / "figures.py").write_text("# edited\n")
+    assert numerics_hash(tmp_path) == before
