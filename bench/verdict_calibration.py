@@ -26,16 +26,15 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 def sd_part(n):
     import numpy as np
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-    from test_compare_calibration import _calibration, _figure8_noise
+    from compare.synthetic import figure8_noise, spread_calibration
 
     print("| R | values | offset | mean T | RMS quoted SD(T) / SD over ensembles | "
           "same for Delta T |\n|---|---|---|---|---|---|")
     for R, nt, scales in ((10, 7, (0.0, 0.5, 1.0, 2.0)), (40, 3, (0.0, 0.5, 1.0))):
-        L, a, b = _figure8_noise(nt)
+        L, a, b = figure8_noise(nt)
         for sc in scales:
             rng = np.random.default_rng(int(100 * sc) + R)
-            r_T, T_mean, r_dT = _calibration(
+            r_T, T_mean, r_dT = spread_calibration(
                 lambda: rng.standard_normal((R, len(a))) @ L.T + sc * a[None], 0.3 * b, n)
             print(f"| {R} | {len(a)} | {sc:g} | {T_mean:.0f} | {r_T:.2f} | {r_dT:.2f} |",
                   flush=True)

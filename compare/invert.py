@@ -414,7 +414,9 @@ def _interval_and_correlation_rows(inv: Inversion, names) -> list[str]:
              "", "| parameter | best | interval | constrained |", "|---|---|---|---|"]
     for n in names:
         iv = inv.result.intervals[n]
-        lines.append(f"| {n} | {iv.best:.4g} | [{iv.lo:.4g}, {iv.hi:.4g}] | "
+        end = [f"{x:.4g}" if np.isfinite(x) else "open (not closed inside the bounds)"
+               for x in (iv.lo, iv.hi)]
+        lines.append(f"| {n} | {iv.best:.4g} | [{end[0]}, {end[1]}] | "
                      f"{'yes' if iv.constrained else 'no'} |")
     hn, cc = inv.honest.names, inv.honest.corr
     lines += ["", "Correlations of the inversion (jackknife):", "",
@@ -435,7 +437,7 @@ def invert_markdown(data, model, inv: Inversion, table, stats: dict, failed: dic
     at_inv = vd.per_field_markdown(stats["transient inversion"])
     lines = ["# icidr invert: the material from the transient DEM (iCIDR as forward model)", "",
              f"{data.n} DEM repeats, {data.flat().shape[1]} values (phi, u, w at t = "
-             f"{', '.join(f'{t:g}' for t in data.t)}; the DEM bins). Objective: the "
+             f"{', '.join(f'{t:g}' for t in data.t_case)}; the DEM bins). Objective: the "
              "consistency statistic T itself (generalised least squares with the repeats' "
              "shrunk covariance, fixed), bounds "
              + ", ".join(f"{n} in [{BOUNDS[n][0]:g}, {BOUNDS[n][1]:g}]" for n in names) + ".",

@@ -50,6 +50,37 @@ def noise_covariance(nt: int, nb: int, *, corr_bins: float = 2.0, corr_time: flo
     return C + 1e-12 * np.eye(m) * max(scatter.values()) ** 2
 
 
+def figure8_noise(nt: int = 7, nb: int = 15):
+    """(L, a, b): Cholesky factor of :func:`noise_covariance` (315 values at nt = 7) and two
+    smooth offset patterns with the shape of a coherent residual (a decaying sin mode, a
+    decaying cos mode; each field scaled by its scatter), for calibrating T's spread."""
+    L = np.linalg.cholesky(noise_covariance(nt, nb))
+    z, t = np.linspace(0, 1, nb), np.arange(nt)
+    sc = [SCATTER[f] for f in FIELDS]
+    a = np.concatenate([np.outer(np.exp(-0.3 * t), np.sin(2 * np.pi * z)).ravel() * s
+                        for s in sc])
+    b = np.concatenate([np.outer(np.exp(-0.2 * t), np.cos(np.pi * z)).ravel() * s for s in sc])
+    return L, a, b
+
+
+def spread_calibration(draw, second, n: int, rng_seed: int = 0):
+    """How honest are the quoted spreads? Over ``n`` ensembles ``draw()`` (R, m) of
+    deviations: (RMS quoted SD of T / SD of T over the ensembles, mean T, the same ratio for
+    Delta T = T(deviations - ``second``) - T(deviations))."""
+    from compare.consistency import delta_statistic_sd, hotelling_shrunk, statistic_sd
+
+    rows = []
+    for k in range(n):
+        Y = draw()
+        T = hotelling_shrunk(Y)[0]
+        rows.append((T, statistic_sd(Y, rng=rng_seed + k),
+                     hotelling_shrunk(Y - second[None])[0] - T,
+                     delta_statistic_sd(Y, [np.zeros(Y.shape[1]), second])[1]))
+    T, sT, dT, sdT = np.array(rows).T
+    return (float(np.sqrt(np.mean(sT ** 2)) / np.std(T, ddof=1)), float(np.mean(T)),
+            float(np.sqrt(np.mean(sdT ** 2)) / np.std(dT, ddof=1)))
+
+
 def skewed(z: np.ndarray, skewness: float) -> np.ndarray:
     """Unit-variance, zero-mean noise of the given skewness from standard normal ``z``:
     (z + c (z^2 - 1)) / sqrt(1 + 2 c^2), whose skewness (6c + 8c^3)/(1 + 2c^2)^(3/2) is
@@ -112,4 +143,5 @@ class Synthetic:
         return lambda th: mu0 + J @ (np.asarray(th, float) - th0)
 
 
-__all__ = ["PARAMS", "Synthetic", "noise_covariance", "skewed", "synthetic_case"]
+__all__ = ["PARAMS", "Synthetic", "figure8_noise", "noise_covariance", "skewed",
+           "spread_calibration", "synthetic_case"]

@@ -21,7 +21,7 @@ from scipy import stats
 from compare.consistency import INCONSISTENT, consistency_test
 from compare.forward import PARAMS
 from compare.invert import LinearModel, invert_data
-from compare.synthetic import SCATTER, Synthetic
+from compare.synthetic import SCATTER, Synthetic, figure8_noise, spread_calibration
 
 pytestmark = pytest.mark.slow
 N = 200
@@ -76,35 +76,6 @@ def test_inversion_95_percent_intervals_cover_the_truth():
 
 # ------------------------------------------------- the spread of T and Delta T (issue 16)
 
-def _figure8_noise(nt=7, nb=15):
-    """Cholesky factor of the synthetic Figure 8 noise and two smooth offset patterns
-    (amplitudes like the Figure 8 residual: a fraction of each field's scatter)."""
-    from compare.synthetic import noise_covariance
-
-    L = np.linalg.cholesky(noise_covariance(nt, nb))
-    z, t = np.linspace(0, 1, nb), np.arange(nt)
-    sc = (SCATTER["phi"], SCATTER["u"], SCATTER["w"])
-    a = np.concatenate([np.outer(np.exp(-0.3 * t), np.sin(2 * np.pi * z)).ravel() * s
-                        for s in sc])
-    b = np.concatenate([np.outer(np.exp(-0.2 * t), np.cos(np.pi * z)).ravel() * s for s in sc])
-    return L, a, b
-
-
-def _calibration(draw, second, n):
-    """RMS quoted SD / SD over n ensembles, for T and for Delta T = T(second) - T(first)."""
-    from compare.consistency import delta_statistic_sd, hotelling_shrunk, statistic_sd
-
-    rows = []
-    for k in range(n):
-        Y = draw()
-        rows.append((hotelling_shrunk(Y)[0], statistic_sd(Y, rng=k),
-                     hotelling_shrunk(Y - second[None])[0] - hotelling_shrunk(Y)[0],
-                     delta_statistic_sd(Y, [np.zeros(Y.shape[1]), second])[1]))
-    T, sT, dT, sdT = np.array(rows).T
-    return (np.sqrt(np.mean(sT ** 2)) / np.std(T, ddof=1), np.mean(T),
-            np.sqrt(np.mean(sdT ** 2)) / np.std(dT, ddof=1))
-
-
 @pytest.mark.parametrize("R, nt, scale", [(10, 7, 1.0), (10, 7, 2.0), (40, 3, 0.5),
                                           (40, 3, 1.0)])
 def test_quoted_sd_of_T_and_delta_T_is_calibrated_away_from_the_null(R, nt, scale):
@@ -112,9 +83,9 @@ def test_quoted_sd_of_T_and_delta_T_is_calibrated_away_from_the_null(R, nt, scal
     135 at nt = 3 for R = 40), offset so that T ~ 300-3000 as on the real data: the RMS
     quoted SD of T (flip-corrected jackknife) and of the paired Delta T (jackknife) within
     25 % of their SD over the ensembles (measured 0.97-1.06 and 1.08-1.15 at R = 10)."""
-    L, a, b = _figure8_noise(nt)
+    L, a, b = figure8_noise(nt)
     rng = np.random.default_rng(31 + R)
-    r_T, T_mean, r_dT = _calibration(
+    r_T, T_mean, r_dT = spread_calibration(
         lambda: rng.standard_normal((R, len(a))) @ L.T + scale * a[None], 0.3 * b, 400)
     assert 300 < T_mean < 4000
     assert abs(r_T - 1) < 0.25, (r_T, T_mean)
@@ -126,9 +97,9 @@ def test_quoted_sd_of_T_under_the_null_is_conservative():
     itself and is floored at 0, so its RMS overstates the SD: measured 1.2-1.3 over 400
     ensembles (R = 10, 315 values). Asserted: not below 0.9, not above 1.5 (stated in the
     README's table of error bars)."""
-    L, a, b = _figure8_noise()
+    L, a, b = figure8_noise()
     rng = np.random.default_rng(30)
-    r_T, T_mean, r_dT = _calibration(lambda: rng.standard_normal((10, len(a))) @ L.T,
+    r_T, T_mean, r_dT = spread_calibration(lambda: rng.standard_normal((10, len(a))) @ L.T,
                                      0.3 * b, 400)
     assert 0.9 < r_T < 1.5, r_T
     assert abs(r_dT - 1) < 0.25, r_dT
@@ -148,7 +119,7 @@ def test_quoted_sd_is_calibrated_on_icidr_based_ensembles(synth):
     th2[PARAMS.index("mu_s")] += 0.05
     second = s.model(th2).ravel() - s.mu0
     rng = np.random.default_rng(33)
-    r_T, T_mean, r_dT = _calibration(lambda: s.draw(rng, mean=truth) - s.mu0, second, 400)
+    r_T, T_mean, r_dT = spread_calibration(lambda: s.draw(rng, mean=truth) - s.mu0, second, 400)
     assert T_mean > 300
     assert abs(r_T - 1) < 0.25, (r_T, T_mean)
     assert abs(r_dT - 1) < 0.25, r_dT
@@ -191,7 +162,7 @@ def test_pooled_skewness_is_measured():
     from compare.synthetic import skewed
 
     rng = np.random.default_rng(41)
-    L, a, _ = _figure8_noise()
+    L, a, _ = figure8_noise()
     z = rng.standard_normal((10, len(a))) @ L.T
     d = np.sqrt(np.sum(L * L, axis=1))
     c = consistency_test(skewed(z / d, 0.8) * d, alpha=0.01)
