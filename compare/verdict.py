@@ -21,7 +21,7 @@ def residual_table(data, mu) -> dict:
     se = data.Y.std(axis=0, ddof=1) / np.sqrt(data.n)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(se > 0, (ybar - np.asarray(mu).reshape(ybar.shape)) / se, np.nan)
-    return {"t": data.t.tolist(),
+    return {"t": data.t_case.tolist(),
             "max_abs": {f: np.nanmax(np.abs(t[k]), axis=1).tolist()
                         for k, f in enumerate(data.fields)},
             "mean_sq": {f: np.nanmean(t[k] ** 2, axis=1).tolist()
