@@ -259,9 +259,6 @@ def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, li
 
 
 def _figure(path, z, t, dem, model, phi0):
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = ("phi", "u", "w", "p", "shear_stress")
@@ -336,9 +333,6 @@ def slow(case, out: Path, *, progress=True, workers=None, t_min: float | None = 
 
 
 def _slow_figure(path, t, a_dem, a_icidr, r_dem, r_icidr, t_min):
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))

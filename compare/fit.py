@@ -329,9 +329,6 @@ def _band(f: profile.FitResult, model, x, names):
 def figure_1(fit: Table1Fit, path) -> None:
     """Figure 1: (a) mu(I), (b) phi(I): points (ensemble and per repeat), fits with 68 %
     bands, Table 1."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from icidr.provenance import atomic_path

@@ -29,9 +29,6 @@ FIELDS = (("phi", r"$\phi$"), ("u", r"$\hat u$"), ("w", r"$\hat w$"))
 
 
 def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt

@@ -77,9 +77,6 @@ def figure(s: Sensitivity, data, path) -> None:
     """Per parameter: the change of each field's prediction (over z, at each compared time)
     for a change of one conditional SD, in units of the DEM mean's standard error; and the
     marginal SDs relative to the values."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from icidr.provenance import atomic_path

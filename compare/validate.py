@@ -88,9 +88,6 @@ def compare_to(ens: EnsembleProfiles, sol, case) -> ErrorTable:
 def figure_8(ens: EnsembleProfiles, sols: dict, case, path, times=None) -> None:
     """(a-c) phi, u, w profiles at several times: DEM mean +- std (circles) vs iCIDR (lines);
     (d) |w|max vs t: DEM max over bins vs iCIDR (max over the same bins, and pointwise)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     if times is None:

@@ -142,9 +142,6 @@ def csv(rows) -> str:
 
 
 def figure(rows, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     amps = list(AMPLITUDES)

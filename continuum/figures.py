@@ -27,9 +27,6 @@ def _case(name, *overrides):
 
 
 def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt

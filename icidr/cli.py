@@ -74,6 +74,9 @@ def main(argv=None) -> int:
     debug = "--debug" in argv  # accepted anywhere on the line
     argv = [a for a in argv if a != "--debug"]
     errors.DEBUG = debug or os.environ.get("ICIDR_DEBUG", "") not in ("", "0")
+    # the command line writes figures to files: a non-interactive backend, chosen here and
+    # never inside a library function (a notebook keeps its own); MPLBACKEND still wins
+    os.environ.setdefault("MPLBACKEND", "Agg")
     parser = build_parser()
     args = parser.parse_args(argv)
     old = {}
