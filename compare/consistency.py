@@ -209,7 +209,7 @@ def consistency_test(E: np.ndarray, *, alpha: float = 0.01, min_repeats: int = 8
 # the synthetic Figure 8 noise (315 values, R = 10, correlated; bench/verdict_calibration.py,
 # figures in the README): alpha -> tolerated |G1| (conservative for R > 10, where G1 is less
 # biased and the mean of the repeats more nearly symmetric).
-SKEWNESS_TOLERATED = {0.01: 0.4, 0.05: 0.6}
+SKEWNESS_TOLERATED = {0.01: 0.15, 0.05: 0.24}
 
 
 def tolerated_skewness(alpha: float) -> float:

@@ -156,9 +156,10 @@ def test_sign_flip_size_under_skewed_noise_and_random_flips(R, skew, nt):
 
 
 def test_pooled_skewness_is_measured():
-    """The pooled skewness of noise with skewness 0.8 per value is found within 3 of its
-    jackknife SEs, and the verdict flags it as outside the tolerated range at alpha = 0.01;
-    symmetric noise is within it."""
+    """Noise with skewness 0.8 per value (10 repeats: pooled G1 ~ 0.45, the small-sample
+    bias of G1) is measured as skewed (G1 > 0.3 and > 3 of its jackknife SEs) and flagged as
+    outside the range the sign-flip test tolerates at alpha = 0.01 (|G1| <= 0.15); symmetric
+    noise is within it."""
     from compare.synthetic import skewed
 
     rng = np.random.default_rng(41)
@@ -166,7 +167,7 @@ def test_pooled_skewness_is_measured():
     z = rng.standard_normal((10, len(a))) @ L.T
     d = np.sqrt(np.sum(L * L, axis=1))
     c = consistency_test(skewed(z / d, 0.8) * d, alpha=0.01)
-    assert abs(c.skewness - 0.8) < 3 * c.skewness_se + 0.15, (c.skewness, c.skewness_se)
+    assert c.skewness > max(0.3, 3 * c.skewness_se), (c.skewness, c.skewness_se)
     assert not c.symmetric_enough
     c0 = consistency_test(z, alpha=0.01)
-    assert c0.symmetric_enough and abs(c0.skewness) < 3 * c0.skewness_se + 0.1
+    assert c0.symmetric_enough and abs(c0.skewness) < 3 * c0.skewness_se
