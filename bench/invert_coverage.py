@@ -58,8 +58,9 @@ def main():
     print("| parameter | coverage | not constrained | median abs(error)/SE |\n|---|---|---|---|")
     za = np.abs(np.array(z))
     for k, nm in enumerate(PARAMS):
+        zk = za[:, k][np.isfinite(za[:, k])]
         print(f"| {nm} | {hits[k] / done:.3f} | {free[k] / done:.2f} | "
-              f"{np.nanmedian(za[:, k]):.2f} |")
+              + (f"{np.median(zk):.2f} |" if len(zk) else "never constrained |"))
     print(f"wall {time.perf_counter() - t0:.0f} s")
 
 
