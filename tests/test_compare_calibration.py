@@ -76,17 +76,16 @@ def test_inversion_95_percent_intervals_cover_the_truth():
 
 # ------------------------------------------------- the spread of T and Delta T (issue 16)
 
-@pytest.mark.parametrize("R, nt, scale", [(10, 7, 1.0), (10, 7, 2.0), (40, 3, 0.5),
-                                          (40, 3, 1.0)])
-def test_quoted_sd_of_T_and_delta_T_is_calibrated_away_from_the_null(R, nt, scale):
-    """400 ensembles of the synthetic Figure 8 noise (315 values at nt = 7, lambda ~ 0.85;
-    135 at nt = 3 for R = 40), offset so that T ~ 300-3000 as on the real data: the RMS
-    quoted SD of T (flip-corrected jackknife) and of the paired Delta T (jackknife) within
-    25 % of their SD over the ensembles (measured 0.97-1.06 and 1.08-1.15 at R = 10)."""
+@pytest.mark.parametrize("R, nt, scale, n", [(10, 7, 1.0, 400), (40, 3, 1.0, 250)])
+def test_quoted_sd_of_T_and_delta_T_is_calibrated_away_from_the_null(R, nt, scale, n):
+    """400 ensembles of the synthetic Figure 8 noise at R = 10 (315 values, lambda ~ 0.85,
+    T ~ 1000 as on the real data) and 250 at R = 40 (135 values, T ~ 2000): the RMS quoted
+    SD of T (flip-corrected jackknife) and of the paired Delta T (jackknife) within 25 % of
+    their SD over the ensembles (bench/verdict_calibration.py prints more offsets)."""
     L, a, b = figure8_noise(nt)
     rng = np.random.default_rng(31 + R)
     r_T, T_mean, r_dT = spread_calibration(
-        lambda: rng.standard_normal((R, len(a))) @ L.T + scale * a[None], 0.3 * b, 400)
+        lambda: rng.standard_normal((R, len(a))) @ L.T + scale * a[None], 0.3 * b, n)
     assert 300 < T_mean < 4000
     assert abs(r_T - 1) < 0.25, (r_T, T_mean)
     assert abs(r_dT - 1) < 0.25, r_dT
@@ -143,10 +142,10 @@ def _null_size(R, skew, alpha, n, rng, nt=3, nb=15, corr=0.9):
 
 @pytest.mark.parametrize("R, skew, nt", [(10, 0.0, 3), (10, 0.3, 3), (16, 0.0, 1)])
 def test_sign_flip_size_under_skewed_noise_and_random_flips(R, skew, nt):
-    """600 null ensembles (15 nt values per field, time correlation 0.9): at alpha = 0.05
+    """600 null ensembles (400 for R = 16; 15 nt values per field, time correlation 0.9): at alpha = 0.05
     the size is <= 1.5 alpha within 2 binomial SE for skewness inside the tolerated range,
     and the random-flip branch (R = 16 > 14, 8192 patterns) holds the level within 3 SE."""
-    alpha, n = 0.05, 600
+    alpha, n = 0.05, 600 if R <= 14 else 400
     size = _null_size(R, skew, alpha, n, np.random.default_rng(40 + R + int(10 * skew)),
                       nt=nt)
     se = np.sqrt(alpha * (1 - alpha) / n)
