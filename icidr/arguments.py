@@ -53,9 +53,10 @@ def case_from_args(args):
     return load_case(path or None, args.overrides)
 
 
-def writable_dir(path, option: str = "--out") -> Path:
+def writable_dir(path, option: str = "--out", *, lock: bool = True) -> Path:
     """Create ``path`` if needed and check that files can be written there (else a
-    CaseError naming the option: exit 2 before any run starts)."""
+    CaseError naming the option: exit 2 before any run starts); then hold it exclusive
+    (:mod:`icidr.locks`: another command writing there is refused at once, exit 2)."""
     p = Path(path)
     try:
         p.mkdir(parents=True, exist_ok=True)
@@ -67,4 +68,12 @@ def writable_dir(path, option: str = "--out") -> Path:
     except OSError as e:
         raise CaseError(f"{option} {str(path)!r}: cannot write there: "
                         f"{e.strerror or e}") from None
+    if lock:
+        from icidr import locks
+
+        try:
+            locks.acquire(p, locks.EXCLUSIVE)
+        except OSError as e:
+            raise CaseError(f"{option} {str(path)!r}: cannot lock it: "
+                            f"{e.strerror or e}") from None
     return p

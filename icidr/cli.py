@@ -21,7 +21,7 @@ import traceback
 import warnings
 from importlib import metadata
 
-from icidr import errors
+from icidr import errors, locks
 from icidr.case import CaseError, keys_markdown
 
 COMMANDS = "icidr.commands"  # entry-point group of the parts' register(subparsers)
@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     if getattr(args, "dask", None):  # every ensemble of this command goes to Dask
         os.environ["ICIDR_DASK"] = args.dask
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), locks.scope():  # the command's locks end with it
             if not errors.DEBUG:  # numerical warnings of edge cases (1 repeat: no std)
                 warnings.simplefilter("ignore", RuntimeWarning)
             return int(args.func(args) or 0)
