@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from icidr import locks
 from icidr.case import CaseError
 from icidr.provenance import versions, write_text_atomic
 from dem import guard, identity, outputs, steady
@@ -103,11 +104,31 @@ def first_missing_stage(rdir: Path, stages: tuple[str, ...]) -> str | None:
     return None
 
 
+class RunJsonDamaged(ValueError):
+    """A repeat's run.json exists but is not a JSON object (cut, overwritten, not text):
+    the repeat is damaged, its identity unknown; nothing of it is reused or rewritten."""
+
+
 def _read_json(path: Path) -> dict:
+    """run.json as a dict: {} when it does not exist, :class:`RunJsonDamaged` (naming the
+    file and what is wrong) when it cannot be read or is not a JSON object."""
+    name = f"{path.parent.name}/{path.name}"
     try:
-        return json.loads(path.read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
+        meta = json.loads(path.read_bytes().decode("utf-8"))
+    except FileNotFoundError:
         return {}
+    except OSError as e:
+        raise RunJsonDamaged(f"{name}: cannot be read: {e.strerror or e}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise RunJsonDamaged(f"{name}: not JSON ({e})") from None
+    if not isinstance(meta, dict):
+        raise RunJsonDamaged(f"{name}: not a JSON object ({type(meta).__name__})")
+    return meta
+
+
+def read_run_json(rdir) -> dict:
+    """A repeat's run.json, strictly (:func:`_read_json`; {} if there is none)."""
+    return _read_json(Path(rdir) / "run.json")
 
 
 def _last_error(rdir: Path) -> str:
@@ -190,21 +211,26 @@ def discard_stage(rdir: Path, stage: str) -> None:
     """Remove the files of ``stage`` and of the stages after it (a damaged stage that is to
     be run again from the restart of the stage before it); run.json says so."""
     rdir = Path(rdir)
+    locks.acquire(rdir.parent, locks.EXCLUSIVE)  # a reader of the ensemble now writes
     for s in STAGES[STAGES.index(stage):]:
         for name in STAGE_FILES[s]:
             (rdir / name).unlink(missing_ok=True)
-    meta = _read_json(rdir / "run.json")
+    try:
+        meta = _read_json(rdir / "run.json")
+    except RunJsonDamaged:
+        meta = {}
     if meta:
         meta.update({"status": "discarded", "error": f"{stage} stage discarded (damaged)"})
         write_text_atomic(rdir / "run.json", json.dumps(meta, indent=1, default=str))
 
 
-def _reuse_or_refuse(rdir: Path, meta: dict, ids: dict, stages) -> None:
+def _reuse_or_refuse(rdir: Path, meta: dict, ids: dict, stages, *, dry: bool = False) -> None:
     """Keep the finished stages whose identity (:mod:`dem.identity`) is unchanged.
 
     A transient of another [initial] field or other output times is rerun from the same
     steady state (its files are replaced); a different preparation or steady state is
-    refused with the keys that differ (never overwritten).
+    refused with the keys that differ (never overwritten). ``dry``: only the refusal (a
+    check before anything is touched: :func:`preflight`).
     """
     if not meta:
         return
@@ -218,7 +244,7 @@ def _reuse_or_refuse(rdir: Path, meta: dict, ids: dict, stages) -> None:
             continue
         diff = identity.differences(stored.get(s, {}), ids[s])
         if s == "transient" and stored.get("steady") == ids["steady"]:
-            if "transient" in stages:
+            if "transient" in stages and not dry:
                 _say(f"dem: {rdir.name}: new transient ({'; '.join(diff)}) from the same "
                      "steady state")
                 for name in STAGE_FILES["transient"]:
@@ -236,7 +262,10 @@ def adopt_steady(rdir: Path, src: Path, ids: dict) -> bool:
     then correlated with each other, each ensemble's repeats still independent)."""
     if (rdir / "steady.restart").exists() or (rdir / "run.json").exists():
         return False
-    sm = _read_json(src / "run.json")
+    try:
+        sm = _read_json(src / "run.json")
+    except RunJsonDamaged:  # named by preflight(); this repeat runs its own steady state
+        return False
     if not (src / "steady.restart").exists() or \
             sm.get("identity", {}).get("steady") != ids["steady"]:
         return False
@@ -362,7 +391,10 @@ def run_repeat(case, index: int, out_dir: Path, *, stages=STAGES, ranks: int | N
     if steady_from is not None:
         adopt_steady(rdir, repeat_dir(steady_from, index), ids)
     meta_path = rdir / "run.json"
-    meta = _read_json(meta_path)
+    try:
+        meta = _read_json(meta_path)
+    except RunJsonDamaged as e:  # never an "empty identity": nothing reused or rewritten
+        return RepeatResult(index, seed, rdir, False, str(e), status="damaged")
     _reuse_or_refuse(rdir, meta, ids, stages)
     try:
         start = first_missing_stage(rdir, stages)
@@ -465,10 +497,94 @@ def _steps_to_run(case, out_dir: Path, ks, stages, steady_from) -> dict:
 def _warn_unsteady(results) -> None:
     """A warning per finished repeat whose steady stage failed the plateau test (dem.steady)."""
     for r in results:
-        v = _read_json(r.dir / "run.json").get("steady")
+        try:
+            v = _read_json(r.dir / "run.json").get("steady")
+        except RunJsonDamaged:
+            continue
         if r.ok and v and not v.get("steady", True):
             _say(f"dem: warning: {r.dir.name} not steady by the plateau test "
                  f"({v.get('reason')}); consider a longer dem.steady_time")
+
+
+def _steady_source_problems(case, steady_from, ks) -> list[str]:
+    """CaseError if ``steady_from`` is not an ensemble directory whose steady states this
+    case can start from (missing, a file, empty, or every repeat of another case); the
+    lines of its repeats that cannot be adopted otherwise (those run their own)."""
+    opt = f"--steady-from {str(steady_from)!r}"
+    src = Path(steady_from)
+    if not src.exists():
+        raise CaseError(f"{opt}: no such directory")
+    if not src.is_dir():
+        raise CaseError(f"{opt}: is a file; expected an ensemble directory (e.g. an icidr "
+                        "fit's phi0_<phi0>/ or a validate run's dem/)")
+    if not any(src.glob("repeat_*/steady.restart")):
+        raise CaseError(f"{opt}: holds no finished steady state (repeat_NNN/steady.restart)")
+    bad, good = [], 0
+    for k in ks:
+        rs = repeat_dir(src, k)
+        if not (rs / "steady.restart").exists():
+            bad.append(f"{rs.name}: no steady.restart")
+            continue
+        try:
+            stored = _read_json(rs / "run.json").get("identity", {}).get("steady")
+        except RunJsonDamaged as e:
+            bad.append(str(e))
+            continue
+        want = identity.identities(case, case.dem.seed + k)["steady"]
+        if stored != want:
+            bad.append(f"{rs.name}: a steady state of another case "
+                       f"({'; '.join(identity.differences(stored or {}, want))})")
+        else:
+            good += 1
+    if not good:
+        raise CaseError(f"{opt}: none of its steady states is this case's ({bad[0]})")
+    return bad
+
+
+def preflight(case, out_dir, *, stages=STAGES, repeats: int | None = None, workers=None,
+              steady_from=None, indices=None, dask: str | None = None) -> None:
+    """Everything that would refuse this ensemble, checked before anything is touched
+    (exit 2 leaves a finished result as it was): the stages, the time step, the size
+    (:mod:`dem.resources`), ``steady_from`` and the identity of every stored repeat
+    (another case's preparation or steady state is refused). A damaged run.json is not
+    refused here: that repeat is reported damaged."""
+    from dem import resources
+
+    stages = _normalise_stages(stages)
+    check_time_step(case)
+    schedule(case)
+    n = repeats or case.dem.repeats
+    m = n if indices is None else len(indices)
+    resources.check(case, out_dir, m, workers or min(m or 1, default_workers(case.dem.ranks)),
+                    dask=dask_address(dask))  # before a list of a billion repeats is made
+    ks = list(range(n)) if indices is None else sorted(indices)
+    if steady_from is not None:
+        for line in _steady_source_problems(case, steady_from, ks):
+            _say(f"dem: --steady-from: {line}; that repeat runs its own steady state")
+    for k in ks:
+        rdir = repeat_dir(out_dir, k)
+        try:
+            meta = _read_json(rdir / "run.json")
+        except RunJsonDamaged:
+            continue
+        _reuse_or_refuse(rdir, meta, identity.identities(case, case.dem.seed + k), stages,
+                         dry=True)
+
+
+def _only_reads(case, out_dir, ks, stages) -> bool:
+    """Every repeat ``ks`` finished with this case's stages: nothing to run or change."""
+    for k in ks:
+        rdir = repeat_dir(out_dir, k)
+        try:
+            meta = _read_json(rdir / "run.json")
+        except RunJsonDamaged:
+            continue  # reported damaged, never written
+        ids = identity.identities(case, case.dem.seed + k)
+        if meta.get("status") != "finished" or any(
+                not (rdir / f"{s}.restart").exists() or
+                meta.get("identity", {}).get(s) != ids[s] for s in stages):
+            return False
+    return True
 
 
 def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
@@ -480,13 +596,28 @@ def run_ensemble(case, out_dir, *, stages=STAGES, workers=None, progress=True,
     ``steady_from``: an ensemble directory whose steady states the repeats start from;
     ``indices``: run only these repeats (e.g. damaged ones); ``dask``: see the module.
     """
+    with locks.scope():
+        return _run_ensemble(case, out_dir, stages=stages, workers=workers,
+                             progress=progress, ranks=ranks, lmp=lmp, mpiexec=mpiexec,
+                             repeats=repeats, steady_from=steady_from, indices=indices,
+                             dask=dask)
+
+
+def _run_ensemble(case, out_dir, *, stages, workers, progress, ranks, lmp, mpiexec,
+                  repeats, steady_from, indices, dask) -> EnsembleResult:
     stages = _normalise_stages(stages)
-    check_time_step(case)  # before any LAMMPS starts
+    out_dir = Path(out_dir)
+    preflight(case, out_dir, stages=stages, repeats=repeats, workers=workers,
+              steady_from=steady_from, indices=indices, dask=dask)  # before any LAMMPS
     ranks = ranks or case.dem.ranks
     n = repeats or case.dem.repeats
     ks = list(range(n)) if indices is None else sorted(indices)
-    out_dir = Path(out_dir)
     address = dask_address(dask)
+    # one writer or several readers (icidr.locks): a stored, finished ensemble is only read
+    reads = steady_from is None and _only_reads(case, out_dir, ks, stages)
+    locks.acquire(out_dir, locks.SHARED if reads else locks.EXCLUSIVE)
+    if steady_from is not None:
+        locks.acquire(steady_from, locks.SHARED)
     lau = None if address else default_launcher(lmp, mpiexec)
     workers = workers or min(len(ks) or 1, default_workers(ranks))
     steps_of = _steps_to_run(case, out_dir, ks, stages, steady_from)
