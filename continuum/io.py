@@ -5,11 +5,16 @@ per diagnostic, and the last good state ``phi_last(z)``, ``u_last(z)``, ``w_last
 ``t_end``. Global attributes: ``status`` ("finished" | "blew_up"), ``t_end`` (time reached,
 t* on blow-up), ``message``, ``integrator`` (the backend that ran: "cvode" | "scipy"),
 ``case`` (the case as run, TOML), ``versions`` (JSON), ``stats``, ``code`` (:func:`code_hash`
-of the sources that computed it). Readable by ``xarray.open_dataset``.
+of the sources that computed it), ``data_sha256`` (:func:`data_hash`: SHA-256 of every
+variable's values and of the attributes that describe the run). Readable by
+``xarray.open_dataset``.
 
-:func:`solve_cached` reuses a file only when the case, the integrator and the code are the
-ones that would run now, so a change of the solver's code never silently reuses an old
-result, and a change elsewhere (command line, figures, DEM, comparison) never recomputes.
+:func:`solve_cached` reuses a file only when its data match its recorded ``data_sha256``
+(a file changed after it was written, even at the same size, is recomputed) and the case,
+the integrator and the code are the ones that would run now, so a change of the solver's
+code never silently reuses an old result, and a change elsewhere (command line, figures,
+DEM, comparison) never recomputes. :func:`read_profiles` refuses a file whose data do not
+match (:class:`ProfilesDamaged`).
 """
 
 from __future__ import annotations
@@ -59,6 +64,37 @@ def stored_code(path) -> str:
         f.close()
 
 
+class ProfilesDamaged(ValueError):
+    """A profiles file whose data do not match its recorded ``data_sha256``."""
+
+
+HASHED_ATTRS = ("status", "t_end", "message", "integrator", "case", "code")
+
+
+def data_hash(variables: dict, attrs: dict) -> str:
+    """SHA-256 of the variables (name, shape, float64 little-endian values, in name order)
+    and of :data:`HASHED_ATTRS` (as text)."""
+    h = hashlib.sha256()
+    for name in sorted(variables):
+        a = np.ascontiguousarray(np.asarray(variables[name], dtype="<f8"))
+        h.update(f"{name}{a.shape}".encode() + b"\0" + a.tobytes() + b"\0")
+    for name in HASHED_ATTRS:
+        v = attrs.get(name, "")
+        v = v.decode() if isinstance(v, bytes) else v
+        v = repr(float(np.asarray(v).ravel()[0])) if name == "t_end" else str(v)
+        h.update(name.encode() + b"=" + v.encode() + b"\0")
+    return h.hexdigest()
+
+
+def _file_hash(f) -> tuple[str, str]:
+    """(recorded data_sha256 or "", data_hash of what the open file holds)."""
+    rec = getattr(f, "data_sha256", b"")
+    rec = rec.decode() if isinstance(rec, bytes) else str(rec)
+    now = data_hash({k: v[:] for k, v in f.variables.items()},
+                    {k: getattr(f, k, "") for k in HASHED_ATTRS})
+    return rec, now
+
+
 def write_profiles(solution: Solution, path) -> None:
     """Write ``solution`` to NetCDF at ``path`` atomically."""
     s = solution
@@ -94,14 +130,23 @@ def write_profiles(solution: Solution, path) -> None:
             for k in ("phi", "u", "w"):
                 if k in s.last_state:
                     var(f"{k}_last", ("z",), s.last_state[k], "", f"{k} at t_end (last good state)")
+            f.data_sha256 = _file_hash(f)[1]
         finally:
             f.close()
 
 
-def read_profiles(path) -> Solution:
-    """Read a ``profiles.nc`` back into a :class:`~continuum.solver.Solution`."""
+def read_profiles(path, *, require_hash: bool = False) -> Solution:
+    """Read a ``profiles.nc`` back into a :class:`~continuum.solver.Solution`;
+    :class:`ProfilesDamaged` if its data do not match its ``data_sha256`` (or, with
+    ``require_hash``, it records none: written before icidr recorded it)."""
     f = netcdf_file(str(path), "r", mmap=False)
     try:
+        rec, now = _file_hash(f)
+        if rec and rec != now:
+            raise ProfilesDamaged(f"{path}: its data do not match the SHA-256 recorded when "
+                                  "it was written (changed since)")
+        if require_hash and not rec:
+            raise ProfilesDamaged(f"{path}: records no SHA-256 of its data (an older file)")
         def attr(name, default=""):
             v = getattr(f, name, default)
             return v.decode() if isinstance(v, bytes) else v
@@ -139,7 +184,11 @@ def solve_cached(case, path, *, progress=None, force=False, log=print) -> Soluti
     integrator = resolve(case.continuum.integrator)
     if path.exists() and not force:
         try:
-            old = read_profiles(path)
+            old = read_profiles(path, require_hash=True)
+        except ProfilesDamaged as e:  # changed since it was written, or unverifiable
+            old = None
+            if log:
+                log(f"  {e}; recomputing")
         except Exception:  # unreadable or foreign file: recompute
             old = None
         if (old is not None and old.case is not None and old.case.to_dict() == case.to_dict()
