@@ -20,6 +20,17 @@ def _float_list(text: str, name: str) -> list[float]:
                         "0.76,0.78,0.80") from None
 
 
+def first_failure(s: dict) -> str:
+    """The first problem of the first failed or damaged repeat of a validate summary (file,
+    frame and what, as the report has it)."""
+    name = s["repeats_failed"][0]
+    dmg = s.get("repeats_damaged", {}).get(name)
+    if dmg:
+        return dmg[0]
+    why = s.get("failures", {}).get(name) or "failed"
+    return why if why.startswith(name) else f"{name}: {why}"
+
+
 def _validate(args) -> int:
     from compare.validate import validate
 
@@ -34,7 +45,7 @@ def _validate(args) -> int:
     if s["repeats_failed"]:  # the verdict is on the others; the run is not complete
         print(f"icidr validate: failed: {len(s['repeats_failed'])} repeat(s) failed or "
               f"damaged ({', '.join(s['repeats_failed'])}), the verdict is on the other "
-              f"{s['repeats_ok']}; see the report" +
+              f"{s['repeats_ok']}; first: {first_failure(s)}; see the report" +
               ("" if args.rerun_damaged or not s["repeats_damaged"] else
                "; --rerun-damaged runs damaged repeats again"), file=sys.stderr)
         return errors.FAILED

@@ -390,6 +390,7 @@ def summary_dict(case, ens, tables: dict, sols: dict, chk, timings: dict, lammps
         "tolerance": case.compare.tolerance, "metric": METRIC,
         "errors": {str(nz): tb.rows() for nz, tb in tables.items()},
         "repeats_ok": ens.n, "repeats_failed": [r.dir.name for r in chk.failed],
+        "failures": {r.dir.name: r.error for r in chk.failed},
         "repeats_damaged": {k: [str(d) for d in v] for k, v in chk.damaged.items()},
         "repeats_rerun": [f"repeat_{k:03d}" for k in chk.rerun],
         "icidr_status": {str(nz): s.status for nz, s in sols.items()},
@@ -418,9 +419,42 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
     repeats (:mod:`compare.integrity`) are reported and counted as failed, or, with
     ``rerun_damaged``, run again. ``out_dir/COMPLETE`` is written last.
     """
+    from dem.ensemble import preflight
+    from icidr import locks
+
+    with locks.scope():  # one writer of out_dir; everything checked before it is touched
+        locks.acquire(out_dir, locks.EXCLUSIVE)
+        preflight(case, Path(out_dir) / "dem", stages=("prepare", "steady", "transient"),
+                  repeats=repeats, workers=workers, steady_from=steady_from, dask=dask)
+        return _validate(case, out_dir, progress=progress, workers=workers, repeats=repeats,
+                         steady_from=steady_from, sensitivity=sensitivity,
+                         rerun_damaged=rerun_damaged, dask=dask)
+
+
+def stale_files(case, out: Path) -> list[Path]:
+    """iCIDR runs of an earlier validate result in ``out`` at grid sizes no longer in
+    ``compare.validate_nz`` (this result neither lists nor draws them)."""
+    keep = {f"icidr_nz{nz}.nc" for nz in case.compare.validate_nz}
+    return sorted(p for p in out.glob("icidr_nz*.nc") if p.name not in keep)
+
+
+def result_files(case, out: Path) -> list[Path]:
+    """The files of a validate result (those listed in COMPLETE), as far as they exist."""
+    names = ["report.md", "summary.json", "fig8.png", "errors.csv", "dem_profiles.csv",
+             "fig8_sensitivity.png", *(f"icidr_nz{nz}.nc" for nz in case.compare.validate_nz)]
+    return [out / n for n in names if (out / n).is_file()]
+
+
+def _validate(case, out_dir, *, progress, workers, repeats, steady_from, sensitivity,
+              rerun_damaged, dask) -> dict:
     from dem import run_ensemble
 
     out = begin_results(out_dir)
+    stale = stale_files(case, out)
+    for p in stale:  # never listed in, or drawn beside, the new result
+        p.unlink()
+        _say(f"removed {p.name}: not part of this result (stale)", progress)
+    (out / "fig8_sensitivity.png").unlink(missing_ok=True)  # made again when computed
 
     def ensemble(indices=None):
         return run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
@@ -449,10 +483,13 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
         write_profile_files(ens, sols, tables[nz_fine], case, out)
     lammps_s = lammps_wall_seconds(res.repeats)
     summary = summary_dict(case, ens, tables, sols, chk, timings, lammps_s, pert, stat)
+    summary["stale_removed"] = [p.name for p in stale]
+    extra = stat_lines + ([f"Removed from the directory, not part of this result: "
+                           f"{', '.join(p.name for p in stale)}.", ""] if stale else [])
     write_text_atomic(out / "report.md", report_markdown(
-        case, ens, tables, sols, timings, chk.failed, lammps_s, stat_lines, pert, stat))
+        case, ens, tables, sols, timings, chk.failed, lammps_s, extra, pert, stat))
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
     if not chk.failed:  # complete: every repeat in (a failed one makes the set incomplete)
-        finish_results(out, [p for p in out.iterdir() if p.is_file()], "icidr validate")
+        finish_results(out, result_files(case, out), "icidr validate")
     _say_verdicts(summary, out, progress)
     return summary

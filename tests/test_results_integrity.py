@@ -1,0 +1,268 @@
+"""Nothing wrong is ever marked COMPLETE (issue 18): locks on output and ensemble
+directories, every reused file checked (run.json strictly, continuum caches against their
+SHA-256), the whole command checked before the directory is touched, stale files never
+listed, the first damage named on the terminal. Tiny real runs (the shared 100-disk
+`icidr validate` of conftest.py)."""
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from icidr import locks
+from icidr.case import load_case, packaged_case
+from icidr.cli import main as icidr_main
+from icidr.provenance import COMPLETE, is_complete
+
+from conftest import SMALL, validate
+from test_reliability import one_line
+
+CASE = load_case(packaged_case("fig8_validate"), SMALL)
+FRAME_LINES = 9 + 100
+
+
+@pytest.fixture(scope="module")
+def base(small_validate):
+    return small_validate
+
+
+def _copy(base, tmp_path) -> Path:
+    d = tmp_path / "v"
+    shutil.copytree(base, d)
+    return d
+
+
+# -- locks -----------------------------------------------------------------------------------
+
+HOLD = ("import sys, time; from icidr import locks; "
+        "locks.acquire(sys.argv[1], sys.argv[2], command='icidr validate (the holder)'); "
+        "print('held', flush=True); time.sleep(120)")
+
+
+def _holder(d: Path, mode: str) -> subprocess.Popen:
+    p = subprocess.Popen([sys.executable, "-c", HOLD, str(d), mode], stdout=subprocess.PIPE,
+                         text=True)
+    assert p.stdout.readline().strip() == "held"
+    return p
+
+
+def _stop(p: subprocess.Popen) -> None:
+    p.kill()  # SIGKILL: no handler runs, its holder file stays behind (a stale lock)
+    p.wait()
+
+
+def test_shared_readers_coexist_and_a_writer_is_refused_naming_the_holder(tmp_path):
+    d = tmp_path / "dem"
+    reader = _holder(d, "shared")
+    try:
+        with locks.scope():
+            locks.acquire(d, locks.SHARED)  # a second reader: fine
+            with pytest.raises(locks.LockBusy) as e:
+                locks.acquire(d, locks.EXCLUSIVE)  # upgrade while another reads: refused
+        msg = str(e.value)
+        assert f"PID {reader.pid} on {socket.gethostname()}" in msg
+        assert "`icidr validate (the holder)`" in msg and "started 20" in msg
+        assert "shared lock" in msg
+        assert locks.held(d) is None  # the scope released ours
+    finally:
+        _stop(reader)
+    writer = _holder(d, "exclusive")
+    try:
+        with pytest.raises(locks.LockBusy, match=f"PID {writer.pid} .*exclusive lock"):
+            locks.acquire(d, locks.SHARED)  # nobody reads what is being written
+    finally:
+        _stop(writer)
+
+
+def test_a_second_writer_is_refused_at_once_and_a_dead_holder_is_taken_over(
+        base, tmp_path, capsys):
+    """`icidr validate --out D` while another command writes D: exit 2 in one line naming
+    the holder, the finished result (COMPLETE) untouched; once the holder is SIGKILLed its
+    stale lock is taken over with a notice and the run finishes."""
+    d = _copy(base, tmp_path)
+    mark = (d / COMPLETE).read_bytes()
+    p = _holder(d, "exclusive")
+    try:
+        capsys.readouterr()
+        t0 = time.monotonic()
+        assert validate(d, "--set", "dem.seed=777") == 2
+        assert time.monotonic() - t0 < 5  # at once, not after a run
+        line = one_line(capsys.readouterr().err)
+        assert line.startswith(f"icidr validate: error: {d}: in use by another command")
+        assert f"PID {p.pid} on {socket.gethostname()}, `icidr validate (the holder)`" in line
+        assert (d / COMPLETE).read_bytes() == mark
+        assert json.loads((d / "dem/repeat_000/run.json").read_text())["seed"] == 12345
+    finally:
+        _stop(p)
+    capsys.readouterr()
+    assert validate(d) in (0, 1)
+    err = capsys.readouterr().err
+    assert f"taking over the stale lock of {d} (PID {p.pid}" in err and "no longer running" in err
+    assert is_complete(d)
+    assert not list((d / locks.LOCK_DIR).glob("*.json"))  # ours went when the command ended
+
+
+# -- run.json parsed strictly ---------------------------------------------------------------
+
+def test_a_damaged_run_json_makes_the_repeat_damaged_never_an_empty_identity(base, tmp_path,
+                                                                            capsys):
+    """Issue 18 item 2: garbage in the run.json of a phi0 = 0.78 ensemble, rerun at
+    phi0 = 0.76: before, the 0.78 dumps were reused under a rewritten run.json and COMPLETE
+    written. Now both repeats are damaged (exit 3, the file named), nothing is rewritten."""
+    d = _copy(base, tmp_path)
+    dumps = {k: (d / f"dem/repeat_00{k}/transient.dump").read_bytes() for k in (0, 1)}
+    for k in (0, 1):
+        (d / f"dem/repeat_00{k}/run.json").write_text("garbage")
+    capsys.readouterr()
+    assert validate(d, "--set", "cell.phi0=0.76") == 3
+    line = one_line(capsys.readouterr().err)
+    assert "no DEM repeat finished intact" in line
+    assert "repeat_000/run.json: not JSON (Expecting value: line 1 column 1" in line
+    assert not is_complete(d)
+    for k in (0, 1):
+        assert (d / f"dem/repeat_00{k}/run.json").read_text() == "garbage"
+        assert (d / f"dem/repeat_00{k}/transient.dump").read_bytes() == dumps[k]
+
+
+def test_one_damaged_run_json_is_named_first_on_the_terminal(base, tmp_path, capsys):
+    d = _copy(base, tmp_path)
+    (d / "dem/repeat_001/run.json").write_text('{"status": "finished", "identity": ')
+    capsys.readouterr()
+    assert validate(d) == 3
+    err = capsys.readouterr().err
+    assert ("failed: 1 repeat(s) failed or damaged (repeat_001), the verdict is on the other "
+            "1; first: repeat_001/run.json: not JSON (Expecting value") in err
+    assert not is_complete(d)
+    report = (d / "report.md").read_text()
+    assert "- repeat_001 (damaged): repeat_001/run.json: not JSON" in report
+
+
+def test_the_terminal_line_names_the_first_damage_of_a_dump(base, tmp_path, capsys):
+    """Item 11: file, frame and what, as the report has it."""
+    d = _copy(base, tmp_path)
+    dump = d / "dem/repeat_001/transient.dump"
+    lines = dump.read_text().splitlines(True)
+    dump.write_text("".join(lines[:3 * FRAME_LINES + 50])[:-7])
+    capsys.readouterr()
+    assert validate(d) == 3
+    err = capsys.readouterr().err
+    assert ("first: repeat_001/transient.dump: frame 3 (t = 1.5): truncated: 41 of 100 atom "
+            "lines (the file ends); see the report") in err
+
+
+# -- the continuum cache ---------------------------------------------------------------------
+
+def test_a_changed_continuum_cache_is_recomputed_not_reused(base, tmp_path, capsys):
+    """Item 3: u[100:] of icidr_nz21.nc multiplied by 1.5 in place (same size): before, it
+    was 'already computed' and a wrong error reported under COMPLETE; now its recorded
+    SHA-256 does not match, it is recomputed, and the errors are those of the clean run."""
+    from scipy.io import netcdf_file
+
+    from continuum.io import ProfilesDamaged, read_profiles
+
+    d = _copy(base, tmp_path)
+    nc = d / "icidr_nz21.nc"
+    size = nc.stat().st_size
+    f = netcdf_file(str(nc), "a", mmap=False)
+    try:
+        u = f.variables["u"][:].copy()
+        u[100:] *= 1.5
+        f.variables["u"][:] = u
+    finally:
+        f.close()
+    assert nc.stat().st_size == size
+    with pytest.raises(ProfilesDamaged, match="do not match the SHA-256"):
+        read_profiles(nc)
+    assert validate(d, "--set", "compare.validate_nz=[21]") in (0, 1)
+    assert (d / "errors.csv").read_bytes() == (base / "errors.csv").read_bytes()
+    assert np.array_equal(read_profiles(nc).u, read_profiles(base / "icidr_nz21.nc").u)
+    assert is_complete(d)
+
+
+# -- stale files and rc-2 errors on a finished directory --------------------------------------
+
+def test_stale_continuum_runs_are_removed_and_not_listed(base, tmp_path, capsys):
+    """Item 8: an icidr_nz15.nc of an earlier validate_nz stays out of the new COMPLETE
+    (removed, and the report says so); COMPLETE lists only this result's files."""
+    d = _copy(base, tmp_path)
+    shutil.copy(d / "icidr_nz21.nc", d / "icidr_nz15.nc")
+    (d / "notes.txt").write_text("mine")  # a user's file: kept, never listed
+    assert validate(d) in (0, 1)
+    files = json.loads((d / COMPLETE).read_text())["files"]
+    assert "icidr_nz15.nc" not in files and not (d / "icidr_nz15.nc").exists()
+    assert "notes.txt" not in files and (d / "notes.txt").exists()
+    assert {"report.md", "summary.json", "errors.csv", "icidr_nz21.nc"} <= set(files)
+    assert "icidr_nz15.nc" in (d / "report.md").read_text()
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--set", "dem.dt=0.05"], "dem.dt = 0.05: allowed is 0 < dt <= 0.000788"),
+    (["--set", "dem.mu_p=0.5"], "steady stage of another case (dem.mu_p: 0.4 -> 0.5"),
+    (["--set", "dem.n_particles=1000000000"], "dem.n_particles = 1000000000, dem.repeats "
+     "= 2: needs about"),
+    (["--set", "dem.repeats=100000000"], "dem.repeats = 100000000: needs about"),
+])
+def test_an_rc2_error_never_removes_a_finished_result(base, tmp_path, capsys, extra, words):
+    """Items 5 and 7: refusals come before the directory is touched; sizes that cannot
+    fit this machine are refused with the estimate."""
+    d = _copy(base, tmp_path)
+    before = {p: p.stat().st_mtime_ns for p in d.rglob("*") if p.is_file()
+              and locks.LOCK_DIR not in p.parts}
+    capsys.readouterr()
+    assert validate(d, *extra) == 2
+    line = one_line(capsys.readouterr().err)
+    assert words in line, line
+    assert is_complete(d)
+    after = {p: p.stat().st_mtime_ns for p in d.rglob("*") if p.is_file()
+             and locks.LOCK_DIR not in p.parts}
+    assert after == before
+
+
+def test_sizes_are_estimated_from_the_schedule():
+    from dem.resources import check, estimate
+
+    e1, e2 = estimate(CASE, 1, 1), estimate(CASE.replace({"dem.n_particles": 200}), 1, 1)
+    assert 50_000 < e1["disk_per_repeat"] < 1_000_000  # the 100-disk repeat writes ~250 kB
+    assert e2["disk"] > e1["disk"] and estimate(CASE, 10, 1)["disk"] == 10 * e1["disk"]
+    assert "memory not checked (Dask workers)" in check(CASE, ".", 2, 1, dask="tcp://x:1")
+
+
+# -- --steady-from -----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("what, words", [
+    ("missing", "no such directory"),
+    ("file", "is a file; expected an ensemble directory"),
+    ("empty", "holds no finished steady state"),
+    ("other case", "none of its steady states is this case's (repeat_000: a steady state of "
+     "another case (cell.phi0: 0.76 -> 0.78"),
+])
+def test_steady_from_that_cannot_be_used_is_one_line_with_exit_2(base, tmp_path, capsys,
+                                                                 what, words):
+    """Item 6: before, a missing, empty or foreign --steady-from was silently ignored (a
+    full DEM run from scratch) and a file gave exit 3."""
+    src = tmp_path / "src"
+    if what == "file":
+        src.write_text("x")
+    elif what == "empty":
+        src.mkdir()
+    elif what == "other case":
+        shutil.copytree(base / "dem", src)
+        for k in (0, 1):  # a steady state of phi0 = 0.76 (its identity says so)
+            p = src / f"repeat_00{k}/run.json"
+            meta = json.loads(p.read_text())
+            meta["identity"]["steady"]["cell.phi0"] = 0.76
+            p.write_text(json.dumps(meta))
+    out = tmp_path / "v"
+    capsys.readouterr()
+    assert validate(out, "--steady-from", str(src)) == 2
+    line = one_line(capsys.readouterr().err)
+    assert f"--steady-from {str(src)!r}: {words}" in line, line
+    assert not (out / "dem").exists() or not list((out / "dem").glob("repeat_*"))
