@@ -143,18 +143,18 @@ def strip_uniformity(rdirs, case, n_strips: int = 4) -> dict:
     return out
 
 
-def _dem(case, out: Path, progress, workers):
+def _dem(case, out: Path, progress, workers, bad: dict):
+    """The ensemble's intact repeats and their profiles; the failed and damaged ones are
+    left out and named in ``bad`` (:func:`compare.integrity.failures`: exit code 3)."""
+    from compare.integrity import checked_ensemble, failures
     from dem import run_ensemble
 
     res = run_ensemble(case, out / "dem", workers=workers, progress=progress)
-    ok = [r for r in res.repeats if r.ok]
-    if not ok:
-        raise RuntimeError(f"no DEM repeat of {out / 'dem'} finished")
+    chk = checked_ensemble(case, res.repeats)  # RunFailed if no repeat is intact
+    bad.update(failures(chk, f"{out.name}/dem/"))
+    ok = [r for r in chk.repeats if r.ok and r.dir.name not in chk.damaged]
     runs = [repeat_profiles(r.dir, case, "transient") for r in ok]
-    nt = min(len(r.t) for r in runs)
-    return ok, [replace(r, **{k: getattr(r, k)[:nt] for k in
-                              ("t", "phi", "rho", "u", "w", "sigma", "sigma_contact",
-                               "sigma_kinetic")}) for r in runs]
+    return ok, runs
 
 
 def _icidr(case, out: Path, progress):
@@ -218,7 +218,8 @@ def residual_table(t, cv, dem, model, amp: float) -> tuple[list[str], dict]:
 
 def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, list[str]]:
     """The precision Figure 8 (module doc) -> (summary, Markdown lines)."""
-    ok, runs = _dem(case, out, progress, workers)
+    bad = {}
+    ok, runs = _dem(case, out, progress, workers, bad)
     sol = _icidr(case, out, progress)
     c = _compare(case, runs, sol)
     z, t, R, cv, model, dem, modes = (c[k] for k in ("z", "t", "R", "cv", "model", "dem",
@@ -235,7 +236,7 @@ def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, li
                "mean_sq_residual_se_t_ge_1": chi2, "se_phi_cv_max_t_ge_1": se_cv_max,
                "se_phi_plain_max_t_ge_1": float(cv["se_plain"][late].max()),
                "phi_perturbation_amplitude": amp, "x_strip_max_z": uni,
-               "residual_modes": modes}
+               "residual_modes": modes, "failures": bad}
     _figure(out / "precision.png", z, t, dem, model, phi0)
     lines = [f"DEM: {R} repeats of N = {case.dem.n_particles} (H = {case.cell.H:g}); iCIDR FD "
              f"nz = {case.compare.validate_nz[-1]}. phi with each repeat's phi(z, 0) as control "
@@ -294,7 +295,8 @@ def slow(case, out: Path, *, progress=True, workers=None, t_min: float | None = 
 
     if t_min is None:
         t_min = min(20.0, 0.25 * case.continuum.t_end)
-    ok, runs = _dem(case, out, progress, workers)
+    bad = {}
+    ok, runs = _dem(case, out, progress, workers, bad)
     sol = _icidr(case, out, progress)
     z, t, h = runs[0].z, runs[0].t, runs[0].bin_height
     if np.sum(t >= t_min - 1e-9) < 3:
@@ -319,7 +321,7 @@ def slow(case, out: Path, *, progress=True, workers=None, t_min: float | None = 
                "rate_dem_se_fit": r_dem.se_fit, "chi2_dem": r_dem.chi2, "dof_dem": r_dem.dof,
                "rate_icidr_run": r_icidr.rate, "rate_quasi_static": lam_qs,
                "amplitude_dem": a_dem.mean(axis=0).tolist(),
-               "amplitude_icidr": a_icidr.tolist(), "t": t.tolist()}
+               "amplitude_icidr": a_icidr.tolist(), "t": t.tolist(), "failures": bad}
     _slow_figure(out / "slow_mode.png", t, a_dem, a_icidr, r_dem, r_icidr, t_min)
     z_diff = (r_dem.rate - r_icidr.rate) / r_dem.se
     lines = [f"phi perturbation projected on iCIDR's shape at t = {t_min:g} (DEM: {len(runs)} "
@@ -384,9 +386,9 @@ def residual(case, out: Path, *, progress=True, workers=None, fit_dir=None):
         materials.append(("steady-DEM fit", {f"material.{k}": v for k, v in fitted.items()}))
     rows = ["| DEM | material | field | t | sin(2 pi z/H) amplitude | cos(2 pi z/H) amplitude |",
             "|---|---|---|---|---|---|"]
-    summary = []
+    summary, bad = [], {}
     for label, c, sub in variants:
-        _, runs = _dem(c, sub, progress, workers)
+        _, runs = _dem(c, sub, progress, workers, bad)
         for mlabel, over in materials:
             cm = c.replace(over)
             sol = _icidr(cm, sub / ("icidr_fitted" if over else "."), progress)
@@ -400,7 +402,7 @@ def residual(case, out: Path, *, progress=True, workers=None, fit_dir=None):
                                     f"{r['cos']:+.4f} ± {r['cos_se']:.4f} |")
     lines = ["The coherent part of the departure, k = 1 Fourier amplitudes of DEM - iCIDR "
              "(mean ± SE over repeats; phi with its control variate):", "", *rows, ""]
-    return {"rows": summary}, lines
+    return {"rows": summary, "failures": bad}, lines
 
 
 PARTS = {"precision": ("fig8_precision", precision), "slow": ("fig8_slow", slow),
@@ -422,7 +424,11 @@ def run_beyond(out_dir, *, parts=("precision", "slow"), progress=True, workers=N
         summary[name], body = fn(case, out / name, progress=progress, workers=workers, **kw)
         write_text_atomic(out / name / "summary.json", json.dumps(summary[name], indent=1))
         lines += [f"## {name} (case `{case_name}`)", "", *body]
+    bad = {k: v for name in parts for k, v in summary[name].get("failures", {}).items()}
+    if bad:
+        lines += ["## Failed and damaged repeats (left out)", "", *(f"- {v}" for v in
+                                                                  bad.values()), ""]
     lines += ["Versions: " + ", ".join(f"{k} {v}" for k, v in versions().items()), ""]
     write_text_atomic(out / "report.md", "\n".join(lines))
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
-    return summary
+    return {**summary, "repeats_failed": list(bad), "failures": bad}

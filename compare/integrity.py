@@ -337,6 +337,19 @@ def checked_ensemble(case, repeats, *, stage: str = "transient", rerun=None, say
                            chk.damaged, rerun_idx)
 
 
+def failures(chk: "CheckedEnsemble", prefix: str = "") -> dict:
+    """repeat name -> its first problem (a damaged file: file, frame and what; a failed run:
+    the LAMMPS error) of a :class:`CheckedEnsemble`: the ``failures`` of every job's
+    summary, from which ``icidr`` sets exit code 3 and names the first on the terminal."""
+    out = {}
+    for r in chk.failed:
+        dmg = chk.damaged.get(r.dir.name)
+        why = str(dmg[0]) if dmg else (r.error or r.status or "failed")
+        out[prefix + r.dir.name] = why if why.startswith(r.dir.name) else \
+            f"{r.dir.name}: {why}"
+    return out
+
+
 def unfinished_fit_repeats(out_dir, case, repeats: int | None = None) -> list[str]:
     """The repeats of an ``icidr fit`` directory (``phi0_<phi0>/repeat_NNN``) whose
     run.json does not say finished: the fit is then on the others and incomplete."""

@@ -276,17 +276,24 @@ def _say(msg, progress):
 def transient_data(case, out_dir, *, progress=True, workers=None, repeats=None):
     """The case's DEM ensemble (run, or reused from ``out_dir/dem`` as ``icidr validate``
     leaves it) as :class:`compare.forward.TransientData`."""
+    return checked_transient_data(case, out_dir, progress=progress, workers=workers,
+                                  repeats=repeats)[0]
+
+
+def checked_transient_data(case, out_dir, *, progress=True, workers=None, repeats=None):
+    """(:class:`compare.forward.TransientData` of the intact repeats, their failures:
+    :func:`compare.integrity.failures`, damaged and failed repeats by name)."""
     from pathlib import Path
 
     from compare.forward import TransientData
-    from compare.validate import dem_ensemble_profiles
+    from compare.integrity import checked_ensemble, failures
     from dem import run_ensemble
 
     out = Path(out_dir)
     res = run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
                        workers=workers, progress=progress, repeats=repeats)
-    ens = dem_ensemble_profiles(case, out / "dem", res.repeats, progress=False)
-    return TransientData.from_ensemble(ens, case)
+    chk = checked_ensemble(case, res.repeats)
+    return TransientData.from_ensemble(chk.ensemble, case), failures(chk)
 
 
 def steady_fit_material(fit_dir):
@@ -520,7 +527,8 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
     _require_repeats(case, repeats or case.dem.repeats)
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
-    data = transient_data(case, out, progress=progress, workers=workers, repeats=repeats)
+    data, bad = checked_transient_data(case, out, progress=progress, workers=workers,
+                                       repeats=repeats)
     _require_repeats(case, repeats or case.dem.repeats, usable=data.n, where=out / "dem")
     model = ForwardModel(case, data)
     theta1 = model.theta()
@@ -544,9 +552,12 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
             if k in stats}
     table = comparison_table(model.names, cols, {k: stats[k] for k in cols}, case.compare.alpha)
     write_text_atomic(out / "invert.md", invert_markdown(data, model, inv, table, stats, failed,
-                                                         work))
+                                                         work) + "".join(
+        ["\n## Failed and damaged repeats (left out)\n\n"] * bool(bad) +
+        [f"- {why}\n" for why in bad.values()]))
     summary = invert_summary(case, model, mats, stats, inv, failed,
                              {**work, "t_total": time.perf_counter() - t_all})
+    summary.update({"repeats_failed": list(bad), "failures": bad})
     write_text_atomic(out / "material_inverted.toml",
                       "# Fitted by `icidr invert` to the transient DEM (iCIDR forward model).\n"
                       "# Parameters reported 'not constrained' are best-fit values without "

@@ -108,6 +108,17 @@ def loop_markdown(case, out: Path, rows: dict, mats: dict, stats: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def fit_and_transient_failures(fit_summary: dict, s1: dict, unfinished=()) -> dict:
+    """``repeats_failed`` and ``failures`` (name -> first problem) of the loop: the steady
+    repeats of the fit that did not finish or whose inputs are damaged
+    (``fit/phi0_<phi0>/repeat_NNN``) and the transient repeats that validate left out."""
+    bad = {f"fit/{n}": f"fit/{n}: did not finish (see its run.json)" for n in unfinished}
+    for d in fit_summary.get("damaged_repeats", []):
+        bad.setdefault("fit/" + "/".join(d.split("/")[:2]), "fit/" + d)
+    bad.update(s1.get("failures", {}))
+    return {"repeats_failed": list(bad), "failures": bad}
+
+
 def run_loop(case, out_dir, *, progress=True, workers=None, repeats=None,
              fit_summary=None) -> dict:
     """``icidr loop`` (module doc): loop.md, loop.json, fitted/; -> the summary.
@@ -122,10 +133,14 @@ def run_loop(case, out_dir, *, progress=True, workers=None, repeats=None,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    unfinished = []
     if fit_summary is None:
+        from compare.integrity import unfinished_fit_repeats
+
         _say("steady DEM fit (icidr fit) in " + str(out / "fit"), progress)
         fit_summary = run_fit(case, out / "fit", progress=progress, workers=workers,
                               repeats=repeats)
+        unfinished = unfinished_fit_repeats(out / "fit", case, repeats)
     fitted = {k: float(fit_summary["material"][k]) for k in PARAMS}
     _say("transient comparison with the case's material (icidr validate)", progress)
     s1 = validate(case, out, progress=progress, workers=workers, repeats=repeats)
@@ -147,7 +162,8 @@ def run_loop(case, out_dir, *, progress=True, workers=None, repeats=None,
                "paper_criterion": {lab: r.get("paper") for lab, r in rows.items()},
                "errors": {lab: r.get("error") for lab, r in rows.items() if "error" in r},
                "validate_verdict": s1["verdict"], "wall_s": time.perf_counter() - t0,
-               "versions": versions()}
+               "versions": versions(),
+               **fit_and_transient_failures(fit_summary, s1, unfinished)}
     write_text_atomic(out / "loop.json", json.dumps(summary, indent=1, default=float))
     _say(f"report: {out / 'loop.md'}", progress)
     return summary

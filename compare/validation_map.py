@@ -52,7 +52,8 @@ def _row(name, case, s) -> dict:
             "statistic": s.get("statistic", float("nan")),
             "worst_relative_error": s["worst_relative_error"],
             "worst_field": s["worst_field"], "paper_criterion": s["verdict"].split(":")[0],
-            "detectable": {k: v["marginal_sd"] for k, v in fisher.items() if isinstance(v, dict)}}
+            "detectable": {k: v["marginal_sd"] for k, v in fisher.items() if isinstance(v, dict)},
+            "failures": s.get("failures", {})}
 
 
 def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, workers=None) -> dict:
@@ -72,11 +73,15 @@ def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, worker
                   file=sys.stderr, flush=True)
         s = validate(case, out / name, progress=progress, workers=workers, steady_from=src)
         rows.append(_row(name, case, s))
-    write_text_atomic(out / "map.md", markdown(rows))
+    bad = {f"{r['state']}/{k}": f"{r['state']}/{v}" for r in rows
+           for k, v in r["failures"].items()}
+    write_text_atomic(out / "map.md", markdown(rows) + "".join(
+        ["\nFailed or damaged repeats, left out of their state (exit code 3):\n\n"] *
+        bool(bad) + [f"- {v}\n" for v in bad.values()]))
     write_text_atomic(out / "map.csv", csv(rows))
     figure(rows, out / "map.png")
     write_text_atomic(out / "summary.json", json.dumps(rows, indent=1, default=float))
-    return {"states": rows}
+    return {"states": rows, "repeats_failed": list(bad), "failures": bad}
 
 
 PARAMS = ("mu_s", "mu_d", "I0", "phi_c", "a")
