@@ -7,8 +7,8 @@ from pathlib import Path
 
 from icidr import errors
 from icidr.case import CaseError
-from icidr.arguments import (add_case_args, add_dask_arg, case_from_args, positive_int,
-                             writable_dir)
+from icidr.arguments import (add_case_args, add_dask_arg, case_from_args, positive_float,
+                             positive_int, writable_dir)
 from icidr.provenance import begin_results, finish_results
 
 
@@ -21,7 +21,7 @@ def _float_list(text: str, name: str) -> list[float]:
 
 
 def first_failure(s: dict) -> str:
-    """The first problem of the first failed or damaged repeat of a validate summary (file,
+    """The first problem of the first failed or damaged repeat of a job's summary (file,
     frame and what, as the report has it)."""
     name = s["repeats_failed"][0]
     dmg = s.get("repeats_damaged", {}).get(name)
@@ -29,6 +29,19 @@ def first_failure(s: dict) -> str:
         return dmg[0]
     why = s.get("failures", {}).get(name) or "failed"
     return why if why.startswith(name) else f"{name}: {why}"
+
+
+def job_exit(prog: str, s: dict, rc: int, *, others: str = "the result is on the others",
+             hint: str = "", see: str = "; see the report") -> int:
+    """The exit rule of every job: a failed or damaged repeat (``s["repeats_failed"]``,
+    ``s["failures"]``) is exit 3 with one line naming how many, which, and the first
+    problem; else ``rc`` (0 done or agrees, 1 disagrees)."""
+    bad = s.get("repeats_failed") or []
+    if not bad:
+        return rc
+    print(f"{prog}: failed: {len(bad)} repeat(s) failed or damaged ({', '.join(bad)}), "
+          f"{others}; first: {first_failure(s)}{see}{hint}", file=sys.stderr)
+    return errors.FAILED
 
 
 def _validate(args) -> int:
@@ -42,45 +55,46 @@ def _validate(args) -> int:
     print(f"icidr validate: {s['verdict']}\nicidr validate: statistical verdict "
           f"{s['statistical_verdict']} (T = {s['statistic']:.1f}, p = {s['p_value']:.4f}, "
           f"alpha = {s['alpha']:g})\nicidr validate: report in {out / 'report.md'}")
-    if s["repeats_failed"]:  # the verdict is on the others; the run is not complete
-        print(f"icidr validate: failed: {len(s['repeats_failed'])} repeat(s) failed or "
-              f"damaged ({', '.join(s['repeats_failed'])}), the verdict is on the other "
-              f"{s['repeats_ok']}; first: {first_failure(s)}; see the report" +
-              ("" if args.rerun_damaged or not s["repeats_damaged"] else
-               "; --rerun-damaged runs damaged repeats again"), file=sys.stderr)
-        return errors.FAILED
     if args.strict:
-        return errors.OK if s["statistical_verdict"] == "consistent" else errors.DISAGREES
-    return errors.OK if s["agrees"] else errors.DISAGREES
+        rc = errors.OK if s["statistical_verdict"] == "consistent" else errors.DISAGREES
+    else:
+        rc = errors.OK if s["agrees"] else errors.DISAGREES
+    return job_exit("icidr validate", s, rc,  # the verdict is on the others; not complete
+                    others=f"the verdict is on the other {s['repeats_ok']}",
+                    hint="" if args.rerun_damaged or not s["repeats_damaged"] else
+                    "; --rerun-damaged runs damaged repeats again")
 
 
 def _fit(args) -> int:
     from compare.integrity import unfinished_fit_repeats
-    from compare.table1 import run_fit
+    from compare.table1 import phi0_case, run_fit
+    from dem.ensemble import preflight
 
     case = case_from_args(args)
     if args.phi0:
         case = case.replace({"compare.fit_phi0": _float_list(args.phi0, "--phi0")})
-    out = begin_results(writable_dir(args.out or "icidr_fit"))
+    out = writable_dir(args.out or "icidr_fit")
+    for phi0 in case.compare.fit_phi0:  # every refusal before the directory is touched
+        preflight(phi0_case(case, phi0), out / f"phi0_{phi0:.4f}",
+                  stages=("prepare", "steady"), repeats=args.repeats, workers=args.workers)
+    out = begin_results(out)
     with errors.run_failures():  # --dask reaches the ensembles as $ICIDR_DASK
         s = run_fit(case, out, progress=not args.quiet, workers=args.workers,
                     repeats=args.repeats)
-    bad = unfinished_fit_repeats(out, case, args.repeats)
+    bad = {n: f"{n}: did not finish (see its run.json)"
+           for n in unfinished_fit_repeats(out, case, args.repeats)}
     for d in s.get("damaged_repeats", []):
         print(f"icidr fit: damaged, left out: {d}", file=sys.stderr)
-    if bad or s.get("damaged_repeats"):  # the fit is on the others; the set is incomplete
-        n = len(bad) + len({"/".join(d.split("/")[:2]) for d in s.get("damaged_repeats", [])})
-        print(f"icidr fit: failed: {n} repeat(s) did not finish or are damaged"
-              f"{' (' + ', '.join(bad) + ')' if bad else ''}; the fit is on the others; see "
-              "their run.json and report.md", file=sys.stderr)
-    else:
+        bad.setdefault("/".join(d.split("/")[:2]), d)
+    if not bad:  # else the fit is on the others and the set is incomplete
         finish_results(out, [p for p in out.iterdir() if p.is_file()], "icidr fit")
     p, e = s["params"], s["errors"]
     print("icidr fit: " + ", ".join(
         (f"{k} = {p[k]:.4f} +- {e[k]:.4f}" if p[k] is not None else f"{k} not constrained") +
         f" (paper {s['paper'][k]})" for k in p))
     print(f"icidr fit: Table 1 in {out / 'table1.md'}, [material] in {out / 'material.toml'}")
-    return errors.FAILED if bad or s.get("damaged_repeats") else errors.OK
+    return job_exit("icidr fit", {"repeats_failed": list(bad), "failures": bad}, errors.OK,
+                    others="the fit is on the others")
 
 
 
@@ -96,7 +110,7 @@ def _invert(args) -> int:
           f"{s['statistic']:.1f}, p = {s['p_value']:.4f}); not constrained: "
           f"{', '.join(s['not_constrained']) or 'none'}\nicidr invert: report in "
           f"{out / 'invert.md'}")
-    return 0
+    return job_exit("icidr invert", s, errors.OK)
 
 
 def _loop(args) -> int:
@@ -111,7 +125,7 @@ def _loop(args) -> int:
         print(f"icidr loop: {lab}: {s['paper_criterion'][lab]}; statistical verdict "
               f"{st['verdict']} (T = {st['statistic']:.1f}, p = {st['p_value']:.4f})")
     print(f"icidr loop: report in {out / 'loop.md'}")
-    return 0
+    return job_exit("icidr loop", s, errors.OK)
 
 
 def _paper(args) -> int:
@@ -132,10 +146,11 @@ def _movie(args) -> int:
     from compare.movie import make_movie
 
     say = None if args.quiet else (lambda m: print(f"movie: {m}", file=sys.stderr))
-    n = make_movie(args.run_dir, args.out, fps=args.fps, repeat=args.repeat,
-                   max_frames=args.max_frames, progress=say)
+    n, bad = make_movie(args.run_dir, args.out, fps=args.fps, repeat=args.repeat,
+                        max_frames=args.max_frames, progress=say)
     print(f"icidr movie: {n} frames in {args.out}")
-    return errors.OK
+    return job_exit("icidr movie", {"repeats_failed": list(bad), "failures": bad}, errors.OK,
+                    others="the movie shows the rest", see="")
 
 
 def _beyond(args) -> int:
@@ -147,10 +162,10 @@ def _beyond(args) -> int:
         raise CaseError(f"--parts {args.parts!r}: allowed are {', '.join(PARTS)}")
     out = writable_dir(args.out or "icidr_beyond")
     with errors.run_failures():
-        run_beyond(out, parts=parts, progress=not args.quiet, workers=args.workers,
-                   fit_dir=args.fit)
+        s = run_beyond(out, parts=parts, progress=not args.quiet, workers=args.workers,
+                       fit_dir=args.fit)
     print(f"icidr beyond: report in {out / 'report.md'}")
-    return 0
+    return job_exit("icidr beyond", s, errors.OK)
 
 
 def _map(args) -> int:
@@ -164,10 +179,10 @@ def _map(args) -> int:
         raise CaseError(f"--states {args.states!r}: allowed are {', '.join(names)}")
     out = writable_dir(args.out or "icidr_map")
     with errors.run_failures():
-        run_map(case, out, only=only, steady_from=args.steady_from, progress=not args.quiet,
-                workers=args.workers)
+        s = run_map(case, out, only=only, steady_from=args.steady_from,
+                    progress=not args.quiet, workers=args.workers)
     print(f"icidr map: table in {out / 'map.md'}")
-    return 0
+    return job_exit("icidr map", s, errors.OK)
 
 
 def _smoke(args) -> int:
@@ -280,7 +295,8 @@ def _movie_parser(sub) -> None:
                    "an `icidr continuum --out` directory or a profiles .nc file")
     m.add_argument("--out", required=True, metavar="FILE", help="movie file: .gif "
                    "(Pillow) or .mp4 (ffmpeg: pip install 'icidr[mp4]')")
-    m.add_argument("--fps", type=float, default=None, help="frames per second (default 4 "
+    m.add_argument("--fps", type=positive_float, default=None, help="frames per second "
+                   "(0 < fps <= 100; default 4 "
                    "for validate runs, 8 for continuum runs)")
     m.add_argument("--repeat", type=int, default=None, help="the repeat whose particles "
                    "are shown (default: the first intact one)")

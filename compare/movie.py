@@ -72,18 +72,31 @@ def _case_of_repeat(rdir: Path) -> Case:
     return Case(validate(tomllib.loads(meta["case"])), str(rdir / "run.json"))
 
 
+def _case_of_run(run_dir: Path, rdir: Path) -> Case:
+    """The case of the last validate of ``run_dir`` (its summary.json), else the case a
+    repeat ran (a run killed before its report)."""
+    try:
+        text = json.loads((run_dir / "summary.json").read_text())["case"]
+        return Case(validate(tomllib.loads(text)), str(run_dir / "summary.json"))
+    except (OSError, ValueError, KeyError, TypeError):
+        return _case_of_repeat(rdir)
+
+
 def _repeat_results(run_dir: Path) -> list:
     """A RepeatResult per ``dem/repeat_NNN`` of a validate run, ok when its run.json says
-    finished."""
-    from dem.ensemble import RepeatResult
+    finished (else its status, e.g. running, or the damage of its run.json, is the error)."""
+    from dem.ensemble import RepeatResult, RunJsonDamaged, read_run_json
 
     results = []
     for d in sorted((run_dir / "dem").glob("repeat_[0-9][0-9][0-9]")):
         try:
-            st = json.loads((d / "run.json").read_text()).get("status")
-        except (OSError, ValueError):
-            st = None
-        results.append(RepeatResult(int(d.name[-3:]), 0, d, st == "finished"))
+            st = read_run_json(d).get("status") or "not started"
+        except RunJsonDamaged as e:
+            results.append(RepeatResult(int(d.name[-3:]), 0, d, False, str(e), "damaged"))
+            continue
+        results.append(RepeatResult(int(d.name[-3:]), 0, d, st == "finished",
+                                    None if st == "finished" else f"status {st}",
+                                    "finished" if st == "finished" else st))
     return results
 
 
@@ -98,8 +111,10 @@ def validate_run(run_dir: Path, repeat: int | None, progress=None):
     ok = [r for r in results if r.ok]
     if not ok:
         raise CaseError(f"{run_dir}: no finished DEM repeat under dem/ (run icidr validate)")
-    case = _case_of_repeat(ok[0].dir)
+    case = _case_of_run(run_dir, ok[0].dir)
     chk = intact_profiles(case, results, say=progress)
+    bad = {r.dir.name: f"{r.dir.name}: {r.error}" for r in results if not r.ok}
+    bad.update({n: str(ds[0]) for n, ds in chk.damaged.items()})
     if not chk.profiles:
         raise CaseError(f"{run_dir}: every repeat is damaged: " +
                         "; ".join(chk.lines()[:3]))
@@ -110,8 +125,27 @@ def validate_run(run_dir: Path, repeat: int | None, progress=None):
         raise CaseError(f"--repeat {repeat}: allowed are the intact repeats "
                         f"{[r.index for r in chk.used]}")
     frames, _ = check_repeat(pick.dir, case)
-    ncs = sorted(run_dir.glob("icidr_nz*.nc"), key=lambda p: int(p.stem[8:]))
-    return case, ens, pick, frames, (read_profiles(ncs[-1]) if ncs else None)
+    nc = run_dir / f"icidr_nz{max(case.compare.validate_nz)}.nc"  # the run's own, not a stale one
+    sol = None
+    if nc.is_file():
+        try:
+            sol = read_profiles(nc)
+        except ValueError as e:  # ProfilesDamaged: changed since it was written
+            bad[nc.name] = str(e)
+    else:
+        bad[nc.name] = f"{nc.name}: missing (the iCIDR run of this case did not finish)"
+    if sol is not None and sol.case is not None and sol.case.to_dict() != \
+            dense_case(case).to_dict():
+        bad[nc.name] = f"{nc.name}: an iCIDR run of another case; not drawn"
+        sol = None
+    return case, ens, pick, frames, sol, bad
+
+
+def dense_case(case):
+    """The case as ``icidr validate`` ran iCIDR at its finest grid (dense output times)."""
+    from compare.validate import dense_output_case
+
+    return dense_output_case(case).replace({"continuum.nz": max(case.compare.validate_nz)})
 
 
 def _profile_limits(ens, sol) -> dict:
@@ -146,8 +180,9 @@ def _plot_profiles(axs, ens, sol, t: float, lims: dict, H: float) -> None:
 
 def validate_movie(run_dir: Path, out: Path, *, fps: float = 4.0, repeat: int | None = None,
                    progress=None) -> int:
-    """Particles and profiles at every transient frame of a validate run -> frames written."""
-    case, ens, pick, frames, sol = validate_run(run_dir, repeat, progress)
+    """Particles and profiles at every transient frame of a validate run -> (frames written,
+    {what is missing or damaged: why}: a movie of what is there, said in its title)."""
+    case, ens, pick, frames, sol, bad = validate_run(run_dir, repeat, progress)
     H, V0 = case.cell.H, 1.0
 
     plt = _plt()
@@ -178,13 +213,15 @@ def validate_movie(run_dir: Path, out: Path, *, fps: float = 4.0, repeat: int | 
         coll.set_array(dv[i])
         axp.set_title(f"{pick.dir.name}: t = {t:.2f}", fontsize=9)
         _plot_profiles(axs, ens, sol, t, lims, H)
-        fig.suptitle(f"DEM vs iCIDR, phi0 = {case.cell.phi0:g}, H = {H:g}, t = {t:.2f}",
-                     fontsize=10)
+        what = "DEM vs iCIDR" if sol is not None else "DEM only (no iCIDR run)"
+        fig.suptitle(f"{what}, phi0 = {case.cell.phi0:g}, H = {H:g}, t = {t:.2f}, "
+                     f"{ens.n} repeats" + (" (INCOMPLETE RUN: see the terminal)" if bad
+                                           else ""), fontsize=10)
 
     fig.subplots_adjust(left=0.05, right=0.95, wspace=0.35, bottom=0.13)
     n = _save(fig, update, frames.n_frames, out, fps)
     plt.close(fig)
-    return n
+    return n, bad
 
 
 def continuum_movie(nc: Path, out: Path, *, fps: float = 8.0, max_frames: int = 120) -> int:
@@ -218,17 +255,37 @@ def continuum_movie(nc: Path, out: Path, *, fps: float = 8.0, max_frames: int = 
     fig.tight_layout()
     n = _save(fig, update, len(idx), out, fps)
     plt.close(fig)
-    return n
+    return n, {}
+
+
+def check_out(out: Path) -> None:
+    """CaseError (exit 2, before any work) unless ``out`` is a .gif or .mp4 file (and for
+    .mp4 ffmpeg is found) in a directory that can be written."""
+    from icidr.arguments import writable_dir
+
+    _writer(out, 4.0)
+    if out.is_dir():
+        raise CaseError(f"--out {str(out)!r}: is a directory; allowed is a .gif or .mp4 file")
+    writable_dir(out.parent, "--out", lock=False)
 
 
 def make_movie(run_dir, out, *, fps: float | None = None, repeat: int | None = None,
-               max_frames: int = 120, progress=None) -> int:
-    """The movie of a validate or continuum run (see the module) -> number of frames."""
+               max_frames: int = 120, progress=None) -> tuple[int, dict]:
+    """The movie of a validate or continuum run (see the module) -> (number of frames,
+    {part of the run missing or damaged: first problem}: the movie shows the rest)."""
+    from icidr import locks
+
     run_dir, out = Path(run_dir), Path(out)
+    check_out(out)
+    if fps is not None and not (np.isfinite(fps) and 0 < fps <= 100):
+        raise CaseError(f"--fps {fps!r}: allowed is 0 < fps <= 100")
     if run_dir.is_file() and run_dir.suffix == ".nc":
         return continuum_movie(run_dir, out, fps=fps or 8.0, max_frames=max_frames)
     if (run_dir / "dem").is_dir():
-        return validate_movie(run_dir, out, fps=fps or 4.0, repeat=repeat, progress=progress)
+        with locks.scope():  # a reader: refused while a command writes the run
+            locks.acquire(run_dir / "dem", locks.SHARED)
+            return validate_movie(run_dir, out, fps=fps or 4.0, repeat=repeat,
+                                  progress=progress)
     if (run_dir / "profiles.nc").is_file():
         return continuum_movie(run_dir / "profiles.nc", out, fps=fps or 8.0,
                                max_frames=max_frames)

@@ -24,6 +24,19 @@ def positive_int(text: str) -> int:
     return v
 
 
+def positive_float(text: str, top: float = 100.0) -> float:
+    """argparse type: a finite number with 0 < x <= ``top`` (``--fps``)."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number") from None
+    if not (math.isfinite(v) and 0 < v <= top):
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed is 0 < x <= {top:g}")
+    return v
+
+
 def add_case_args(p: argparse.ArgumentParser, *, optional: bool = False, default: str = ""):
     """CASE.toml (or a packaged case name), ``--set section.key=value``, ``--out DIR``."""
     if optional:

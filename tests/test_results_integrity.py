@@ -266,3 +266,134 @@ def test_steady_from_that_cannot_be_used_is_one_line_with_exit_2(base, tmp_path,
     line = one_line(capsys.readouterr().err)
     assert f"--steady-from {str(src)!r}: {words}" in line, line
     assert not (out / "dem").exists() or not list((out / "dem").glob("repeat_*"))
+
+
+# -- one exit-code rule for every job ---------------------------------------------------------
+
+def _truncate(rdir: Path) -> None:
+    dump = rdir / "transient.dump"
+    lines = dump.read_text().splitlines(True)
+    dump.write_text("".join(lines[:3 * FRAME_LINES + 50])[:-7])
+
+
+FIRST = "repeat_001/transient.dump: frame 3 (t = 1.5): truncated: 41 of 100 atom lines"
+
+
+def _small(command, *argv):
+    """``icidr COMMAND`` on the small case; ``argv``'s --set come last, so they win."""
+    args = [command, "--quiet", "--workers", "1"]
+    for s in SMALL:
+        args += ["--set", s]
+    return icidr_main(args + list(argv))
+
+
+def test_map_exits_3_naming_the_first_damage(base, tmp_path, capsys):
+    """Item 4: before, `icidr map` exited 0 with no message (map.md said "repeats 1")."""
+    out = tmp_path / "map"
+    shutil.copytree(base, out / "phi0_0.78_paper")  # the state is the small case itself
+    _truncate(out / "phi0_0.78_paper/dem/repeat_001")
+    capsys.readouterr()
+    assert _small("map", "fig8_validate", "--out", str(out), "--states",
+                  "phi0_0.78_paper") == 3
+    err = capsys.readouterr().err
+    assert ("icidr map: failed: 1 repeat(s) failed or damaged (phi0_0.78_paper/repeat_001)"
+            f", the result is on the others; first: phi0_0.78_paper/{FIRST}") in err
+    assert f"phi0_0.78_paper/{FIRST}" in (out / "map.md").read_text()
+
+
+def test_loop_exits_3_for_a_damaged_transient_or_fit_repeat(base, tmp_path, capsys,
+                                                          monkeypatch):
+    """Item 4: before, `icidr loop` exited 0 with a truncated transient dump and with a
+    damaged series.csv under loop/fit. The fit is given (its own test is elsewhere)."""
+    import compare.integrity
+    import compare.table1
+    from compare.table1 import PAPER_TABLE_1
+
+    fit = {"material": dict(PAPER_TABLE_1), "params": dict(PAPER_TABLE_1)}
+    monkeypatch.setattr(compare.table1, "run_fit", lambda *a, **k: dict(fit))
+    monkeypatch.setattr(compare.integrity, "unfinished_fit_repeats", lambda *a: [])
+    d = _copy(base, tmp_path)
+    assert _small("loop", "fig8_validate", "--out", str(d)) == 0  # intact: a result
+    fit["damaged_repeats"] = ["phi0_0.7800/repeat_001/series.csv: line 70: 10 of 13 columns"]
+    capsys.readouterr()
+    assert _small("loop", "fig8_validate", "--out", str(d)) == 3
+    assert ("icidr loop: failed: 1 repeat(s) failed or damaged (fit/phi0_0.7800/repeat_001)"
+            ", the result is on the others; first: fit/phi0_0.7800/repeat_001/series.csv: "
+            "line 70") in capsys.readouterr().err
+    del fit["damaged_repeats"]
+    _truncate(d / "dem/repeat_001")
+    assert _small("loop", "fig8_validate", "--out", str(d)) == 3
+    assert f"(repeat_001), the result is on the others; first: {FIRST}" in \
+        capsys.readouterr().err
+
+
+def test_beyonds_dem_path_runs_the_damage_check(base, tmp_path):
+    """Item 4: before, a truncated dump ended `icidr beyond` with "internal error:
+    ValueError: all input arrays must have the same shape"; now it is named and left out,
+    and the exit rule gives 3."""
+    from compare.beyond import run_beyond
+    from compare.cli import job_exit
+
+    shutil.copytree(base / "dem", tmp_path / "slow" / "dem")
+    _truncate(tmp_path / "slow/dem/repeat_001")
+    s = run_beyond(tmp_path, parts=("slow",), progress=False, cases={"slow": CASE})
+    assert s["repeats_failed"] == ["slow/dem/repeat_001"]
+    assert s["failures"]["slow/dem/repeat_001"].startswith(FIRST)
+    assert s["slow"]["repeats"] == 1
+    assert FIRST in (tmp_path / "report.md").read_text()
+    assert job_exit("icidr beyond", s, 0) == 3
+
+
+def test_invert_exits_3_naming_the_first_damage(base, tmp_path, capsys, monkeypatch):
+    """Item 4: before, `icidr invert` exited 0 with a truncated transient dump (one stderr
+    line, invert.json "failed": {}). Four repeats, the jackknife on the three intact ones
+    (compare.min_repeats is lifted for this tiny test)."""
+    import compare.invert
+
+    d = _copy(base, tmp_path)
+    assert _small("validate", "fig8_validate", "--out", str(d), "--set",
+                  "dem.repeats=4") in (0, 1)  # two more repeats, the two stored reused
+    _truncate(d / "dem/repeat_001")
+    monkeypatch.setattr(compare.invert, "_require_repeats", lambda *a, **k: None)
+    capsys.readouterr()
+    assert _small("invert", "fig8_validate", "--out", str(d), "--set", "dem.repeats=4") == 3
+    err = capsys.readouterr().err
+    assert f"icidr invert: failed: 1 repeat(s) failed or damaged (repeat_001), the result " \
+           f"is on the others; first: {FIRST}" in err
+    s = json.loads((d / "invert.json").read_text())
+    assert s["repeats_failed"] == ["repeat_001"] and FIRST in (d / "invert.md").read_text()
+
+
+# -- movies ------------------------------------------------------------------------------------
+
+def test_movie_checks_out_and_fps_before_any_work(base, tmp_path, capsys, monkeypatch):
+    """Item 9: --out where it cannot be written, a wrong extension, --fps -3: exit 2 in one
+    line before the coarse-graining (which would fail here if it ran)."""
+    import compare.integrity
+
+    monkeypatch.setattr(compare.integrity, "intact_profiles", lambda *a, **k: 1 / 0)
+    (tmp_path / "file").write_text("x")
+    for out, words in ((tmp_path / "file" / "m.gif", "cannot write there"),
+                       (tmp_path / "m.avi", "allowed are .gif or .mp4")):
+        assert icidr_main(["movie", str(base), "--out", str(out), "--quiet"]) == 2
+        line = one_line(capsys.readouterr().err)
+        assert "--out" in line and words in line, line
+    with pytest.raises(SystemExit) as e:
+        icidr_main(["movie", str(base), "--out", str(tmp_path / "m.gif"), "--fps", "-3"])
+    assert e.value.code == 2
+    assert "argument --fps: '-3': allowed is 0 < x <= 100" in one_line(capsys.readouterr().err)
+
+
+def test_movie_of_a_killed_run_says_what_is_missing_and_exits_3(base, tmp_path, capsys):
+    """Item 9: a run killed before its iCIDR file, one repeat still `running`: before, exit 0
+    and a 1-repeat movie titled "DEM vs iCIDR" without a word."""
+    d = _copy(base, tmp_path)
+    (d / "icidr_nz21.nc").unlink()
+    p = d / "dem/repeat_001/run.json"
+    p.write_text(json.dumps(dict(json.loads(p.read_text()), status="running")))
+    capsys.readouterr()
+    assert icidr_main(["movie", str(d), "--out", str(tmp_path / "m.gif"), "--quiet"]) == 3
+    err = capsys.readouterr().err
+    assert ("icidr movie: failed: 2 repeat(s) failed or damaged (repeat_001, icidr_nz21.nc), "
+            "the movie shows the rest; first: repeat_001: status running") in err
+    assert (tmp_path / "m.gif").exists()
