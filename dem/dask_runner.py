@@ -19,7 +19,6 @@ re-raised. Dask is the optional extra ``pip install 'icidr[dask]'``.
 from __future__ import annotations
 
 import contextlib
-import os
 import signal
 import time
 import uuid
@@ -100,12 +99,28 @@ def _client(address: str, workers: int):
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                    dashboard_address=":0")
         return Client(cluster), cluster
-    timeout = float(os.environ.get("ICIDR_DASK_TIMEOUT", "30"))
+    from icidr.environment import dask_timeout
+
+    timeout = dask_timeout()
     try:
         return Client(address, timeout=timeout), None
     except (OSError, TimeoutError, ValueError) as e:
         raise CaseError(f"--dask {address!r} (or ICIDR_DASK): cannot connect to a Dask "
                         f"scheduler there: {e}") from None
+
+
+def check_scheduler(address: str) -> None:
+    """CaseError (exit 2) unless a Dask scheduler answers at ``address`` (checked before a
+    command touches its directory; 'local' needs only Dask installed)."""
+    if address == "local":
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise CaseError(f"--dask {address!r}: Dask is not installed; pip install "
+                            "'icidr[dask]' (dask[distributed])") from None
+        return
+    client, _ = _client(address, 1)
+    client.close()
 
 
 def run_on_dask(address: str, case, out_dir, indices, *, stages, ranks, lmp, mpiexec,

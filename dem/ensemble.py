@@ -558,6 +558,10 @@ def preflight(case, out_dir, *, stages=STAGES, repeats: int | None = None, worke
     resources.check(case, out_dir, m, workers or min(m or 1, default_workers(case.dem.ranks)),
                     dask=dask_address(dask))  # before a list of a billion repeats is made
     ks = list(range(n)) if indices is None else sorted(indices)
+    if dask_address(dask):
+        from dem.dask_runner import check_scheduler
+
+        check_scheduler(dask_address(dask))
     if steady_from is not None:
         for line in _steady_source_problems(case, steady_from, ks):
             _say(f"dem: --steady-from: {line}; that repeat runs its own steady state")

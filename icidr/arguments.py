@@ -49,9 +49,19 @@ def add_case_args(p: argparse.ArgumentParser, *, optional: bool = False, default
     p.add_argument("--out", default=None, help="output directory")
 
 
+def dask_address(text: str) -> str:
+    """argparse type of ``--dask``: 'local' or a scheduler address."""
+    from icidr.environment import _address
+
+    allowed = _address(text) if text.strip() else "not blank"
+    if allowed:
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed is {allowed}")
+    return text
+
+
 def add_dask_arg(p: argparse.ArgumentParser) -> None:
     """``--dask ADDRESS|local`` of every command that runs a DEM ensemble."""
-    p.add_argument("--dask", default=None, metavar="ADDRESS|local",
+    p.add_argument("--dask", default=None, metavar="ADDRESS|local", type=dask_address,
                    help="run each DEM repeat as a task on a Dask cluster (scheduler "
                    "address, or 'local' for a LocalCluster); default $ICIDR_DASK, else "
                    "local threads. Needs pip install 'icidr[dask]'")

@@ -21,7 +21,7 @@ import traceback
 import warnings
 from importlib import metadata
 
-from icidr import errors, locks
+from icidr import environment, errors, locks
 from icidr.case import CaseError, keys_markdown
 
 COMMANDS = "icidr.commands"  # entry-point group of the parts' register(subparsers)
@@ -83,6 +83,11 @@ def main(argv=None) -> int:
     except ValueError:  # not the main thread (called from a library user's thread)
         pass
     prog = f"icidr {args.command}"
+    try:  # every variable the suite reads, like a case key, before anything is touched
+        environment.check()
+    except CaseError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return errors.BAD_INPUT
     dask_env = os.environ.get("ICIDR_DASK")
     if getattr(args, "dask", None):  # every ensemble of this command goes to Dask
         os.environ["ICIDR_DASK"] = args.dask

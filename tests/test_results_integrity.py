@@ -397,3 +397,38 @@ def test_movie_of_a_killed_run_says_what_is_missing_and_exits_3(base, tmp_path, 
     assert ("icidr movie: failed: 2 repeat(s) failed or damaged (repeat_001, icidr_nz21.nc), "
             "the movie shows the rest; first: repeat_001: status running") in err
     assert (tmp_path / "m.gif").exists()
+
+
+# -- the environment, checked like case keys ---------------------------------------------------
+
+@pytest.mark.parametrize("name, value, allowed", [
+    ("ICIDR_DASK_TIMEOUT", "abc", "a number of seconds > 0"),
+    ("ICIDR_DASK_TIMEOUT", "-5", "a number of seconds > 0"),
+    ("ICIDR_DASK_TIMEOUT", "nan", "a number of seconds > 0"),
+    ("ICIDR_JIT", "maybe", "0 or 1"),
+    ("ICIDR_DASK", "not an address", "'local' or a Dask scheduler address such as "
+     "tcp://host:8786"),
+])
+def test_environment_values_are_checked_like_case_keys(base, tmp_path, capsys, monkeypatch,
+                                                       name, value, allowed):
+    """Item 10: before, ICIDR_DASK_TIMEOUT=abc was an internal ValueError (exit 3), -5 a
+    message quoting '1-5.0', nan an internal KeyError."""
+    d = _copy(base, tmp_path)
+    monkeypatch.setenv(name, value)
+    capsys.readouterr()
+    assert validate(d) == 2
+    assert one_line(capsys.readouterr().err) == (
+        f"icidr validate: error: environment variable {name} = {value!r}: allowed is "
+        f"{allowed}" + (" (also true/false, yes/no, on/off)" if allowed == "0 or 1" else ""))
+    assert is_complete(d)
+
+
+def test_an_unreachable_dask_scheduler_keeps_the_finished_result(base, tmp_path, capsys,
+                                                                monkeypatch):
+    pytest.importorskip("distributed")
+    d = _copy(base, tmp_path)
+    monkeypatch.setenv("ICIDR_DASK_TIMEOUT", "1")
+    capsys.readouterr()
+    assert validate(d, "--dask", "tcp://127.0.0.1:9") == 2
+    assert "cannot connect to a Dask scheduler" in one_line(capsys.readouterr().err)
+    assert is_complete(d)
