@@ -20,22 +20,13 @@ def _float_list(text: str, name: str) -> list[float]:
                         "0.76,0.78,0.80") from None
 
 
-def first_failure(s: dict) -> str:
-    """The first problem of the first failed or damaged repeat of a job's summary (file,
-    frame and what, as the report has it)."""
-    name = s["repeats_failed"][0]
-    dmg = s.get("repeats_damaged", {}).get(name)
-    if dmg:
-        return dmg[0]
-    why = s.get("failures", {}).get(name) or "failed"
-    return why if why.startswith(name) else f"{name}: {why}"
-
-
 def job_exit(prog: str, s: dict, rc: int, *, others: str = "the result is on the others",
              hint: str = "", see: str = "; see the report") -> int:
     """The exit rule of every job: a failed or damaged repeat (``s["repeats_failed"]``,
     ``s["failures"]``) is exit 3 with one line naming how many, which, and the first
     problem; else ``rc`` (0 done or agrees, 1 disagrees)."""
+    from compare.integrity import first_failure
+
     bad = s.get("repeats_failed") or []
     if not bad:
         return rc
@@ -177,6 +168,13 @@ def _map(args) -> int:
     bad = [x for x in only or [] if x not in names]
     if bad:
         raise CaseError(f"--states {args.states!r}: allowed are {', '.join(names)}")
+    if args.steady_from is not None:
+        src = Path(args.steady_from)
+        if not src.is_dir() or not any(src.glob("phi0_*/repeat_*/steady.restart")):
+            raise CaseError(f"--steady-from {args.steady_from!r}: " + (
+                "no such directory" if not src.exists() else "is a file" if not src.is_dir()
+                else "holds no steady state of an icidr fit (phi0_<phi0>/repeat_NNN/"
+                     "steady.restart)"))
     out = writable_dir(args.out or "icidr_map")
     with errors.run_failures():
         s = run_map(case, out, only=only, steady_from=args.steady_from,

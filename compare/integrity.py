@@ -350,6 +350,17 @@ def failures(chk: "CheckedEnsemble", prefix: str = "") -> dict:
     return out
 
 
+def first_failure(s: dict) -> str:
+    """The first problem of the first failed or damaged repeat of a job's summary
+    (``repeats_failed``, ``failures``, ``repeats_damaged``): file, frame and what."""
+    name = s["repeats_failed"][0]
+    dmg = s.get("repeats_damaged", {}).get(name)
+    if dmg:
+        return dmg[0]
+    why = s.get("failures", {}).get(name) or "failed"
+    return why if why.startswith(name) else f"{name}: {why}"
+
+
 def unfinished_fit_repeats(out_dir, case, repeats: int | None = None) -> list[str]:
     """The repeats of an ``icidr fit`` directory (``phi0_<phi0>/repeat_NNN``) whose
     run.json does not say finished: the fit is then on the others and incomplete."""

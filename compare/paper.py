@@ -69,8 +69,10 @@ def _validate_section(out: Path, quick: bool, case, progress, workers):
             "statistical_verdict", "statistic", "p_value", "alpha")
     keep = {k: s[k] for k in keys if k in s}
     if s.get("repeats_failed"):  # the verdict stands on the others; the run is incomplete
+        from compare.integrity import first_failure
+
         keep["failed"] = (f"{len(s['repeats_failed'])} DEM repeat(s) failed or damaged: "
-                          f"{', '.join(s['repeats_failed'])}")
+                          f"{', '.join(s['repeats_failed'])}; first: {first_failure(s)}")
     return (keep, rows.validate_rows(s),
             ["", "![Figure 8](validate/fig8.png)", "",
              "Full error table and the statistical test: "

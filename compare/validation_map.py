@@ -67,7 +67,10 @@ def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, worker
         src = None
         if steady_from is not None and case.cell.H == base.cell.H:
             src = Path(steady_from) / f"phi0_{case.cell.phi0:.4f}"
-            src = src if src.exists() else None
+            if not src.exists():
+                print(f"map: {name}: no {src.name} in {steady_from}; its repeats run their "
+                      "own steady states", file=sys.stderr, flush=True)
+                src = None
         if progress:
             print(f"map: {name}" + (f" (steady states from {src})" if src else ""),
                   file=sys.stderr, flush=True)

@@ -432,3 +432,12 @@ def test_an_unreachable_dask_scheduler_keeps_the_finished_result(base, tmp_path,
     assert validate(d, "--dask", "tcp://127.0.0.1:9") == 2
     assert "cannot connect to a Dask scheduler" in one_line(capsys.readouterr().err)
     assert is_complete(d)
+
+
+def test_map_steady_from_that_cannot_be_used_is_exit_2(tmp_path, capsys):
+    for src, words in ((tmp_path / "nope", "no such directory"),
+                       (tmp_path, "holds no steady state of an icidr fit")):
+        assert _small("map", "fig8_validate", "--out", str(tmp_path / "m"), "--steady-from",
+                      str(src)) == 2
+        assert words in one_line(capsys.readouterr().err)
+    assert not (tmp_path / "m").exists()
