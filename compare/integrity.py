@@ -10,6 +10,8 @@ damage found:
 * a frame is structurally broken: a header line missing or not a number, fewer atom lines
   than its ``NUMBER OF ATOMS`` (a truncated file), a line with the wrong number of columns;
 * a value is not a number (the line is named) or not finite;
+* a value is a number but impossible: a radius not one of the case's, a mass that is not
+  rho_* pi r^2, a height far outside the cell, a velocity beyond 50 V0;
 * frames at the wrong times: a frame whose step is not an output step, a repeated step, or
   output times without a frame.
 
@@ -186,6 +188,38 @@ def _value_damage(path: Path, name: str, scans: list, n_atoms: int, dt: float, s
     return frames, damage
 
 
+V_MAX = 50.0  # |vx|, |vy| in units of V0: the walls move at V0/2, fluctuations are O(0.1 V0)
+
+
+def _range_damage(name: str, frames: list, scans: list, case, t_of) -> list[Damage]:
+    """Values that are numbers but impossible (the first atom of each kind per file): a
+    radius not one of the case's d/2, a mass not rho_* pi r^2 (relative 1e-5), a height
+    outside [-H/2, 3H/2] (atoms not yet remapped lie a little outside [0, H)), a velocity
+    beyond :data:`V_MAX` V0."""
+    H, rho = case.cell.H, case.dem.density
+    radii = np.array(sorted(d / 2 for d in case.dem.diameters))
+    damage, seen = [], set()
+    for k, f in enumerate(frames):
+        r, m = np.asarray(f.radius, float), np.asarray(f.mass, float)
+        bad_r = np.min(np.abs(r[:, None] - radii[None]), axis=1) > 1e-5 * radii[-1]
+        bad = {"radius": bad_r, "mass": ~bad_r & (np.abs(m / (rho * np.pi * r ** 2) - 1) > 1e-5),
+               "height": (f.y < -0.5 * H) | (f.y > 1.5 * H),
+               "velocity": (np.abs(f.vx) > V_MAX) | (np.abs(f.vy) > V_MAX)}
+        for what, mask in bad.items():
+            if what in seen or not mask.any():
+                continue
+            seen.add(what)
+            i = int(np.flatnonzero(mask)[0])
+            val = {"radius": f"radius {r[i]:g} is not one of the case's d/2 "
+                             f"({', '.join(f'{x:g}' for x in radii)})",
+                   "mass": f"mass {m[i]:g} is not rho_* pi r^2 = {rho * np.pi * r[i] ** 2:g}",
+                   "height": f"y = {f.y[i]:g} is outside the cell (H = {H:g})",
+                   "velocity": f"velocity ({f.vx[i]:g}, {f.vy[i]:g}) beyond {V_MAX:g} V0"}[what]
+            damage.append(Damage(name, f"line {scans[k].line + 9 + i}: {val} (impossible)",
+                                 k, t_of(scans[k].step)))
+    return damage
+
+
 def _time_damage(name: str, scans: list, want: list, t_of) -> list[Damage]:
     """Frames at the wrong times: a step not in ``want`` (the scheduled output steps), a
     repeated step, scheduled steps without a frame."""
@@ -231,6 +265,8 @@ def check_repeat(rdir, case, stage: str = "transient"):
     frames = []
     if not damage:
         frames, damage = _value_damage(path, name, scans, n_atoms, dt, step0, t_of)
+    if not damage:
+        damage = _range_damage(name, frames, scans, case, t_of)
     damage += _time_damage(name, scans, expected_steps(case, stage), t_of)
     if damage:
         return None, damage

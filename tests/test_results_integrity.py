@@ -441,3 +441,28 @@ def test_map_steady_from_that_cannot_be_used_is_exit_2(tmp_path, capsys):
                       str(src)) == 2
         assert words in one_line(capsys.readouterr().err)
     assert not (tmp_path / "m").exists()
+
+
+@pytest.mark.parametrize("col, value, words", [
+    (2, "7.0", "radius 7 is not one of the case's d/2 (0.4, 0.45, 0.5, 0.55, 0.6)"),
+    (3, "-1.0", "mass -1 is not rho_* pi r^2"),
+    (5, "1e6", "y = 1e+06 is outside the cell (H = 6)"),
+    (6, "1e4", "velocity (10000, "),
+])
+def test_values_that_are_numbers_but_impossible_are_damage(base, tmp_path, col, value, words):
+    """What to build: positions, radii, masses, velocities out of their possible range."""
+    from compare.integrity import check_repeat
+
+    rdir = tmp_path / "repeat_000"
+    shutil.copytree(base / "dem/repeat_000", rdir)
+    dump = rdir / "transient.dump"
+    lines = dump.read_text().splitlines(True)
+    k = 2 * FRAME_LINES + 9 + 6  # the 7th atom of frame 2 (line k + 1)
+    cols = lines[k].split()
+    cols[col] = value
+    lines[k] = " ".join(cols) + "\n"
+    dump.write_text("".join(lines))
+    frames, dmg = check_repeat(rdir, CASE)
+    assert frames is None and len(dmg) == 1, dmg
+    assert str(dmg[0]).startswith(f"repeat_000/transient.dump: frame 2 (t = 0.9999): "
+                                  f"line {k + 1}: {words}"), str(dmg[0])
