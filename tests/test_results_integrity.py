@@ -466,3 +466,31 @@ def test_values_that_are_numbers_but_impossible_are_damage(base, tmp_path, col, 
     assert frames is None and len(dmg) == 1, dmg
     assert str(dmg[0]).startswith(f"repeat_000/transient.dump: frame 2 (t = 0.9999): "
                                   f"line {k + 1}: {words}"), str(dmg[0])
+
+
+@pytest.mark.slow
+def test_two_validates_started_together_into_one_out(tmp_path):
+    """Item 1 as the issue ran it: `icidr validate --out race` twice at once, the second
+    with dem.seed = 777. Before: both exited 1 with a mixed ensemble under COMPLETE. Now one
+    is refused at once (exit 2, naming the other), the other's result is its own seed's."""
+    out = tmp_path / "race"
+    base = [sys.executable, "-m", "icidr.cli", "validate", "fig8_validate", "--out", str(out),
+            "--quiet", "--workers", "1"]
+    for s in SMALL:
+        base += ["--set", s]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    ps = [subprocess.Popen(base + extra, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True, env=env) for extra in ([], ["--set", "dem.seed=777"])]
+    res = [(p.wait(timeout=600), *p.communicate()) for p in ps]
+    codes = sorted(r[0] for r in res)
+    assert codes[0] in (0, 1) and codes[1] == 2, res
+    won, lost = (0, 1) if res[0][0] != 2 else (1, 0)
+    line = one_line(res[lost][2])
+    assert "in use by another command" in line and f"PID {ps[won].pid} on " in line
+    seed = 12345 if won == 0 else 777
+    assert is_complete(out)
+    for k in (0, 1):
+        meta = json.loads((out / f"dem/repeat_00{k}/run.json").read_text())
+        assert meta["seed"] == seed + k
+        deck = (out / f"dem/repeat_00{k}/in.deck").read_text()
+        assert "velocity all create" in deck and f" {seed + k} dist gaussian" in deck
