@@ -555,8 +555,10 @@ def preflight(case, out_dir, *, stages=STAGES, repeats: int | None = None, worke
     schedule(case)
     n = repeats or case.dem.repeats
     m = n if indices is None else len(indices)
-    resources.check(case, out_dir, m, workers or min(m or 1, default_workers(case.dem.ranks)),
-                    dask=dask_address(dask))  # before a list of a billion repeats is made
+    size = resources.check(case, out_dir, m, workers or min(m or 1,
+                           default_workers(case.dem.ranks)), dask=dask_address(dask))
+    if dask_address(dask):  # (checked before a list of a billion repeats is made)
+        _say(f"dem: {size}")
     ks = list(range(n)) if indices is None else sorted(indices)
     if dask_address(dask):
         from dem.dask_runner import check_scheduler
