@@ -542,12 +542,12 @@ def _steady_source_problems(case, steady_from, ks) -> list[str]:
 
 
 def preflight(case, out_dir, *, stages=STAGES, repeats: int | None = None, workers=None,
-              steady_from=None, indices=None, dask: str | None = None) -> None:
+              steady_from=None, indices=None, dask: str | None = None) -> str:
     """Everything that would refuse this ensemble, checked before anything is touched
     (exit 2 leaves a finished result as it was): the stages, the time step, the size
     (:mod:`dem.resources`), ``steady_from`` and the identity of every stored repeat
     (another case's preparation or steady state is refused). A damaged run.json is not
-    refused here: that repeat is reported damaged."""
+    refused here: that repeat is reported damaged. -> the size estimate (one line)."""
     from dem import resources
 
     stages = _normalise_stages(stages)
@@ -555,10 +555,8 @@ def preflight(case, out_dir, *, stages=STAGES, repeats: int | None = None, worke
     schedule(case)
     n = repeats or case.dem.repeats
     m = n if indices is None else len(indices)
-    size = resources.check(case, out_dir, m, workers or min(m or 1,
-                           default_workers(case.dem.ranks)), dask=dask_address(dask))
-    if dask_address(dask):  # (checked before a list of a billion repeats is made)
-        _say(f"dem: {size}")
+    size = resources.check(case, out_dir, m, workers or min(m or 1,  # before a list of a
+                           default_workers(case.dem.ranks)), dask=dask_address(dask))  # 1e9
     ks = list(range(n)) if indices is None else sorted(indices)
     if dask_address(dask):
         from dem.dask_runner import check_scheduler
@@ -575,6 +573,7 @@ def preflight(case, out_dir, *, stages=STAGES, repeats: int | None = None, worke
             continue
         _reuse_or_refuse(rdir, meta, identity.identities(case, case.dem.seed + k), stages,
                          dry=True)
+    return size
 
 
 def _only_reads(case, out_dir, ks, stages) -> bool:
@@ -613,8 +612,8 @@ def _run_ensemble(case, out_dir, *, stages, workers, progress, ranks, lmp, mpiex
                   repeats, steady_from, indices, dask) -> EnsembleResult:
     stages = _normalise_stages(stages)
     out_dir = Path(out_dir)
-    preflight(case, out_dir, stages=stages, repeats=repeats, workers=workers,
-              steady_from=steady_from, indices=indices, dask=dask)  # before any LAMMPS
+    size = preflight(case, out_dir, stages=stages, repeats=repeats, workers=workers,
+                     steady_from=steady_from, indices=indices, dask=dask)  # before LAMMPS
     ranks = ranks or case.dem.ranks
     n = repeats or case.dem.repeats
     ks = list(range(n)) if indices is None else sorted(indices)
@@ -632,6 +631,8 @@ def _run_ensemble(case, out_dir, *, stages, workers, progress, ranks, lmp, mpiex
     todo_steps = sum(steps_of.values())
     mon = _Progress(case, procs, todo_steps, len(ks), done) if progress else None
     if mon:
+        if address:  # the memory is the workers': say that it was not checked
+            print(f"dem: {size}")
         where = f"on Dask ({address})" if address else f"{workers} at a time"
         print(f"dem: {len(ks)} repeats x {ranks} rank(s), {where}, {todo_steps:,} steps "
               f"to run -> {out_dir}")
