@@ -494,3 +494,18 @@ def test_two_validates_started_together_into_one_out(tmp_path):
         assert meta["seed"] == seed + k
         deck = (out / f"dem/repeat_00{k}/in.deck").read_text()
         assert "velocity all create" in deck and f" {seed + k} dist gaussian" in deck
+
+
+def test_an_rc2_error_of_fit_keeps_its_finished_result(tmp_path, capsys):
+    """Item 5 for `icidr fit`: before, begin_results removed COMPLETE before the time step
+    was checked."""
+    from icidr.provenance import finish_results, write_text_atomic
+
+    out = tmp_path / "fit"
+    out.mkdir()
+    write_text_atomic(out / "table1.md", "| mu_s | 0.25 |\n")
+    finish_results(out, ["table1.md"], "icidr fit")
+    assert icidr_main(["fit", "fig8_validate", "--out", str(out), "--quiet", "--set",
+                       "dem.dt=0.05"]) == 2
+    assert "dem.dt = 0.05: allowed is" in one_line(capsys.readouterr().err)
+    assert is_complete(out)
