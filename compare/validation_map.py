@@ -58,7 +58,8 @@ def _row(name, case, s) -> dict:
             "statistic_sd": s.get("statistic_sd", float("nan")),
             "worst_relative_error": s["worst_relative_error"],
             "worst_field": s["worst_field"], "paper_criterion": s["verdict"].split(":")[0],
-            "detectable": {k: v["marginal_sd"] for k, v in fisher.items() if isinstance(v, dict)}}
+            "detectable": {k: v["marginal_sd"] for k, v in fisher.items() if isinstance(v, dict)},
+            "failures": s.get("failures", {})}
 
 
 def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, workers=None) -> dict:
@@ -72,19 +73,27 @@ def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, worker
         src = None
         if steady_from is not None and case.cell.H == base.cell.H:
             src = Path(steady_from) / f"phi0_{case.cell.phi0:.4f}"
-            src = src if src.exists() else None
+            if not src.exists():
+                print(f"map: {name}: no {src.name} in {steady_from}; its repeats run their "
+                      "own steady states", file=sys.stderr, flush=True)
+                src = None
         if progress:
             print(f"map: {name}" + (f" (steady states from {src})" if src else ""),
                   file=sys.stderr, flush=True)
         s = validate(case, out / name, progress=progress, workers=workers, steady_from=src)
         rows.append(_row(name, case, s))
     glob = global_result([out / r["state"] for r in rows], base)
-    write_text_atomic(out / "map.md", markdown(rows, glob))
+    bad = {f"{r['state']}/{k}": f"{r['state']}/{v}" for r in rows
+           for k, v in r["failures"].items()}
+    write_text_atomic(out / "map.md", markdown(rows, glob) + "".join(
+        ["\nFailed or damaged repeats, left out of their state (exit code 3):\n\n"] *
+        bool(bad) + [f"- {v}\n" for v in bad.values()]))
     write_text_atomic(out / "map.csv", csv(rows))
     figure(rows, out / "map.png")
-    write_text_atomic(out / "summary.json", json.dumps({"states": rows, "global_test": glob},
-                                                       indent=1, default=float))
-    return {"states": rows, "global_test": glob}
+    write_text_atomic(out / "summary.json", json.dumps(
+        {"states": rows, "global_test": glob, "repeats_failed": list(bad), "failures": bad},
+        indent=1, default=float))
+    return {"states": rows, "global_test": glob, "repeats_failed": list(bad), "failures": bad}
 
 
 def global_result(dirs, base) -> dict:
@@ -92,6 +101,8 @@ def global_result(dirs, base) -> dict:
     from compare.consistency import global_test
 
     devs = []
+    if not dirs:
+        return {"verdict": "not computed", "reason": "no states"}
     for d in dirs:
         f = Path(d) / "deviations.npz"
         if not f.exists():

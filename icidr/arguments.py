@@ -24,6 +24,19 @@ def positive_int(text: str) -> int:
     return v
 
 
+def positive_float(text: str, top: float = 100.0) -> float:
+    """argparse type: a finite number with 0 < x <= ``top`` (``--fps``)."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number") from None
+    if not (math.isfinite(v) and 0 < v <= top):
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed is 0 < x <= {top:g}")
+    return v
+
+
 def add_case_args(p: argparse.ArgumentParser, *, optional: bool = False, default: str = ""):
     """CASE.toml (or a packaged case name), ``--set section.key=value``, ``--out DIR``."""
     if optional:
@@ -36,9 +49,19 @@ def add_case_args(p: argparse.ArgumentParser, *, optional: bool = False, default
     p.add_argument("--out", default=None, help="output directory")
 
 
+def dask_address(text: str) -> str:
+    """argparse type of ``--dask``: 'local' or a scheduler address."""
+    from icidr.environment import _address
+
+    allowed = _address(text) if text.strip() else "not blank"
+    if allowed:
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed is {allowed}")
+    return text
+
+
 def add_dask_arg(p: argparse.ArgumentParser) -> None:
     """``--dask ADDRESS|local`` of every command that runs a DEM ensemble."""
-    p.add_argument("--dask", default=None, metavar="ADDRESS|local",
+    p.add_argument("--dask", default=None, metavar="ADDRESS|local", type=dask_address,
                    help="run each DEM repeat as a task on a Dask cluster (scheduler "
                    "address, or 'local' for a LocalCluster); default $ICIDR_DASK, else "
                    "local threads. Needs pip install 'icidr[dask]'")
@@ -53,9 +76,10 @@ def case_from_args(args):
     return load_case(path or None, args.overrides)
 
 
-def writable_dir(path, option: str = "--out") -> Path:
+def writable_dir(path, option: str = "--out", *, lock: bool = True) -> Path:
     """Create ``path`` if needed and check that files can be written there (else a
-    CaseError naming the option: exit 2 before any run starts)."""
+    CaseError naming the option: exit 2 before any run starts); then hold it exclusive
+    (:mod:`icidr.locks`: another command writing there is refused at once, exit 2)."""
     p = Path(path)
     try:
         p.mkdir(parents=True, exist_ok=True)
@@ -67,4 +91,12 @@ def writable_dir(path, option: str = "--out") -> Path:
     except OSError as e:
         raise CaseError(f"{option} {str(path)!r}: cannot write there: "
                         f"{e.strerror or e}") from None
+    if lock:
+        from icidr import locks
+
+        try:
+            locks.acquire(p, locks.EXCLUSIVE)
+        except OSError as e:
+            raise CaseError(f"{option} {str(path)!r}: cannot lock it: "
+                            f"{e.strerror or e}") from None
     return p
