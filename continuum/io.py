@@ -19,6 +19,7 @@ match (:class:`ProfilesDamaged`).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import tomllib
 from pathlib import Path
