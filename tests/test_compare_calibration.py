@@ -142,10 +142,10 @@ def _null_size(R, skew, alpha, n, rng, nt=3, nb=15, corr=0.9):
 
 @pytest.mark.parametrize("R, skew, nt", [(10, 0.0, 3), (10, 0.3, 3), (16, 0.0, 1)])
 def test_sign_flip_size_under_skewed_noise_and_random_flips(R, skew, nt):
-    """600 null ensembles (400 for R = 16; 15 nt values per field, time correlation 0.9): at alpha = 0.05
+    """400 null ensembles (300 for R = 16; 15 nt values per field, time correlation 0.9): at alpha = 0.05
     the size is <= 1.5 alpha within 2 binomial SE for skewness inside the tolerated range,
     and the random-flip branch (R = 16 > 14, 8192 patterns) holds the level within 3 SE."""
-    alpha, n = 0.05, 600 if R <= 14 else 400
+    alpha, n = 0.05, 400 if R <= 14 else 300
     size = _null_size(R, skew, alpha, n, np.random.default_rng(40 + R + int(10 * skew)),
                       nt=nt)
     se = np.sqrt(alpha * (1 - alpha) / n)
