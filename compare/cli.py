@@ -1,4 +1,5 @@
-"""Commands of the comparison part: ``icidr validate``, ``fit``, ``paper`` and ``smoke``."""
+"""Commands of the comparison part: ``icidr validate``, ``fit``, ``invert``, ``loop``, ``map``,
+``beyond``, ``paper``, ``smoke`` and ``movie`` (one parser function each)."""
 
 from __future__ import annotations
 

@@ -303,17 +303,6 @@ def intact_profiles(case, repeats, stage: str = "transient", say=None) -> Intact
     return IntactEnsemble(profiles, used, damaged)
 
 
-def damaged_summary(damaged: dict, limit: int = 3) -> str:
-    """One line per damaged repeat (its first ``limit`` problems)."""
-    out = []
-    for name, ds in damaged.items():
-        more = f"; +{len(ds) - limit} more" if len(ds) > limit else ""
-        out.append(f"{name}: " + "; ".join(str(d) for d in ds[:limit]) + more)
-    return "\n".join(out)
-
-
-
-
 @dataclass
 class CheckedEnsemble:
     """The ensemble of the intact repeats after the integrity check (and optional rerun).

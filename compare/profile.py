@@ -40,10 +40,6 @@ class Interval:
     def constrained(self) -> bool:
         return bool(np.isfinite(self.lo) and np.isfinite(self.hi) and not self.at_bound)
 
-    @property
-    def half_width(self) -> float:
-        return 0.5 * (self.hi - self.lo) if self.constrained else float("nan")
-
 
 @dataclass
 class FitResult:

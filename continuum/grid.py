@@ -8,8 +8,8 @@ where stresses live and their quadrature) and
 * operators on arrays (fields stacked along the leading axes): ``to_stress_points(phi)``,
   ``gradient(f)`` (f_z at the stress points), ``at_stress_points(phi, u, w)``, ``div(F)``
   (stress points -> node rates, the conservative form), ``mass_flux(phi, w)``,
-  ``nodal_from_gradient(w, Z)`` and ``nodal_gradient(w, *fields)`` (the f_z of the
-  advective terms w f_z);
+  ``nodal_from_gradient(w, Z)`` (the f_z of the advective terms w f_z; FD also has
+  ``nodal_gradient(w, *fields)``, which the model does not need);
 * the same operators as matrices, for the reference Jacobian: ``A, G, Div``,
   ``mass_flux_jac(phi, w)``, ``advect_jac(w, f)``;
 * ``interpolate(values, z)``: nodal values at other heights by the scheme's own

@@ -77,11 +77,6 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
         tmp.write_text(text)
 
 
-def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(data)
-
-
 def begin_results(out_dir: str | os.PathLike) -> Path:
     """Start writing a results set into ``out_dir``: it becomes visibly incomplete (its
     ``COMPLETE`` mark is removed) until :func:`finish_results`."""
