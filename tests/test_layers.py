@@ -1,6 +1,7 @@
 """The import graph of the layers (docs/ARCHITECTURE.md): icidr/ imports no part (the parts'
 commands come through the ``icidr.commands`` entry points), continuum/ and dem/ never import
-each other or compare/. Every import statement counts, at module level or inside a function
+each other or compare/, and compare/ (which uses both) imports neither the dispatcher nor
+anything by a dynamic name. Every import statement counts, at module level or inside a function
 (run time), and so does ``importlib.import_module("...")``."""
 
 import ast
@@ -16,8 +17,10 @@ from icidr import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 PARTS = ("continuum", "dem", "compare")
+# compare/ may use both parts (it is where they meet) but, like them, not the dispatcher
+# icidr.cli and no dynamic import that this scan cannot follow
 FORBIDDEN = {"icidr": set(PARTS), "continuum": {"dem", "compare"},
-             "dem": {"continuum", "compare"}}
+             "dem": {"continuum", "compare"}, "compare": set()}
 
 
 def imports(path: Path) -> list[tuple[int, str | None]]:
@@ -38,11 +41,26 @@ def imports(path: Path) -> list[tuple[int, str | None]]:
     return found
 
 
+def lazy_targets(path: Path) -> list[str]:
+    """The modules a package ``__init__``'s lazy loader may import: the values of its
+    module-level ``_PUBLIC`` table ({name: module}), read without importing it."""
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "_PUBLIC"
+                                                for t in node.targets):
+            return list(ast.literal_eval(node.value).values())
+    return []
+
+
 def violations(layer: str) -> list[str]:
     bad = []
     for f in sorted((ROOT / layer).glob("*.py")):
+        lazy = lazy_targets(f) if f.name == "__init__.py" else []
+        bad += [f"{f.relative_to(ROOT)}: lazy target {m}" for m in lazy
+                if m.split(".")[0] != layer]
         for line, mod in imports(f):
             top = None if mod is None else mod.split(".")[0]
+            if mod is None and lazy:  # the package's own lazy loader (checked above)
+                continue
             if mod is None or top in FORBIDDEN[layer]:
                 bad.append(f"{f.relative_to(ROOT)}:{line}: {mod or 'dynamic import'}")
             if layer != "icidr" and mod == "icidr.cli":  # the dispatcher imports the parts
