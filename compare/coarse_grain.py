@@ -28,6 +28,25 @@ Conventions, stated once:
   returned separately (``sigma_contact``, ``sigma_kinetic``).
 * Stress sign: Cauchy (tension positive), so p > 0 in compression and sxz > 0 for
   u_z > 0 in a sheared granular flow; (C 1) as printed is the negative (pressure tensor).
+* Granular temperature ``Tg`` (bins only, :func:`_temperature`): translational, per unit
+  mass, about the mean velocity field of the same frame with the mean shear inside the bin
+  removed and the degrees of freedom of that mean field restored::
+
+      Tg = W/(2 M) [ RSS_x/nu_x + RSS_z/nu_z ],
+      RSS_x = min_(a,b) sum_i c_i (vx_i - a - b zeta_i)^2,  RSS_z = sum_i c_i (vz_i - w)^2,
+
+  over the disks i of the bin with weights c_i = w_i m_i (w_i the share of disk i in the
+  bin, 1 with ``method="centre"``), zeta_i = y_i - z_bin, M = sum c_i, W = sum w_i; the
+  x fit is the within-bin weighted linear fit of vx(zeta), so a linear u(z) inside the
+  bin is mean flow, not fluctuation. nu_x = W - tr[(X^T C X)^-1 X^T C^2 M^-1 X] (X = [1,
+  zeta]) and nu_z = W - sum w_i^2 m_i / M are the residual degrees of freedom: for
+  independent fluctuations with equipartition, var(v_i) = kT/m_i per component, E[RSS] =
+  nu kT exactly, so E[Tg] = kT W/M = sum c_i <|v_i'|^2>/(2 M) (for w_i = 1: nu_x = n - 2,
+  nu_z = n - 1, and Tg = sum m|v - vbar|^2/(2 sum m) with the fitted mean's n/(n - p)
+  restored). LAMMPS's temperatures (``compute temp/deform`` in ``series.csv``) are T_L =
+  sum m|v - V0 y/H|^2/(2N - 2) over the whole cell, an energy per degree of freedom: for
+  a uniform steady shear Tg = T_L (N - 1)/sum m, i.e. T_L / m_mean up to 1/N
+  (``kinetic_energy``/sum m exactly).
 
 :func:`compare.kernel.kernel_fields` computes the same fields with a Gaussian or Lucy
 kernel; both share one accumulation core (:func:`_accumulate`, :func:`_fields`), so each
@@ -66,6 +85,7 @@ class Profiles:
     method: str
     bin_height: float
     H: float
+    Tg: np.ndarray | None = None  # granular temperature per unit mass (bins only; module doc)
 
     @property
     def p(self) -> np.ndarray:
@@ -88,10 +108,46 @@ class Profiles:
         with np.errstate(invalid="ignore", divide="ignore"):
             return self.tau_norm / self.p
 
-    FIELDS = ("phi", "u", "w", "p", "shear_stress", "mu")
+    @property
+    def u_z(self) -> np.ndarray:
+        """du/dz per bin: centred difference of the bin-mean u over the two neighbouring bins,
+        (u[j+1] - u[j-1])/(2h), periodic with the Lees–Edwards jump (u[nb] = u[0] + V0,
+        V0 = 1; u[-1] = u[nb-1] - V0)."""
+        return _centred_z(self.u, self.bin_height, jump=1.0)
+
+    @property
+    def w_z(self) -> np.ndarray:
+        """dw/dz per bin, centred difference as :attr:`u_z` (periodic, no jump)."""
+        return _centred_z(self.w, self.bin_height, jump=0.0)
+
+    @property
+    def gamma_dot(self) -> np.ndarray:
+        """Local shear rate 2||S|| = sqrt(u_z^2 + w_z^2) (ERRATA 1: ||S|| = |(u_z, w_z)|/2
+        in the shear cell; the rate of (1.1) and of mu = ||tau||/p)."""
+        return np.hypot(self.u_z, self.w_z)
+
+    @property
+    def g(self) -> np.ndarray:
+        """Fluidity g = gamma_dot/mu (Kamrin & Koval 2012) per bin and frame, with
+        :attr:`gamma_dot` and :attr:`mu` (the binned stress, kinetic part about the bin's
+        own mean flow) of the same frame."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.gamma_dot / self.mu
+
+    FIELDS = ("phi", "u", "w", "p", "shear_stress", "mu", "Tg", "g")
 
     def field(self, name: str) -> np.ndarray:
         return getattr(self, name)
+
+
+def _centred_z(f, h, jump):
+    """(f[j+1] - f[j-1])/(2h) along the last axis, periodic with f[nb] = f[0] + jump."""
+    f = np.asarray(f, float)
+    up = np.roll(f, -1, axis=-1)
+    dn = np.roll(f, 1, axis=-1)
+    up[..., -1] += jump
+    dn[..., 0] -= jump
+    return (up - dn) / (2.0 * h)
 
 
 def n_bins(H: float, bin_height: float) -> int:
@@ -216,6 +272,42 @@ def _fields(sums, volume, z, t, method, bin_height, H) -> Profiles:
                     bin_height=bin_height, H=H)
 
 
+def _temperature(frame: Frame, y, vx, entries, nb: int, h: float) -> np.ndarray:
+    """Granular temperature ``(nf, nb)`` per unit mass (module doc): the weighted sums of
+    every (disk, bin) entry, with zeta = y - (j + 1/2) h measured in the unwrapped bin j
+    (a Lees–Edwards image sits beside its bin, its vx shifted by the image's velocity)."""
+    nf, N = np.shape(frame.y)
+    m = np.asarray(frame.mass, float)
+    vz = np.asarray(frame.vy, float)
+    rows = np.arange(nf)[:, None] * nb
+    Q = np.zeros((12, nf * nb))
+    for j, wgt in entries:  # offsets (1-3), not particles
+        w = 1.0 if wgt is None else np.asarray(wgt, float)
+        img = np.floor_divide(j, nb)
+        tgt = (j - img * nb + rows).ravel()
+        zeta = y - (j + 0.5) * h
+        ux = vx - img * frame.V0
+        c = w * m
+        cw = w * c
+        for k, q in enumerate((c, c * zeta, c * zeta * zeta, c * ux, c * ux * zeta,
+                               c * ux * ux, c * vz, c * vz * vz, w * np.ones_like(y), cw,
+                               cw * zeta, cw * zeta * zeta)):
+            Q[k] += np.bincount(tgt, q.ravel(), minlength=nf * nb)
+    S0, S1, S2, Su, Suz, Suu, Sw, Sww, W, b0, B1, B2 = Q
+    with np.errstate(invalid="ignore", divide="ignore"):
+        det = S0 * S2 - S1 * S1
+        # weighted linear fit of vx on (1, zeta): RSS = Suu - [Su Suz] A [Su Suz]^T
+        rss_x = Suu - (S2 * Su * Su - 2 * S1 * Su * Suz + S0 * Suz * Suz) / det
+        rss_z = Sww - Sw * Sw / S0
+        # tr(A B), A = [[S0, S1], [S1, S2]]^-1, B = [[b0, B1], [B1, B2]]
+        trAB = (S2 * b0 - 2 * S1 * B1 + S0 * B2) / det
+        nu_x = W - trAB
+        nu_z = W - b0 / S0
+        Tg = W / (2 * S0) * (np.maximum(rss_x, 0.0) / nu_x + np.maximum(rss_z, 0.0) / nu_z)
+    Tg = np.where((nu_x > 0.5) & (nu_z > 0.5) & (det > 0), Tg, np.nan)
+    return Tg.reshape(nf, nb)
+
+
 def _check_box(frame: Frame) -> float:
     """The common cell height of the frames (MDAnalysis keeps the box in float32, so
     heights that agree to 1e-5 are the same cell)."""
@@ -236,12 +328,17 @@ def _chunks(f: Frame):
         yield f[a:a + step]
 
 
-def _sums(f: Frame, nb: int, make_entries):
-    parts = []
+def _sums(f: Frame, nb: int, make_entries, h: float | None = None):
+    """The weighted sums ``(_NQ, nf, nb)`` and, with the bin height ``h``, the granular
+    temperature ``(nf, nb)`` (:func:`_temperature`; else None)."""
+    parts, temps = [], []
     for g in _chunks(f):
         y, vx = _wrap(g)
-        parts.append(_accumulate(g, vx, make_entries(y, np.asarray(g.radius, float)), nb))
-    return np.concatenate(parts, axis=1)
+        entries = make_entries(y, np.asarray(g.radius, float))
+        parts.append(_accumulate(g, vx, entries, nb))
+        if h is not None:
+            temps.append(_temperature(g, y, vx, entries, nb, h))
+    return np.concatenate(parts, axis=1), (np.concatenate(temps) if h is not None else None)
 
 
 def bin_fields(frame: Frame, bin_height: float = 2.0, method: str = "area") -> Profiles:
@@ -252,9 +349,11 @@ def bin_fields(frame: Frame, bin_height: float = 2.0, method: str = "area") -> P
     H = _check_box(f)
     nb = n_bins(H, bin_height)
     h = H / nb
-    sums = _sums(f, nb, lambda y, r: _bin_entries(y, r, h, method))
+    sums, Tg = _sums(f, nb, lambda y, r: _bin_entries(y, r, h, method), h)
     z = (np.arange(nb) + 0.5) * h
-    return _fields(sums, np.asarray(f.lx, float) * h, z, f.time, method, h, H)
+    out = _fields(sums, np.asarray(f.lx, float) * h, z, f.time, method, h, H)
+    out.Tg = Tg
+    return out
 
 
 def shear_rate(profiles: Profiles) -> np.ndarray:

@@ -19,7 +19,7 @@ from compare.dump_reader import read_dump
 from compare.errors import bin_edges
 from compare.frames import Frame
 
-FIELDS = ("phi", "u", "w", "p", "shear_stress", "mu")
+FIELDS = ("phi", "u", "w", "p", "shear_stress", "mu", "Tg", "g")  # Tg, g: bins only
 
 def repeat_frames(repeat_dir, stage: str = "transient") -> Frame:
     """All frames of ``<repeat_dir>/<stage>.dump`` (stacked); times from its run.json
@@ -49,7 +49,9 @@ def repeat_profiles(repeat_dir, case, stage: str = "transient") -> Profiles:
 class EnsembleProfiles:
     """Mean and standard deviation over repeats, per field: arrays ``(nt, nb)``.
 
-    ``std`` is the sample standard deviation (ddof = 1) of the repeats -- the error bars of
+    Fields: :data:`FIELDS` (``Tg`` granular temperature, ``g`` fluidity: see
+    :mod:`compare.coarse_grain`); a field some profile lacks (``Tg`` of kernel profiles) is
+    left out. ``std`` is the sample standard deviation (ddof = 1) of the repeats -- the error bars of
     figure 8; ``n`` the number of repeats; ``samples`` the repeats themselves (n, nt, nb),
     for the statistical comparison (:mod:`compare.consistency`). ``w_max``: mean and std over repeats of the
     largest |w| over the bins at each time (figure 8d).
@@ -76,7 +78,9 @@ class EnsembleProfiles:
                 raise ValueError("repeats have different output times or bins")
         mean, std, samples = {}, {}, {}
         for name in fields:
-            a = np.stack([getattr(r, name)[:nt] for r in runs])
+            if any(r.field(name) is None for r in runs):  # Tg of kernel profiles
+                continue
+            a = np.stack([r.field(name)[:nt] for r in runs])
             samples[name] = a
             mean[name] = a.mean(axis=0)
             std[name] = a.std(axis=0, ddof=1) if len(runs) > 1 else np.zeros_like(mean[name])

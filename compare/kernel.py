@@ -63,7 +63,7 @@ def kernel_fields(frame: Frame, n_points: int, width: float,
         raise ValueError(f"kernel {kernel!r}: allowed {', '.join(map(repr, KERNELS))}")
     f = frame.stacked()
     H = _check_box(f)
-    sums = _sums(f, n_points, lambda y, r: _kernel_entries(y, n_points, H, width, kernel))
+    sums, _ = _sums(f, n_points, lambda y, r: _kernel_entries(y, n_points, H, width, kernel))
     z = (np.arange(n_points) + 0.5) * H / n_points
     return _fields(sums, np.asarray(f.lx, float), z, f.time, f"kernel:{kernel}:{width:g}",
                    H / n_points, H)

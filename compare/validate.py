@@ -87,7 +87,9 @@ def compare_to(ens: EnsembleProfiles, sol, case) -> ErrorTable:
 
 def figure_8(ens: EnsembleProfiles, sols: dict, case, path, times=None) -> None:
     """(a-c) phi, u, w profiles at several times: DEM mean +- std (circles) vs iCIDR (lines);
-    (d) |w|max vs t: DEM max over bins vs iCIDR (max over the same bins, and pointwise)."""
+    (d) |w|max vs t: DEM max over bins vs iCIDR (max over the same bins, and pointwise);
+    (e, f) the DEM's granular temperature Tg and fluidity g at the same times (no iCIDR
+    counterpart: a local theory has neither field)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -97,7 +99,8 @@ def figure_8(ens: EnsembleProfiles, sols: dict, case, path, times=None) -> None:
         times = [t for t in ens.t if t > 0][:: max(1, len(ens.t) // 4)][:4] or list(ens.t)
     nz_fine = max(sols)
     sol = sols[nz_fine]
-    fig, ax = plt.subplots(1, 4, figsize=(15, 4))
+    fig, axs = plt.subplots(2, 3, figsize=(14, 8))
+    ax = [axs[0, 0], axs[0, 1], axs[0, 2], axs[1, 2], axs[1, 0], axs[1, 1]]
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for c, t in zip(colors, times):
         i = int(np.argmin(np.abs(ens.t - t)))
@@ -111,6 +114,15 @@ def figure_8(ens: EnsembleProfiles, sols: dict, case, path, times=None) -> None:
                 if nz != nz_fine:
                     jj = int(np.argmin(np.abs(s.t - t)))
                     a.plot(getattr(s, name)[jj], s.z, ":", color=c)
+        for a, name in zip(ax[4:], ("Tg", "g")):
+            if name in ens.mean:
+                a.errorbar(ens.mean[name][i], ens.z, xerr=ens.std[name][i], fmt="o-", ms=4,
+                           color=c, mfc="none", lw=0.6, label=f"DEM t = {ens.t[i]:g}")
+    for a, name, lab in zip(ax[4:], ("Tg", "g"), (r"$T_g$ (per unit mass)",
+                                                   r"$g = \dot\gamma/\mu$")):
+        a.set(xlabel=lab, ylabel=r"$\hat z$")
+        if name in ens.mean:
+            a.set_xscale("log")
     for a, lab in zip(ax[:3], (r"$\phi$", r"$\hat u$", r"$\hat w$")):
         a.set(xlabel=lab, ylabel=r"$\hat z$")
     ax[0].legend(fontsize=6)

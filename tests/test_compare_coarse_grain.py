@@ -211,3 +211,83 @@ def test_kernel_conserves_mass_and_uses_lees_edwards_images(kernel, width):
     top = k.z > H - 0.2
     assert np.all(k.rho[0, top] > 0)
     np.testing.assert_allclose(k.u[0, top], 1.03, rtol=1e-12)
+
+
+def _sheared_maxwellian(rng, nf, n, H, lx, kT, radii, V0=1.0):
+    """Disks at random heights (centres in [0, H)), u = V0 y/H, and independent Gaussian
+    fluctuations of variance kT/m per component (equipartition)."""
+    y = rng.uniform(0.0, H, (nf, n))
+    r = rng.choice(radii, (nf, n))
+    m = np.pi * r * r
+    s = np.sqrt(kT / m)
+    vx = V0 * y / H + s * rng.normal(size=(nf, n))
+    vy = s * rng.normal(size=(nf, n))
+    return Frame(y=y, vx=vx, vy=vy, radius=r, mass=m, lx=np.full(nf, lx), ly=np.full(nf, H),
+                 time=np.arange(nf, dtype=float), V0=V0, stress_bias="none")
+
+
+@pytest.mark.parametrize("method,radii", [("centre", (0.4, 0.5, 0.6)), ("area", (0.5,))])
+def test_uniform_shear_plus_maxwellian_gives_its_temperature(method, radii):
+    # ~60 disks a bin: the fitted mean field (a, b of vx; w) takes 2 + 1 of the 2n degrees
+    # of freedom, 2.5 % of Tg; the test resolves it (SE of the mean ~0.4 %)
+    rng = np.random.default_rng(11)
+    kT, H, nf, n = 2e-3, 20.0, 120, 600
+    fr = _sheared_maxwellian(rng, nf, n, H, 10.0, kT, radii)
+    p = bin_fields(fr, bin_height=2.0, method=method)
+    if method == "centre":  # expected kT n/sum m in each bin
+        j = np.floor(fr.y / p.bin_height).astype(int)
+        n_b = np.stack([np.bincount(jj, minlength=10) for jj in j])
+        m_b = np.stack([np.bincount(jj, mm, minlength=10) for jj, mm in zip(j, fr.mass)])
+        expect = kT * n_b / m_b
+    else:  # equal masses: kT/m
+        expect = kT / (np.pi * 0.25)
+    ratio = (p.Tg / expect).ravel()
+    se = ratio.std(ddof=1) / np.sqrt(ratio.size)
+    assert abs(ratio.mean() - 1) < 3 * se, (ratio.mean(), se)
+    assert se < 0.006  # precise enough that the dof correction (0.025) matters:
+    naive = ratio * (1 - 1.5 / 60)  # without it the mean would be 0.975
+    assert abs(naive.mean() - 1) > 3 * se
+
+
+@pytest.mark.parametrize("method", ["centre", "area"])
+def test_pure_shear_inside_the_bins_is_no_temperature(method):
+    rng = np.random.default_rng(5)
+    H = 12.0
+    y = rng.uniform(-0.3, H + 0.3, (3, 400))  # some not yet remapped: LE images
+    r = rng.choice([0.4, 0.5, 0.6], (3, 400))
+    vx = 0.3 + y / H  # u = const + V0 y/H, also through the images
+    fr = Frame(y=y, vx=vx, vy=np.full_like(y, 0.02), radius=r, mass=np.pi * r * r,
+               lx=np.full(3, 8.0), ly=np.full(3, H), time=np.arange(3.0), V0=1.0,
+               stress_bias="none")
+    p = bin_fields(fr, bin_height=2.0, method=method)
+    assert np.all(np.isfinite(p.Tg))
+    np.testing.assert_allclose(p.Tg, 0.0, atol=1e-12)
+    # while the kinetic stress about the bin mean does count the within-bin shear
+    assert np.all(p.sigma_kinetic[..., 0] < 0)
+
+
+def test_fluidity_of_a_linear_profile_with_a_known_stress_ratio():
+    # disks at the bin centres: u = y/H exactly (no within-bin spread, no kinetic stress),
+    # contact stress sxx = syy = -p0, sxz = tau0 per unit area: mu = tau0/p0,
+    # gamma_dot = 1/H in every bin (also across the Lees–Edwards boundary), g = p0/(tau0 H)
+    H, lx, h = 10.0, 4.0, 2.0
+    zc = (np.arange(5) + 0.5) * h
+    y = np.repeat(zc, 4)
+    r = np.full(y.shape, 0.3)
+    p0, tau0 = 2.0, 0.7
+    a = lx * h / 4  # each disk carries a quarter of its bin's area
+    st = np.tile([-p0 * a, -p0 * a, tau0 * a], (y.size, 1))
+    fr = Frame(y=y, vx=y / H, vy=np.zeros_like(y), radius=r, mass=np.pi * r * r, lx=lx,
+               ly=H, stress=st, stress_bias="contact")
+    p = bin_fields(fr, bin_height=h, method="centre")
+    np.testing.assert_allclose(p.mu, tau0 / p0, rtol=1e-12)
+    np.testing.assert_allclose(p.gamma_dot, 1 / H, rtol=1e-12)
+    np.testing.assert_allclose(p.g, p0 / (tau0 * H), rtol=1e-12)
+    # w_z counts in the rate: w = 0.01 sin(2 pi z/H) adds its centred difference
+    k = 2 * np.pi / H
+    fr2 = Frame(y=y, vx=y / H, vy=0.01 * np.sin(k * y), radius=r, mass=np.pi * r * r,
+                lx=lx, ly=H, stress=st, stress_bias="contact")
+    q = bin_fields(fr2, bin_height=h, method="centre")
+    wz = 0.01 * np.sin(k * h) / h * np.cos(k * zc)  # centred difference of the sine, exact
+    np.testing.assert_allclose(q.w_z[0], wz, atol=1e-14)
+    np.testing.assert_allclose(q.g[0], np.hypot(1 / H, wz) * p0 / tau0, rtol=1e-10)
