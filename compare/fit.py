@@ -75,6 +75,8 @@ class SteadyPoint:
     se_from: str = ""
     drift_p: dict = field(default_factory=dict, repr=False)
     repeats: list = field(default_factory=list, repr=False)
+    Tg: float = float("nan")  # granular temperature per unit mass (compare.rheometry)
+    sTg: float = float("nan")
 
     @classmethod
     def from_measurement(cls, m) -> "SteadyPoint":
@@ -277,11 +279,12 @@ def table_1_csv(fit: Table1Fit) -> str:
 
 POINT_COLUMNS = ("phi0", "I", "sI", "mu", "smu", "phi", "sphi", "p", "gamma_dot", "n_samples",
                  "sp", "cov_I_mu", "gamma_dot_nominal", "s_gamma_dot", "N1_over_p",
-                 "phi_nonuniformity", "n_repeats", "tau_int", "se_from")
+                 "phi_nonuniformity", "n_repeats", "tau_int", "se_from", "Tg", "sTg")
 
 
 def points_csv(points) -> str:
-    """The first 10 columns as in protocol 1 (gamma_dot: measured slope); more after."""
+    """The first 10 columns as in protocol 1 (gamma_dot: measured slope); more after, each
+    new column appended at the end (Tg, sTg: granular temperature per unit mass)."""
     lines = [",".join(POINT_COLUMNS)]
     for p in points:
         vals = []

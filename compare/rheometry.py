@@ -10,6 +10,11 @@ steady window (the last ``dem.steady_window`` of the stage):
 * I = gamma_dot d / sqrt(p/rho_*) (1.1) with gamma_dot = V0/H, the rate Lees–Edwards
   imposes; the slope of the time-averaged slab velocities is reported beside it as a
   shear-banding check (``gamma_dot``, the column's meaning since protocol 1);
+* the granular temperature per unit mass Tg = <kinetic_energy>/sum m, with
+  ``kinetic_energy`` = sum m |v - V0 y/H|^2/2 of ``compute temp/deform`` (LAMMPS's T_L
+  times (2N - 2)/2): the estimator of :mod:`compare.coarse_grain` for a uniform steady
+  shear, where the mean flow is the imposed V0 y/H (no degrees of freedom are fitted: the
+  profile is imposed, and LAMMPS's 2N - 2 only enters T_L), with its error like mu's;
 * errors by the delta method: mu and I are linearised about the means, giving one
   correlated series each per repeat (g_t = (n.tau_t - mu p_t)/p, h_t = -I (p_t - p)/(2p));
   their standard errors come from the integrated autocorrelation time within each repeat
@@ -31,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from compare.timeseries import drift_p_value, ensemble_mean, standard_error
-from dem.lees_edwards import cell_length, shear_rate
+from dem.lees_edwards import cell_length, shear_rate, total_mass
 from dem.outputs import read_series_csv, read_slabs
 
 DRIFT_QUANTITIES = ("p", "mu", "kinetic_energy")
@@ -135,6 +140,8 @@ class Measurement:
     se_from: str  # 'within' (autocorrelation) or 'between' (repeat scatter)
     drift_p: dict = field(default_factory=dict)  # test -> p-value
     repeats: list = field(default_factory=list)  # per repeat: dict(I, sI, mu, smu, p, ...)
+    Tg: float = float("nan")  # granular temperature per unit mass (module doc)
+    sTg: float = float("nan")
 
 
 def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
@@ -148,6 +155,8 @@ def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
     em_mu, em_I = ensemble_mean(lin.g), ensemble_mean(lin.h)
     em_sum = ensemble_mean([a + b for a, b in zip(lin.g, lin.h)])
     em_p = ensemble_mean([r.p[m] for r, m in zip(reps, sel)])
+    mass = total_mass(case)
+    em_T = ensemble_mean([r.kinetic_energy[m] / mass for r, m in zip(reps, sel)])
     cov = 0.5 * (em_sum.se ** 2 - em_mu.se ** 2 - em_I.se ** 2)
     # shear-banding check and phi uniformity from the slab averages over the window
     slopes, phis, nonu = [], [], []
@@ -167,7 +176,8 @@ def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
         one = linearise([r], [m], gamma_dot=gd, d=d, rho=rho)
         per.append({"repeat": k, "I": one.I, "sI": standard_error(one.h[0]), "mu": one.mu,
                     "smu": standard_error(one.g[0]), "p": one.p,
-                    "gamma_dot": float(slopes[k])})
+                    "gamma_dot": float(slopes[k]),
+                    "Tg": float(em_T.repeat_means[k]), "sTg": float(em_T.repeat_se[k])})
     return Measurement(
         phi0=phi0, I=lin.I, mu=lin.mu, p=lin.p, sI=em_I.se, smu=em_mu.se, sp=em_p.se,
         cov_I_mu=float(cov), N1_over_p=2 * lin.N / lin.p, gamma_dot=float(slopes.mean()),
@@ -176,7 +186,7 @@ def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
         phi_nonuniformity=float(np.mean(nonu)), n_samples=int(sum(m.sum() for m in sel)),
         n_repeats=n, tau_int=float(np.median(em_mu.tau) * dt_row),
         se_from="between" if em_mu.se > em_mu.se_within else "within",
-        drift_p=drift_tests(reps, case), repeats=per)
+        drift_p=drift_tests(reps, case), repeats=per, Tg=em_T.mean, sTg=em_T.se)
 
 
 def drift_tests(reps: list[RepeatSeries], case) -> dict:

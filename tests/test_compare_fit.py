@@ -88,14 +88,15 @@ def _ar1(rng, n, rho=0.8):
     return lfilter([1.0], [1.0, -rho], rng.standard_normal(n)) * np.sqrt(1 - rho ** 2)
 
 
-def synthetic_repeat(rng, p=0.1, tau=0.04, noise=0.01, n1=0.0):
+def synthetic_repeat(rng, p=0.1, tau=0.04, noise=0.01, n1=0.0, ke_noise=0.0):
     t = np.arange(1, 1001) * 0.1
     pp = p + noise * _ar1(rng, len(t))
     N = n1 * p + noise * _ar1(rng, len(t))  # (pyy - pxx)/2
     S = tau + noise * _ar1(rng, len(t))
+    ke = 1 + (ke_noise * _ar1(rng, len(t), rho=0.9) if ke_noise else 0 * t)
     ts = np.arange(1, 101) * 1.0
     z = (np.arange(15) + 0.5) * 2.0
-    return RepeatSeries(t, pxx=pp - N, pyy=pp + N, pxy=-S, kinetic_energy=1 + 0 * t,
+    return RepeatSeries(t, pxx=pp - N, pyy=pp + N, pxy=-S, kinetic_energy=ke,
                         slab_t=ts, slab_z=z, slab_u=np.tile(z / 30, (100, 1)),
                         slab_phi=np.full((100, 15), 0.78))
 
@@ -125,3 +126,28 @@ def test_rheometry_errors_are_honest():
     assert abs(np.std(Is, ddof=1) / np.sqrt(np.mean(np.square(sI))) - 1) < 0.2
     emp = np.cov(Is, mus)[0, 1]
     assert emp > 0 and abs(np.mean(cov) / emp - 1) < 0.35
+
+
+def test_steady_granular_temperature_is_kinetic_energy_per_mass_with_an_honest_error():
+    from dem.lees_edwards import cell_length, total_mass
+
+    M = total_mass(CASE)  # rho_* phi0 L H
+    assert M == pytest.approx(0.78 * 30 * cell_length(CASE), rel=1e-12)
+    rng = np.random.default_rng(8)
+    Tg, sTg = [], []
+    for _ in range(60):
+        m = measure(0.78, [synthetic_repeat(rng, ke_noise=0.05) for _ in range(5)], CASE)
+        Tg.append(m.Tg), sTg.append(m.sTg)
+        assert len(m.repeats) == 5 and all("Tg" in r for r in m.repeats)
+    Tg, sTg = np.array(Tg), np.array(sTg)
+    assert abs(Tg.mean() - 1 / M) < 3 * Tg.std(ddof=1) / np.sqrt(len(Tg))
+    assert abs(Tg.std(ddof=1) / np.sqrt(np.mean(sTg ** 2)) - 1) < 0.25
+    # points.csv: the public columns keep their order, Tg and sTg come last
+    from compare.fit import POINT_COLUMNS, SteadyPoint, points_csv
+
+    head = points_csv([SteadyPoint.from_measurement(m)]).splitlines()[0].split(",")
+    assert head[:10] == ["phi0", "I", "sI", "mu", "smu", "phi", "sphi", "p", "gamma_dot",
+                         "n_samples"]
+    assert head[-2:] == ["Tg", "sTg"] and head == list(POINT_COLUMNS)
+    row = points_csv([SteadyPoint.from_measurement(m)]).splitlines()[1].split(",")
+    assert float(row[-2]) == pytest.approx(m.Tg, rel=1e-5)
