@@ -20,6 +20,7 @@ from pathlib import Path
 from compare import rheometry
 from compare.fit import (MU_NAMES, PAPER_TABLE_1, SteadyPoint, figure_1, fit_points,
                          points_csv, repeat_points_csv, table_1_csv, table_1_markdown)
+from compare.fluidity import steady_markdown, steady_points
 from icidr.case import CaseError, to_toml
 from icidr.provenance import versions, write_text_atomic
 
@@ -113,7 +114,9 @@ def report_markdown(fit, table: str, points, steady_rows, timings) -> str:
               "(within repeats) and repeat-scatter standard errors (se_from); gamma_dot is the "
               "measured slope of the slab velocities (shear-banding check; nominal V0/H):", "",
               "```", points_csv(points).strip(), "```", "",
-              "Each repeat as its own point: `repeat_points.csv`.", ""]
+              "Each repeat as its own point: `repeat_points.csv`. Tg: granular temperature "
+              "per unit mass, <kinetic_energy>/sum m (series.csv; compare/rheometry.py).", "",
+              *steady_markdown(steady_points(points))]
     if fit.mu.dof <= 0:
         report.insert(2, "**Warning: as many parameters as points: the mu(I) errors are not "
                          "constrained; add phi0 values.**\n")

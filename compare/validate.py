@@ -15,7 +15,8 @@ DEM mean = iCIDR at ``compare.alpha``, and (7) what the ensemble constrains
 ``fig8_sensitivity.png``).
 
 Files written atomically into ``out_dir``: ``report.md``, ``fig8.png``, ``errors.csv``,
-``dem_profiles.csv`` (mean and std per time and bin), ``summary.json``, ``icidr_nz<N>.nc``,
+``dem_profiles.csv`` (mean and std per time and bin of phi, u, w, p, shear_stress, mu, the
+granular temperature Tg and the fluidity g), ``summary.json``, ``icidr_nz<N>.nc``,
 and the DEM repeats under ``dem/``.
 """
 
@@ -266,6 +267,33 @@ def statistical_section(case, data, model, sol, out: Path, *, sens=True):
     return summary, lines
 
 
+def fluctuation_section(ens: EnsembleProfiles, case, stat: dict) -> list[str]:
+    """Report lines on Tg and g (and ``stat['kinematic_fluidity']``): what the columns
+    are, which stresses, and the Zhang–Kamrin test (:mod:`compare.fluidity`)."""
+    from compare import fluidity
+
+    lines = ["## Fluctuations: granular temperature and fluidity", "",
+             "`dem_profiles.csv` columns `Tg_mean`, `Tg_std`: granular temperature per unit "
+             "mass in each bin, Tg = W/(2M) (RSS_x/nu_x + RSS_z/nu_z), about the within-bin "
+             "linear fit of vx(z) and the bin mean of vz of that repeat and frame, with the "
+             "degrees of freedom of the fitted mean restored (compare/coarse_grain.py); "
+             "`g_mean`, `g_std`: fluidity g = gamma_dot/mu, gamma_dot = sqrt(u_z^2 + w_z^2) "
+             "by centred differences of the bin means over the neighbouring bins, mu = "
+             "||tau||/p of the same bin and frame. Stresses here (p, shear_stress, mu, g) are "
+             "the dumps' per-atom contact virial plus the kinetic part about each bin's own "
+             "mean velocity, not the slab files' (whose kinetic part is about V0 z/H).", ""]
+    kin = fluidity.transient_test(ens, case)
+    if kin is None:
+        stat["kinematic_fluidity"] = None
+        return lines + ["Kinematic relation not tested: it needs >= 3 repeats.", ""]
+    stat["kinematic_fluidity"] = {"coef": kin.coef.tolist(), "se": kin.se.tolist(),
+                                  "z_I": kin.z_I, "rms_phi_only": kin.rms_phi_only,
+                                  "rms_phi_only_se": kin.rms_phi_only_se,
+                                  "rms_noise": kin.rms_noise, "n_values": kin.n_values,
+                                  "I_ref": kin.I_ref}
+    return lines + kin.markdown()
+
+
 def verdict(table: ErrorTable, tolerance: float) -> str:
     worst, name, t = table.worst
     if worst < 0:
@@ -457,6 +485,7 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
             case, data, ForwardModel(case, data, nz=nz_fine), sols[nz_fine], out,
             sens=sensitivity)
         pert = perturbation_errors(ens, sols[nz_fine], tables[nz_fine], case)
+        stat_lines += fluctuation_section(ens, case, stat)
     with _timed(timings, "report (figure, files)"):
         write_profile_files(ens, sols, tables[nz_fine], case, out)
     lammps_s = lammps_wall_seconds(res.repeats)

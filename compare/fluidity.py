@@ -1,0 +1,148 @@
+"""Fluidity and the kinematic relation of Zhang & Kamrin (PRL 2017): g = F(phi) dv/d.
+
+Kamrin & Koval's (2012) fluidity is g = gamma_dot/mu. Zhang & Kamrin found it to be a
+kinematic field: g d/dv = F(phi), a function of the solids fraction alone, with dv the
+velocity fluctuation. Here dv = sqrt(2 Tg) = sqrt(<|v'|^2>) with Tg the granular
+temperature per unit mass of :mod:`compare.coarse_grain` (2-D, translational) and d the mean
+diameter, so
+
+    F = g d / sqrt(2 Tg).
+
+In steady homogeneous shear phi, I, g and Tg are all functions of I, so F is a function of
+phi there by construction; the relation says something only where phi and I are not tied
+by Phi(I): the transient. :func:`transient_test` fits, over every compared (t, z) of the
+ensemble, ``log F = c0 + c1 (phi - phi0) + c2 log(I/I_ref)`` (I the local inertial number
+gamma_dot d/sqrt(p/rho_*) of the same bin and time) and asks whether c2 = 0: Zhang & Kamrin
+predict it. Each (t, z) value is the ratio of the ensemble means over repeats (the g, Tg,
+p, phi of :class:`compare.ensemble.EnsembleProfiles`), and the errors of c0, c1, c2 and of
+the residual scatter are jackknife errors over the repeats, which carry every correlation
+between bins and times of one repeat. :func:`steady_points` gives F per steady point of
+``icidr fit`` (g = (V0/H)/mu, the imposed rate) with the delta-method error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def kinematic_ratio(g, Tg, d: float = 1.0):
+    """F = g d / sqrt(2 Tg) (module doc); NaN where Tg <= 0."""
+    g, Tg = np.asarray(g, float), np.asarray(Tg, float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(Tg > 0, g * d / np.sqrt(2 * np.where(Tg > 0, Tg, 1.0)), np.nan)
+
+
+@dataclass
+class KinematicTest:
+    """The fit log F = c0 + c1 (phi - phi0) + c2 log(I/I_ref) over the transient."""
+
+    coef: np.ndarray  # c0, c1, c2
+    se: np.ndarray  # jackknife over repeats
+    coef_phi_only: np.ndarray  # c0, c1 without the I term
+    rms_phi_only: float  # rms residual of log F about F(phi) alone
+    rms_phi_only_se: float
+    rms_noise: float  # rms of the jackknife SE of the log F values (the noise level)
+    n_values: int
+    n_repeats: int
+    I_ref: float
+    phi0: float
+
+    @property
+    def z_I(self) -> float:
+        """c2 in units of its error: |z| > 3 says F depends on I beside phi."""
+        return float(self.coef[2] / self.se[2]) if self.se[2] > 0 else float("nan")
+
+    def markdown(self) -> list[str]:
+        c, s = self.coef, self.se
+        return [
+            f"Kinematic fluidity relation (Zhang & Kamrin 2017), F = g d/sqrt(2 Tg): least "
+            f"squares of log F = c0 + c1 (phi - {self.phi0:g}) + c2 log(I/{self.I_ref:.3g}) "
+            f"over {self.n_values} (t, z) values of the transient (t > 0), errors jackknifed "
+            f"over the {self.n_repeats} repeats:", "",
+            "| | c0 | c1 | c2 (I dependence) |", "|---|---|---|---|",
+            f"| fit | {c[0]:.4f} ± {s[0]:.4f} | {c[1]:.2f} ± {s[1]:.2f} | "
+            f"{c[2]:.4f} ± {s[2]:.4f} ({self.z_I:+.1f} SE) |", "",
+            f"F(phi) alone: exp({self.coef_phi_only[0]:.3f} + {self.coef_phi_only[1]:.2f} "
+            f"(phi - {self.phi0:g})); rms residual of log F about it {self.rms_phi_only:.4f} "
+            f"± {self.rms_phi_only_se:.4f} against a noise level (rms SE of log F) of "
+            f"{self.rms_noise:.4f}. Zhang & Kamrin predict c2 = 0 and a residual at the noise "
+            "level.", ""]
+
+
+def _lsq(phi, I, F, phi0, I_ref):
+    ok = np.isfinite(phi) & np.isfinite(I) & np.isfinite(F) & (I > 0) & (F > 0)
+    y = np.log(F[ok])
+    X = np.stack([np.ones(ok.sum()), phi[ok] - phi0, np.log(I[ok] / I_ref)], 1)
+    c = np.linalg.lstsq(X, y, rcond=None)[0]
+    c2 = np.linalg.lstsq(X[:, :2], y, rcond=None)[0]
+    rms = float(np.sqrt(np.mean((y - X[:, :2] @ c2) ** 2)))
+    return c, c2, rms, ok
+
+
+def _cells(samples: dict, idx, d: float, rho: float):
+    """phi, I, F of the ensemble means over the repeats ``idx`` (flattened (t, z))."""
+    m = {k: np.nanmean(samples[k][idx], axis=0) for k in ("phi", "g", "Tg", "p", "mu")}
+    gd = m["g"] * m["mu"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        I = gd * d / np.sqrt(m["p"] / rho)
+    return m["phi"].ravel(), I.ravel(), kinematic_ratio(m["g"], m["Tg"], d).ravel()
+
+
+def transient_test(ens, case, t_min: float = 0.0) -> KinematicTest | None:
+    """The fit of the module doc over the ensemble's times > ``t_min``; None without the
+    fields or with fewer than 3 repeats."""
+    need = ("phi", "g", "Tg", "p", "mu")
+    if ens.n < 3 or not all(k in ens.samples for k in need):
+        return None
+    sel = np.asarray(ens.t) > t_min
+    samples = {k: np.asarray(ens.samples[k])[:, sel] for k in need}
+    d = float(np.mean(case.dem.diameters))
+    rho, phi0 = case.dem.density, case.cell.phi0
+    n = ens.n
+    phi, I, F = _cells(samples, slice(None), d, rho)
+    I_ref = float(np.nanmedian(I[I > 0]))
+    c, c_phi, rms, ok = _lsq(phi, I, F, phi0, I_ref)
+    jc, jr, jlog = [], [], []
+    for k in range(n):
+        idx = [i for i in range(n) if i != k]
+        p_, I_, F_ = _cells(samples, idx, d, rho)
+        ck, _, rk, _ = _lsq(p_, I_, F_, phi0, I_ref)
+        jc.append(ck)
+        jr.append(rk)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            jlog.append(np.log(F_))
+    jc, jr, jlog = np.array(jc), np.array(jr), np.array(jlog)
+
+    def jk(a):
+        return np.sqrt((n - 1) / n * np.sum((a - a.mean(axis=0)) ** 2, axis=0))
+
+    se_log = jk(jlog)[ok]
+    return KinematicTest(c, jk(jc), c_phi, rms, float(jk(jr)),
+                         float(np.sqrt(np.nanmean(se_log ** 2))), int(ok.sum()), n, I_ref,
+                         phi0)
+
+
+def steady_points(points, d: float = 1.0) -> list[dict]:
+    """F of each steady point: g = gamma_dot/mu with the imposed rate V0/H
+    (``gamma_dot_nominal``), dv = sqrt(2 Tg); sF/F = sqrt((smu/mu)^2 + (sTg/(2 Tg))^2)
+    (delta method, the mu-Tg covariance left out)."""
+    out = []
+    for p in points:
+        g = p.gamma_dot_nominal / p.mu
+        F = float(kinematic_ratio(g, p.Tg, d))
+        sF = F * float(np.hypot(p.smu / p.mu, 0.5 * p.sTg / p.Tg)) if p.Tg > 0 else np.nan
+        out.append({"phi0": p.phi0, "phi": p.phi, "I": p.I, "Tg": p.Tg, "sTg": p.sTg,
+                    "g": g, "sg": g * p.smu / p.mu, "F": F, "sF": sF})
+    return out
+
+
+def steady_markdown(rows) -> list[str]:
+    lines = ["Fluidity of the steady points: g = (V0/H)/mu, F = g d/sqrt(2 Tg) (Zhang & "
+             "Kamrin 2017; in steady shear a function of phi by construction):", "",
+             "| phi0 | I | Tg | g | F |", "|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['phi0']:g} | {r['I']:.4f} | {r['Tg']:.3e} ± {r['sTg']:.1e} | "
+                     f"{r['g']:.4f} ± {r['sg']:.4f} | {r['F']:.4f} ± {r['sF']:.4f} |")
+    return lines + [""]

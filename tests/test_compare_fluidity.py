@@ -1,0 +1,61 @@
+"""The kinematic fluidity relation g = F(phi) dv/d (Zhang & Kamrin 2017) on synthetic data."""
+
+import numpy as np
+import pytest
+
+from compare.ensemble import EnsembleProfiles
+from compare.fluidity import kinematic_ratio, steady_points, transient_test
+from icidr.case import load_case
+
+CASE = load_case(None)
+
+
+def synthetic(rng, c2, n=10, noise=0.05):
+    t = np.arange(9) * 1.0
+    z = (np.arange(15) + 0.5) * 2.0
+    T, Z = np.meshgrid(t, z, indexing="ij")
+    phi = 0.78 + 0.02 * np.sin(2 * np.pi * Z / 30) * np.exp(-T / 5)
+    I = 0.12 * np.exp(0.5 * np.cos(2 * np.pi * Z / 30 + T))  # not tied to phi
+    mu, p = 0.4, 1.0
+    F = np.exp(-1.0 + 8.0 * (phi - 0.78) + c2 * np.log(I / 0.12))
+    g = I / mu  # gamma_dot = I sqrt(p/rho)/d = I
+    Tg = 0.5 * (g / F) ** 2
+    s = {k: [] for k in ("phi", "g", "Tg", "p", "mu")}
+    for _ in range(n):
+        s["phi"].append(phi + 0.002 * rng.normal(size=phi.shape))
+        s["g"].append(g * (1 + noise * rng.normal(size=g.shape)))
+        s["Tg"].append(Tg * (1 + noise * rng.normal(size=g.shape)))
+        s["p"].append(np.full(g.shape, p))
+        s["mu"].append(np.full(g.shape, mu))
+    s = {k: np.array(v) for k, v in s.items()}
+    return EnsembleProfiles(z, t, {k: v.mean(0) for k, v in s.items()}, {}, n, (), 2.0, 30.0,
+                            s)
+
+
+def test_kinematic_ratio_is_g_over_the_fluctuation_speed():
+    assert kinematic_ratio(0.3, 0.5 * 0.2 ** 2) == pytest.approx(1.5)
+    assert np.isnan(kinematic_ratio(0.3, 0.0))
+
+
+@pytest.mark.parametrize("c2", [0.0, 0.3])
+def test_transient_fit_finds_an_I_dependence_only_where_there_is_one(c2):
+    k = transient_test(synthetic(np.random.default_rng(4), c2), CASE)
+    assert abs(k.coef[2] - c2) < 3 * k.se[2] and k.se[2] < 0.02
+    assert abs(k.coef[1] - 8.0) < 3 * k.se[1] + 0.5
+    if c2 == 0:
+        assert abs(k.z_I) < 3
+        assert k.rms_phi_only < 2 * k.rms_noise  # F(phi) alone leaves only the noise
+    else:
+        assert k.z_I > 10 and k.rms_phi_only > 3 * k.rms_noise
+    assert "Zhang & Kamrin" in "\n".join(k.markdown())
+
+
+def test_steady_points_fluidity_and_its_error():
+    from compare.fit import SteadyPoint
+
+    p = SteadyPoint(0.78, 0.125, 0.4, 0.78, 0.1, 1 / 30, 0.002, 0.004, 0.0, 10,
+                    gamma_dot_nominal=1 / 30, Tg=2e-4, sTg=4e-6)
+    r = steady_points([p])[0]
+    assert r["g"] == pytest.approx(1 / 12)
+    assert r["F"] == pytest.approx((1 / 12) / np.sqrt(4e-4))
+    assert r["sF"] / r["F"] == pytest.approx(np.hypot(0.01, 0.01))
