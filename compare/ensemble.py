@@ -89,6 +89,22 @@ class EnsembleProfiles:
         return cls(runs[0].z, t, mean, std, len(runs), (wm.mean(axis=0), wstd),
                    runs[0].bin_height, runs[0].H, samples)
 
+    def at_times(self, times, tol: float) -> "EnsembleProfiles":
+        """The ensemble at the frames matching ``times`` within ``tol`` (the case's output
+        times, when ``dem.transient_dump_interval`` added frames between them)."""
+        from compare.errors import match_times
+
+        idx = [i for i, _ in match_times(self.t, np.asarray(times, float), tol)[0]]
+        if len(idx) == len(self.t):
+            return self
+        pick = {k: np.asarray(v)[idx] for k, v in self.mean.items()}
+        return EnsembleProfiles(
+            self.z, np.asarray(self.t)[idx], pick,
+            {k: np.asarray(v)[idx] for k, v in self.std.items()}, self.n,
+            tuple(np.asarray(a)[idx] for a in self.w_max) if self.w_max else (),
+            self.bin_height, self.H, {k: np.asarray(v)[:, idx] for k, v in
+                                      self.samples.items()})
+
     @property
     def edges(self) -> np.ndarray:
         return bin_edges(self.z, self.bin_height)

@@ -79,7 +79,14 @@ def dem_ensemble_profiles(case, dem_dir: Path, repeats, *, progress=True):
     return chk.ensemble
 
 
+def compared_times(ens: EnsembleProfiles, case) -> EnsembleProfiles:
+    """The ensemble at the case's output times only: the errors, the noise floor and the
+    statistic keep their times when ``dem.transient_dump_interval`` adds frames."""
+    return ens.at_times(case.output_times, 0.5 * case.dem.dt + 1e-9)
+
+
 def compare_to(ens: EnsembleProfiles, sol, case) -> ErrorTable:
+    ens = compared_times(ens, case)
     return relative_errors(ens.z, ens.t, ens.mean, sol.z, sol.t,
                            {"phi": sol.phi, "u": sol.u, "w": sol.w},
                            bin_height=ens.bin_height, phi0=case.cell.phi0, V0=1.0,
@@ -476,7 +483,8 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
     with _timed(timings, "analysis (coarse-graining, errors)"):
         chk = checked_ensemble(case, res.repeats, rerun=ensemble if rerun_damaged else None,
                                say=(lambda m: _say(m, True)) if progress else None)
-        ens = chk.ensemble
+        full = chk.ensemble  # every frame (dem.transient_dump_interval adds some)
+        ens = compared_times(full, case)  # the case's output times: the compared ones
         tables = {nz: compare_to(ens, s, case) for nz, s in sols.items()}
     nz_fine = max(sols)
     with _timed(timings, "statistics and sensitivity"):
@@ -485,9 +493,9 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
             case, data, ForwardModel(case, data, nz=nz_fine), sols[nz_fine], out,
             sens=sensitivity)
         pert = perturbation_errors(ens, sols[nz_fine], tables[nz_fine], case)
-        stat_lines += fluctuation_section(ens, case, stat)
+        stat_lines += fluctuation_section(full, case, stat)
     with _timed(timings, "report (figure, files)"):
-        write_profile_files(ens, sols, tables[nz_fine], case, out)
+        write_profile_files(full, sols, tables[nz_fine], case, out)
     lammps_s = lammps_wall_seconds(res.repeats)
     summary = summary_dict(case, ens, tables, sols, chk, timings, lammps_s, pert, stat)
     write_text_atomic(out / "report.md", report_markdown(

@@ -25,7 +25,8 @@ Stages:
    ``dem.steady_dump_interval`` in the last ``dem.steady_window``; ``steady.restart``.
 3. ``transient``: velocities replaced by the ``[initial]`` field (``dem/velocity_field.py``),
    run to ``continuum.t_end``; ``transient.dump`` frames at ``case.output_times`` measured
-   from the replacement (t = 0 is the first frame); ``transient.restart``.
+   from the replacement (t = 0 is the first frame), and every ``dem.transient_dump_interval``
+   when that is > 0; ``transient.restart``.
 
 Each shearing stage writes ``series_<stage>.dat`` (``fix ave/time`` averages over
 ``dem.series_interval`` of samples every SERIES_NEVERY steps): pressure (Pxx + Pyy)/2, Pxy,
@@ -38,6 +39,8 @@ of about ``dem.slab_height``): centre-counted density, mean velocity and stress 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from icidr.case import CaseError
 from icidr.provenance import versions
@@ -104,7 +107,12 @@ def schedule(case) -> Schedule:
     steady_frames = tuple(range(window_start, steady_end + 1, k))
     t_end = case.continuum.t_end
     transient_end = steady_end + max(1, _steps(t_end, dt))
-    tr = sorted({steady_end + _steps(t, dt) for t in case.output_times})
+    tr = {steady_end + _steps(t, dt) for t in case.output_times}
+    if d.transient_dump_interval > 0:  # extra frames (figures, fluctuations), same clock
+        n_extra = int(np.floor(t_end / d.transient_dump_interval + 1e-9))
+        tr |= {steady_end + _steps(i * d.transient_dump_interval, dt)
+               for i in range(n_extra + 1)}  # i*interval: the output times' own steps
+    tr = sorted(tr)
     n_int = _every(d.series_interval, dt)
     return Schedule(dt, hot, prep_end, window_start, steady_end, transient_end,
                     steady_frames, tuple(tr), n_int,

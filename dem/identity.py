@@ -22,7 +22,8 @@ STAGE_KEYS = {
                "dem.slab_height", "dem.slab_interval"),
     "transient": ("initial.kind", "initial.eps", "initial.u_amplitude",
                   "initial.w_amplitude", "continuum.t_end", "output_times",
-                  "dem.keep_fluctuations", "dem.replace_bin_height"),
+                  "dem.keep_fluctuations", "dem.replace_bin_height",
+                  "dem.transient_dump_interval"),
 }
 ORDER = ("prepare", "steady", "transient")
 
@@ -46,6 +47,8 @@ def stage_identity(case, stage: str, seed: int) -> dict:
         keys.pop("initial.w_amplitude", None)
     if not case.dem.keep_fluctuations:
         keys.pop("dem.replace_bin_height", None)
+    if not case.dem.transient_dump_interval:
+        keys.pop("dem.transient_dump_interval", None)  # 0: no extra frames, repeats as before
     return keys
 
 

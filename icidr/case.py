@@ -174,6 +174,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "slab_interval": Key(1.0, FLOAT, "averaging interval of the slabs_<stage>.dat rows "
                              "(a whole number of series intervals)",
                              "", check=_pos, allowed="> 0"),
+        "transient_dump_interval": Key(0.0, FLOAT, "extra transient.dump frames every this "
+                                       "time on [0, continuum.t_end] besides the output "
+                                       "times (0: none). For figures, movies and the "
+                                       "fluctuation fields; the comparisons and the "
+                                       "statistic keep the output times (e.g. 0.5: 41 "
+                                       "frames on [0, 20])", "sec. 6, fig. 8",
+                                       check=_nonneg, allowed=">= 0"),
         "replace_bin_height": Key(2.0, FLOAT, "height of the bins of the mean velocity about "
                                   "which fluctuations are kept at the velocity replacement",
                                   "sec. 6, app. C", check=_pos, allowed="> 0"),

@@ -252,3 +252,24 @@ def test_statistical_data_leave_out_t0_and_match_the_dem_times():
     assert data.Y.shape == (3, 3, 2, 5) and list(data.t) == [0.5, 1.0]
     pred = data.predict(sol)
     np.testing.assert_allclose(pred[1], ens.mean["u"][1:], atol=1e-5)
+
+
+def test_extra_frames_leave_the_compared_times_and_errors_unchanged():
+    case = load_case(None, TINY)
+    ens, sol = synthetic_ensemble_and_solution(offset_u=0.03)
+    # the same ensemble with extra frames at t = 0.25, 0.75 (dem.transient_dump_interval)
+    t = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    ins = [0, 0, 1, 1, 2]  # where the extra rows come from (values irrelevant: junk)
+    junk = {k: np.asarray(v)[ins] + 5.0 * (np.arange(5) % 2 == 1)[:, None]
+            for k, v in ens.mean.items()}
+    big = EnsembleProfiles(ens.z, t, junk, {k: np.asarray(v)[ins] for k, v in ens.std.items()},
+                           ens.n, tuple(np.asarray(a)[ins] for a in ens.w_max), 2.0, ens.H,
+                           {k: np.asarray(v)[None, ins] for k, v in ens.mean.items()})
+    sol.t = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    for name in ("phi", "u", "w"):  # iCIDR also has profiles at the extra times
+        setattr(sol, name, np.asarray(getattr(sol, name))[ins])
+    a, b = compare_to(ens, sol, case), compare_to(big, sol, case)
+    assert list(b.t) == [0.0, 0.5, 1.0]
+    for name in ("phi", "u", "w"):
+        np.testing.assert_allclose(b.max_err[name], a.max_err[name], rtol=1e-12)
+    assert list(big.at_times(case.output_times, 1e-6).t) == [0.0, 0.5, 1.0]

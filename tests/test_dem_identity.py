@@ -143,3 +143,23 @@ def test_a_transient_starts_from_another_ensembles_steady_state(tmp_path):
     assert not adopt_steady(other, src, identities(case.replace({"dem.mu_p": 0.5}),
                                                    case.dem.seed))
     assert not (other / "steady.restart").exists()
+
+
+def test_extra_transient_frames_change_only_the_transient_and_leave_old_repeats_valid():
+    from dem.deck import schedule
+
+    base = load_case(None, {"continuum.output_times": [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0,
+                                                       20.0]})  # Figure 8's
+    extra = base.replace({"dem.transient_dump_interval": 0.5})
+    ids0, ids1 = identities(base, 7), identities(extra, 7)
+    # the default adds no key: identities stored before the key existed still match
+    assert all("dem.transient_dump_interval" not in v for v in ids0.values())
+    assert ids0["steady"] == ids1["steady"] and ids0["transient"] != ids1["transient"]
+    assert _commands(base, "steady") == _commands(extra, "steady")
+    assert _commands(base, "transient") != _commands(extra, "transient")
+    s0, s1 = schedule(base), schedule(extra)
+    assert set(s0.transient_frames) <= set(s1.transient_frames)  # the output times stay
+    steps = [f - s1.steady_end for f in s1.transient_frames]
+    want = sorted({round(t / base.dem.dt) for t in base.output_times} |
+                  {round(0.5 * i / base.dem.dt) for i in range(41)})
+    assert steps == want and len(steps) == 41  # the 8 output times are among the 41
