@@ -28,6 +28,10 @@ Stages:
    from the replacement (t = 0 is the first frame), and every ``dem.transient_dump_interval``
    when that is > 0; ``transient.restart``.
 
+With ``forcing.amplitude`` F > 0 both shearing stages add the body force of the Kolmogorov
+cell, f_x = m F sin(2 pi n y/H) less its instantaneous mean (``fix addforce`` with an
+atom-style variable, :func:`_forcing`); with F = 0 (the default) the deck is unchanged.
+
 Each shearing stage writes ``series_<stage>.dat`` (``fix ave/time`` averages over
 ``dem.series_interval`` of samples every SERIES_NEVERY steps): pressure (Pxx + Pyy)/2, Pxy,
 Pxx and Pyy of ``compute pressure`` with the ``temp/deform`` bias (kinetic part about
@@ -169,7 +173,24 @@ def _shear_block(case, sch: Schedule, stage: str) -> list[str]:
         f"c_press[4] c_temp_deform c_ke_tot c_ke_rot c_press[1] c_press[2] "
         f"file series_{stage}.dat",
         *_slabs(case, sch, stage),
+        *_forcing(case),
         *_thermo(sch, "c_temp_deform c_press c_press[4]"),
+    ]
+
+
+def _forcing(case) -> list[str]:
+    """Kolmogorov forcing (``[forcing]``): f_x = m F sin(2 pi n y/H) on each disk minus m
+    times the instantaneous mean acceleration sum_j m_j F sin(2 pi n y_j/H)/sum_j m_j, so the
+    total force is zero every step (no drift of the centre of mass); none when F = 0."""
+    F, n = case.forcing.amplitude, case.forcing.mode
+    if F == 0:
+        return []
+    return [
+        f"variable kolmo_f atom mass*{F!r}*sin(2.0*PI*{n}*y/ly)  # forcing.amplitude, mode",
+        "compute kolmo_sum all reduce sum v_kolmo_f",
+        "variable kolmo_mass equal mass(all)",
+        "variable kolmo_fx atom v_kolmo_f-mass*c_kolmo_sum/v_kolmo_mass  # mean force removed",
+        "fix kolmo all addforce v_kolmo_fx 0.0 0.0",
     ]
 
 

@@ -13,13 +13,15 @@ against the deck text: a key changes a stage's LAMMPS commands exactly when it i
 from __future__ import annotations
 
 DECK_PROTOCOL = 2  # 2: transient fluctuations about the streaming profile; Pxx, Pyy, slabs
+# (keys added since, forcing.* and dem.transient_dump_interval, enter an identity only when
+# they change the deck: at their defaults the deck and the identity are protocol 2's)
 
 STAGE_KEYS = {
     "prepare": ("cell.H", "cell.phi0", "dem.n_particles", "dem.diameters", "dem.density",
                 "dem.kn", "dem.dt", "dem.prepare_time", "dem.prepare_temperature"),
     "steady": ("dem.kt_over_kn", "dem.eta_n", "dem.eta_t", "dem.mu_p", "dem.steady_time",
                "dem.steady_window", "dem.steady_dump_interval", "dem.series_interval",
-               "dem.slab_height", "dem.slab_interval"),
+               "dem.slab_height", "dem.slab_interval", "forcing.amplitude", "forcing.mode"),
     "transient": ("initial.kind", "initial.eps", "initial.u_amplitude",
                   "initial.w_amplitude", "continuum.t_end", "output_times",
                   "dem.keep_fluctuations", "dem.replace_bin_height",
@@ -47,6 +49,9 @@ def stage_identity(case, stage: str, seed: int) -> dict:
         keys.pop("initial.w_amplitude", None)
     if not case.dem.keep_fluctuations:
         keys.pop("dem.replace_bin_height", None)
+    if not case.forcing.amplitude:  # unforced: the deck and identity of protocol 2 as before
+        keys.pop("forcing.amplitude", None)
+        keys.pop("forcing.mode", None)
     if not case.dem.transient_dump_interval:
         keys.pop("dem.transient_dump_interval", None)  # 0: no extra frames, repeats as before
     return keys

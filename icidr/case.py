@@ -185,6 +185,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                   "which fluctuations are kept at the velocity replacement",
                                   "sec. 6, app. C", check=_pos, allowed="> 0"),
     },
+    "forcing": {
+        "amplitude": Key(0.0, FLOAT, "F: body force per unit mass f_x = F sin(2 pi n z/H) "
+                         "(Kolmogorov flow; 0: no forcing, the plain shear cell). The DEM "
+                         "removes the instantaneous mean force each step (no centre-of-mass "
+                         "drift); it acts in the steady stage and after", "issue 17 (beyond "
+                         "the paper)", check=_nonneg, allowed=">= 0"),
+        "mode": Key(1, int, "n: number of force periods across the cell height", "",
+                    check=lambda n: n >= 1, allowed=">= 1"),
+    },
     "compare": {
         "bin_height": Key(2.0, FLOAT, "height of coarse-graining bins (grain diameters)",
                           "app. C", check=_pos, allowed="> 0"),

@@ -163,3 +163,21 @@ def test_extra_transient_frames_change_only_the_transient_and_leave_old_repeats_
     want = sorted({round(t / base.dem.dt) for t in base.output_times} |
                   {round(0.5 * i / base.dem.dt) for i in range(41)})
     assert steps == want and len(steps) == 41  # the 8 output times are among the 41
+
+
+def test_forcing_enters_the_steady_stage_only_when_on():
+    base = load_case(None)
+    forced = base.replace({"forcing.amplitude": 0.02, "forcing.mode": 1})
+    ids0, ids1 = identities(base, 7), identities(forced, 7)
+    assert all(not any(k.startswith("forcing.") for k in v) for v in ids0.values())
+    assert ids0["prepare"] == ids1["prepare"] and ids0["steady"] != ids1["steady"]
+    assert ids1["steady"]["forcing.amplitude"] == 0.02
+    assert _commands(base.replace({"forcing.mode": 3}), "transient") == _commands(base,
+                                                                                "transient")
+    cmds = _commands(forced, "steady")
+    assert "fix kolmo all addforce v_kolmo_fx 0.0 0.0" in cmds
+    assert any("sin(2.0*PI*1*y/ly)" in c for c in cmds)
+    # a mode changes the forced deck and its identity
+    f3 = forced.replace({"forcing.mode": 2})
+    assert identities(f3, 7)["steady"] != ids1["steady"]
+    assert any("sin(2.0*PI*2*y/ly)" in c for c in _commands(f3, "steady"))
