@@ -1,4 +1,5 @@
-"""Commands of the comparison part: ``icidr validate``, ``fit``, ``paper`` and ``smoke``."""
+"""Commands of the comparison part: ``icidr validate``, ``fit``, ``kolmogorov``, ``paper``,
+``smoke`` and the others registered below."""
 
 from __future__ import annotations
 
@@ -71,6 +72,28 @@ def _fit(args) -> int:
     print(f"icidr fit: Table 1 in {out / 'table1.md'}, [material] in {out / 'material.toml'}")
     return errors.FAILED if bad or s.get("damaged_repeats") else errors.OK
 
+
+
+def _kolmogorov(args) -> int:
+    from compare.kolmogorov import run_kolmogorov
+
+    case = case_from_args(args)
+    if args.fit is not None and not (Path(args.fit) / "material.toml").is_file():
+        raise CaseError(f"--fit {args.fit!r}: no material.toml there (expected an `icidr "
+                        "fit --out` directory)")
+    out = writable_dir(args.out or "icidr_kolmogorov")
+    with errors.run_failures():
+        s = run_kolmogorov(case, out, fit_dir=args.fit, progress=not args.quiet,
+                           workers=args.workers, repeats=args.repeats)
+    fb, cr = s["force_balance"], s["creep"]
+    print(f"icidr kolmogorov: force balance chi^2 = {fb['chi2']:.1f}/{fb['dof']} (p = "
+          f"{fb['p_value']:.3f}); creep where |tau|/p < mu_s: "
+          + (f"{cr['rate']:.5f} +- {cr['rate_se']:.5f} ({cr['bins']} bins)" if cr["bins"]
+             else "no sub-yield bins") + f"\nicidr kolmogorov: report in {out / 'report.md'}")
+    if s["repeats_failed"]:
+        print(f"icidr kolmogorov: failed: {', '.join(s['repeats_failed'])}", file=sys.stderr)
+        return errors.FAILED
+    return errors.OK
 
 
 def _invert(args) -> int:
@@ -201,6 +224,18 @@ def _fit_parser(sub) -> None:
     f.set_defaults(func=_fit)
 
 
+def _kolmogorov_parser(sub) -> None:
+    k = sub.add_parser("kolmogorov", help="the sinusoidally forced shear cell ([forcing]): "
+                       "steady DEM profiles, force balance, local mu(I), Phi(I) prediction, "
+                       "creep below mu_s")
+    add_case_args(k, optional=True, default="kolmogorov")
+    k.add_argument("--fit", default=None, metavar="DIR", help="an `icidr fit` output: its "
+                   "material.toml is the local law and its points.csv gives Tg_loc(I) "
+                   "(default: the case's [material], no Tg_loc)")
+    _common(k)
+    k.set_defaults(func=_kolmogorov)
+
+
 def _invert_parser(sub) -> None:
     i = sub.add_parser("invert", help="fit the material to the transient DEM with iCIDR as "
                        "forward model (reuses the repeats of `icidr validate --out DIR`)")
@@ -281,6 +316,6 @@ def _movie_parser(sub) -> None:
 
 def register(sub) -> None:
     """The sub-commands of compare/ (entry point ``icidr.commands``: compare)."""
-    for add in (_validate_parser, _fit_parser, _invert_parser, _loop_parser, _paper_parser,
+    for add in (_validate_parser, _fit_parser, _kolmogorov_parser, _invert_parser, _loop_parser, _paper_parser,
                 _beyond_parser, _map_parser, _smoke_parser, _movie_parser):
         add(sub)

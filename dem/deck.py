@@ -188,8 +188,8 @@ def _forcing(case) -> list[str]:
     return [
         f"variable kolmo_f atom mass*{F!r}*sin(2.0*PI*{n}*y/ly)  # forcing.amplitude, mode",
         "compute kolmo_sum all reduce sum v_kolmo_f",
-        "variable kolmo_mass equal mass(all)",
-        "variable kolmo_fx atom v_kolmo_f-mass*c_kolmo_sum/v_kolmo_mass  # mean force removed",
+        "variable kolmo_acc equal c_kolmo_sum/mass(all)  # the mean acceleration",
+        "variable kolmo_fx atom v_kolmo_f-mass*v_kolmo_acc  # mean force removed",
         "fix kolmo all addforce v_kolmo_fx 0.0 0.0",
     ]
 
