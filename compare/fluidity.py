@@ -146,3 +146,41 @@ def steady_markdown(rows) -> list[str]:
         lines.append(f"| {r['phi0']:g} | {r['I']:.4f} | {r['Tg']:.3e} ± {r['sTg']:.1e} | "
                      f"{r['g']:.4f} ± {r['sg']:.4f} | {r['F']:.4f} ± {r['sF']:.4f} |")
     return lines + [""]
+
+
+def temperature_law(points) -> dict | None:
+    """The local relation Tg_loc(I) of the steady points: Tg rho*/p = c I^alpha, weighted
+    least squares in log-log (sigma of log(Tg/p) from sTg/Tg and sp/p, the I error
+    propagated with the slope; the Tg-p covariance left out), with its chi^2; None with
+    fewer than 3 points with a Tg."""
+    from scipy import stats
+
+    pts = [p for p in points if np.isfinite(p.Tg) and p.Tg > 0 and p.sTg > 0]
+    if len(pts) < 3:
+        return None
+    x = np.log([p.I for p in pts])
+    y = np.log([p.Tg / p.p for p in pts])
+    sy0 = np.array([np.hypot(p.sTg / p.Tg, (p.sp / p.p) if np.isfinite(p.sp) else 0.0)
+                    for p in pts])
+    sx = np.array([p.sI / p.I for p in pts])
+    alpha = np.polyfit(x, y, 1)[0]
+    for _ in range(5):  # effective variance with the slope, iterated
+        sy = np.sqrt(sy0 ** 2 + (alpha * sx) ** 2)
+        (alpha, logc), cov = np.polyfit(x, y, 1, w=1 / sy, cov="unscaled")
+    chi2 = float(np.sum(((y - (logc + alpha * x)) / sy) ** 2))
+    dof = len(pts) - 2
+    return {"c": float(np.exp(logc)), "s_c": float(np.exp(logc) * np.sqrt(cov[1, 1])),
+            "alpha": float(alpha), "s_alpha": float(np.sqrt(cov[0, 0])),
+            "corr": float(cov[0, 1] / np.sqrt(cov[0, 0] * cov[1, 1])), "chi2": chi2,
+            "dof": dof, "p_value": float(stats.chi2.sf(chi2, dof)) if dof > 0 else np.nan,
+            "I_range": [float(np.exp(x.min())), float(np.exp(x.max()))]}
+
+
+def temperature_law_markdown(law) -> list[str]:
+    if law is None:
+        return ["Tg_loc(I): fewer than 3 points with a temperature.", ""]
+    return [f"Local temperature law of the steady points, Tg rho*/p = c I^alpha over I in "
+            f"[{law['I_range'][0]:.3g}, {law['I_range'][1]:.3g}]: c = {law['c']:.4g} ± "
+            f"{law['s_c']:.2g}, alpha = {law['alpha']:.3f} ± {law['s_alpha']:.3f} "
+            f"(correlation {law['corr']:+.2f}), chi^2/dof {law['chi2']:.1f}/{law['dof']} "
+            f"(p = {law['p_value']:.3g}).", ""]

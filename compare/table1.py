@@ -20,7 +20,8 @@ from pathlib import Path
 from compare import rheometry
 from compare.fit import (MU_NAMES, PAPER_TABLE_1, SteadyPoint, figure_1, fit_points,
                          points_csv, repeat_points_csv, table_1_csv, table_1_markdown)
-from compare.fluidity import steady_markdown, steady_points
+from compare.fluidity import (steady_markdown, steady_points, temperature_law,
+                              temperature_law_markdown)
 from icidr.case import CaseError, to_toml
 from icidr.provenance import versions, write_text_atomic
 
@@ -116,7 +117,8 @@ def report_markdown(fit, table: str, points, steady_rows, timings) -> str:
               "```", points_csv(points).strip(), "```", "",
               "Each repeat as its own point: `repeat_points.csv`. Tg: granular temperature "
               "per unit mass, <kinetic_energy>/sum m (series.csv; compare/rheometry.py).", "",
-              *steady_markdown(steady_points(points))]
+              *steady_markdown(steady_points(points)),
+              *temperature_law_markdown(temperature_law(points))]
     if fit.mu.dof <= 0:
         report.insert(2, "**Warning: as many parameters as points: the mu(I) errors are not "
                          "constrained; add phi0 values.**\n")
@@ -168,6 +170,7 @@ def write_fit(points, out_dir, *, case=None, timings=None, damaged=()) -> dict:
                "phi_fit_saturating": fit_block(fit.phi_saturating) if fit.phi_saturating
                else None,
                "material": fit.material(), "steady": steady_ok,
+               "temperature_law": temperature_law(points),
                "points": [{k: v for k, v in p.__dict__.items() if k != "repeats"}
                           for p in points],
                "timings_s": timings or {}, "damaged_repeats": list(damaged),

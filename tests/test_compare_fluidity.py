@@ -59,3 +59,24 @@ def test_steady_points_fluidity_and_its_error():
     assert r["g"] == pytest.approx(1 / 12)
     assert r["F"] == pytest.approx((1 / 12) / np.sqrt(4e-4))
     assert r["sF"] / r["F"] == pytest.approx(np.hypot(0.01, 0.01))
+
+
+def test_temperature_law_recovers_a_power_law_with_honest_errors():
+    from compare.fit import SteadyPoint
+    from compare.fluidity import temperature_law
+
+    rng = np.random.default_rng(9)
+    I = np.array([0.04, 0.07, 0.1, 0.13, 0.17, 0.22])
+    est, err = [], []
+    for _ in range(200):
+        pts = []
+        for x in I:
+            p = 0.05 / x ** 0.5
+            Tg = 0.9 * x ** 1.6 * p * (1 + 0.02 * rng.normal())
+            pts.append(SteadyPoint(0.78, x, 0.4, 0.78, p, 1 / 30, 1e-9, 0.002, 0.0, 10,
+                                   sp=0.0, Tg=Tg, sTg=0.02 * Tg))
+        law = temperature_law(pts)
+        est.append(law["alpha"]), err.append(law["s_alpha"])
+    assert abs(np.mean(est) - 1.6) < 3 * np.std(est) / np.sqrt(len(est))
+    assert abs(np.std(est) / np.mean(err) - 1) < 0.15
+    assert temperature_law(pts[:2]) is None

@@ -273,3 +273,19 @@ def test_extra_frames_leave_the_compared_times_and_errors_unchanged():
     for name in ("phi", "u", "w"):
         np.testing.assert_allclose(b.max_err[name], a.max_err[name], rtol=1e-12)
     assert list(big.at_times(case.output_times, 1e-6).t) == [0.0, 0.5, 1.0]
+
+
+def test_validate_writes_the_fluctuation_columns(small_validate):
+    """dem_profiles.csv of a real small run: the old columns in their order, then Tg, g."""
+    lines = (small_validate / "dem_profiles.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    old = ["t", "z"] + [f"{n}_{s}" for n in ("phi", "u", "w", "p", "shear_stress", "mu")
+                        for s in ("mean", "std")]
+    assert head == old + ["Tg_mean", "Tg_std", "g_mean", "g_std"]
+    rows = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+    Tg, g = rows[:, head.index("Tg_mean")], rows[:, head.index("g_mean")]
+    assert np.all(np.isfinite(Tg)) and np.all(Tg > 0) and np.all(Tg < 0.1)
+    assert np.all(np.isfinite(g)) and np.all(g >= 0)
+    summ = json.loads((small_validate / "summary.json").read_text())
+    assert summ["kinematic_fluidity"] is None  # 2 repeats: not tested, said so
+    assert "Kinematic relation not tested" in (small_validate / "report.md").read_text()

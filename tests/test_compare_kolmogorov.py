@@ -1,0 +1,156 @@
+"""The Kolmogorov cell's analysis on known answers: force balance, its chi^2, the local law."""
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from compare.kolmogorov import (PROFILE_COLUMNS, Measured, balance_profile, creep,
+                                force_balance, local_prediction, profiles_csv)
+from continuum.rheology import Material
+from icidr.case import load_case, packaged_case
+
+H, NB = 30.0, 15
+K = 2 * np.pi / H
+
+
+def test_balance_profile_is_the_bin_average_of_the_integrated_force():
+    rng = np.random.default_rng(1)
+    phi = 0.78 + 0.02 * rng.normal(size=NB)
+    h, F = H / NB, 0.004
+    b = balance_profile(phi, h, F, K)
+    # brute force: phi piecewise constant, fine grid, mean acceleration removed
+    n = 3000
+    z = (np.arange(NB * n) + 0.5) * h / n
+    ph = np.repeat(phi, n)
+    a = F * np.sum(ph * np.sin(K * z)) / np.sum(ph)
+    f = ph * (F * np.sin(K * z) - a)
+    G = -(np.cumsum(f) - 0.5 * f) * (h / n)
+    np.testing.assert_allclose(b, G.reshape(NB, n).mean(1), atol=1e-9)
+    # uniform phi: the cos profile, bin-averaged (sinc(kh/2)), less its value at 0
+    u = balance_profile(np.full(NB, 0.78), h, F, K)
+    zc = (np.arange(NB) + 0.5) * h
+    cos_avg = np.cos(K * zc) * np.sin(K * h / 2) / (K * h / 2)
+    np.testing.assert_allclose(u, 0.78 * F / K * (cos_avg - 1), atol=1e-12)
+
+
+def test_force_balance_chi2_has_its_distribution_and_rejects_a_wrong_force():
+    rng = np.random.default_rng(2)
+    h, F = H / NB, 0.004
+    phi = np.full(NB, 0.78)
+    se = np.full(NB, 5e-4)
+    true = 0.03 + balance_profile(phi, h, F, K)
+    chi, p_wrong = [], []
+    for _ in range(400):
+        tau = true + se * rng.normal(size=NB)
+        t = force_balance(tau, se, phi, h, F, K)
+        chi.append(t.chi2)
+        assert t.dof == NB - 1
+        p_wrong.append(force_balance(tau, se, phi, h, 0.8 * F, K).p_value)
+    # chi^2 with nb - 1 dof: mean and the KS test of its distribution
+    assert abs(np.mean(chi) - (NB - 1)) < 3 * np.sqrt(2 * (NB - 1) / len(chi))
+    assert stats.kstest(chi, stats.chi2(NB - 1).cdf).pvalue > 0.01
+    assert np.mean(np.array(p_wrong) < 0.01) > 0.95  # 20 % too little force is seen
+
+
+CASE = load_case(packaged_case("kolmogorov"))
+FIT = Material(mu_s=0.252, mu_d=0.569, I0=0.129, phi_c=0.8133, a=0.275)
+
+
+def test_local_prediction_without_force_is_the_uniform_steady_state():
+    c = CASE.replace({"forcing.amplitude": 1e-9})
+    loc = local_prediction(c, FIT)
+    I0 = (FIT.phi_c - 0.78) / FIT.a
+    assert loc.solved
+    np.testing.assert_allclose(loc.phi, 0.78, atol=1e-6)
+    np.testing.assert_allclose(loc.I, I0, rtol=1e-5)
+    assert loc.p == pytest.approx((1 / 30 / I0) ** 2, rel=1e-5)  # I = gamma_dot d/sqrt(p)
+    np.testing.assert_allclose(loc.tau / loc.p, FIT.mu(I0), rtol=1e-5)
+    np.testing.assert_allclose(np.diff(loc.u), 1 / 30 * H / len(loc.z), rtol=1e-5)
+
+
+def test_local_prediction_has_its_plug_and_keeps_mass_and_the_velocity_jump():
+    loc = local_prediction(CASE, FIT)
+    assert loc.solved
+    h = H / len(loc.z)
+    assert np.mean(loc.phi) == pytest.approx(0.78, abs=1e-8)
+    assert np.sum(loc.shear_rate) * h == pytest.approx(1.0, abs=1e-8)
+    r = np.abs(loc.tau) / loc.p
+    assert 0.3 < loc.plug.mean() < 0.5  # a plug around z = H/2
+    assert np.all(loc.shear_rate[loc.plug] == 0) and np.all(loc.phi[loc.plug] == FIT.phi_c)
+    assert np.all(r[loc.plug] <= FIT.mu_s) and np.all(r[~loc.plug] > FIT.mu_s)
+    # the flowing part obeys mu(I) and Phi(I)
+    fl = ~loc.plug
+    np.testing.assert_allclose(r[fl], FIT.mu(loc.I[fl]), rtol=1e-8)
+    np.testing.assert_allclose(loc.phi[fl], FIT.Phi(loc.I[fl]), rtol=1e-8)
+    z_plug = loc.z[loc.plug]
+    assert z_plug.min() < H / 2 < z_plug.max()
+
+
+def test_creep_and_profiles_csv():
+    z = (np.arange(NB) + 0.5) * 2.0
+    tau = 0.03 + 0.02 * np.cos(K * z)
+    mean = {"phi": np.full(NB, 0.78), "u": z / H, "Tg": np.full(NB, 1e-3),
+            "p": np.full(NB, 0.07), "tau": tau, "shear_rate": np.full(NB, 0.002),
+            "mu_local": tau / 0.07}
+    se = {k: np.full(NB, 1e-3) for k in mean}
+    m = Measured(z, mean, se, 10, 50, tau, se["tau"], {}, 2.0)
+    c = creep(m, 0.25)
+    sub = tau / 0.07 < 0.25
+    assert c["bins"] == sub.sum() > 0
+    assert c["rate"] == pytest.approx(0.002) and c["rate_se"] == pytest.approx(
+        1e-3 / np.sqrt(sub.sum()))
+    lines = profiles_csv(m).splitlines()
+    assert lines[0].split(",") == list(PROFILE_COLUMNS) == [
+        "z", "phi", "phi_se", "u", "u_se", "Tg", "Tg_se", "p", "p_se", "tau", "tau_se",
+        "shear_rate", "shear_rate_se"]
+    assert len(lines) == NB + 1
+
+
+TINY = ["dem.n_particles=100", "cell.H=6.0", "dem.repeats=2", "dem.steady_time=6.0",
+        "dem.steady_window=3.0", "dem.prepare_time=1.0", "dem.steady_dump_interval=0.5",
+        "forcing.amplitude=0.1"]
+
+
+def test_icidr_kolmogorov_end_to_end_at_tiny_size(tmp_path, capsys):
+    from icidr.cli import main as icidr_main
+    from icidr.provenance import is_complete
+
+    out = tmp_path / "k"
+    args = ["kolmogorov", "--out", str(out), "--quiet", "--workers", "1"]
+    for s in TINY:
+        args += ["--set", s]
+    assert icidr_main(args) == 0
+    assert is_complete(out)
+    for f in ("profiles.csv", "profiles.png", "report.md", "summary.json"):
+        assert (out / f).exists(), f
+    head = (out / "profiles.csv").read_text().splitlines()[0].split(",")
+    assert head == list(PROFILE_COLUMNS)
+    s = __import__("json").loads((out / "summary.json").read_text())
+    assert s["repeats_ok"] == 2 and s["force_balance"]["dof"] == 2  # 3 bins
+    assert "force balance chi^2" in capsys.readouterr().out
+    # an unforced case is refused in one line, before any run
+    assert icidr_main(args[:-2] + ["--set", "forcing.amplitude=0.0"]) == 2
+
+
+@pytest.mark.slow
+def test_forced_cell_stress_passes_the_force_balance_and_a_wrong_force_fails(tmp_path):
+    """N = 250, H = 10, 4 repeats: the measured tau(z) against the slab-averaged force
+    balance, judged by chi^2 over the bins; the same profile against 0.6 F is rejected."""
+    from compare.kolmogorov import measure
+    from dem import run_ensemble
+
+    case = load_case(packaged_case("kolmogorov"), {
+        "dem.n_particles": 250, "cell.H": 10.0, "dem.repeats": 4, "dem.steady_time": 40.0,
+        "dem.steady_window": 15.0, "dem.prepare_time": 3.0, "forcing.amplitude": 0.2})
+    res = run_ensemble(case, tmp_path / "dem", stages=("prepare", "steady"), workers=1,
+                       progress=False)
+    assert all(r.ok for r in res.repeats)
+    m = measure(case, [r.dir for r in res.repeats])
+    k = 2 * np.pi / case.cell.H
+    bal = force_balance(m.balance_tau, m.balance_tau_se, m.mean["phi"], m.bin_height, 0.2, k)
+    wrong = force_balance(m.balance_tau, m.balance_tau_se, m.mean["phi"], m.bin_height,
+                          0.12, k)
+    amp = np.ptp(bal.prediction)
+    assert amp > 8 * np.median(m.balance_tau_se)  # the test has power
+    assert bal.p_value > 0.001, (bal.chi2, bal.dof, bal.residual_se)
+    assert wrong.p_value < 1e-4, (wrong.chi2, wrong.dof)
