@@ -282,7 +282,7 @@ def creep(m: Measured, mu_s: float) -> dict:
             "max_rate_over_se": float(np.max(r / se)), "fraction_of_height": float(sub.mean())}
 
 
-def figure(m: Measured, loc: Local, bal: BalanceTest, case, path) -> None:
+def figure(m: Measured, loc: Local, bal: BalanceTest, case, path, mu_s: float) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -299,8 +299,8 @@ def figure(m: Measured, loc: Local, bal: BalanceTest, case, path) -> None:
             a.plot(pred, loc.z, "r-", label="local mu(I), Phi(I)")
         a.set(xlabel=lab)
     ax[3].plot(bal.prediction, m.z, "b--", label="force balance")
-    ax[3].plot(case.material.mu_s * m.mean["p"], m.z, ":", color="0.5", label=r"$\pm\mu_s p$")
-    ax[3].plot(-case.material.mu_s * m.mean["p"], m.z, ":", color="0.5")
+    ax[3].plot(mu_s * m.mean["p"], m.z, ":", color="0.5", label=r"$\pm\mu_s p$")
+    ax[3].plot(-mu_s * m.mean["p"], m.z, ":", color="0.5")
     ax[0].set(ylabel="z")
     for a in ax:
         a.legend(fontsize=6)
@@ -423,7 +423,7 @@ def run_kolmogorov(case, out_dir, *, fit_dir=None, progress=True, workers=None,
     cr = creep(m, mat.mu_s)
     timings["analysis"] = time.perf_counter() - t0
     write_text_atomic(out / "profiles.csv", profiles_csv(m))
-    figure(m, loc, bal, case, out / "profiles.png")
+    figure(m, loc, bal, case, out / "profiles.png", mat.mu_s)
     source = f"`{fit_dir}`" if fit_dir is not None else "the case's [material]"
     write_text_atomic(out / "report.md", report(case, m, loc, bal, cr, mat, source, timings,
                                                 case.compare.drift_alpha))
