@@ -47,6 +47,8 @@ Conventions, stated once:
   sum m|v - V0 y/H|^2/(2N - 2) over the whole cell, an energy per degree of freedom: for
   a uniform steady shear Tg = T_L (N - 1)/sum m, i.e. T_L / m_mean up to 1/N
   (``kinetic_energy``/sum m exactly).
+* Fluidity (:func:`fluidity`): g = gamma_dot/mu from averaged components, with
+  :attr:`Profiles.u_z`, :attr:`Profiles.w_z` (centred differences of the bin means).
 
 :func:`compare.kernel.kernel_fields` computes the same fields with a Gaussian or Lucy
 kernel; both share one accumulation core (:func:`_accumulate`, :func:`_fields`), so each
@@ -127,17 +129,25 @@ class Profiles:
         return np.hypot(self.u_z, self.w_z)
 
     @property
-    def g(self) -> np.ndarray:
-        """Fluidity g = gamma_dot/mu (Kamrin & Koval 2012) per bin and frame, with
-        :attr:`gamma_dot` and :attr:`mu` (the binned stress, kinetic part about the bin's
-        own mean flow) of the same frame."""
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return self.gamma_dot / self.mu
+    def normal_difference(self) -> np.ndarray:
+        """(sxx - szz)/2: the normal part of the deviatoric stress (||tau||'s other term)."""
+        return 0.5 * (self.sigma[..., 0] - self.sigma[..., 1])
 
-    FIELDS = ("phi", "u", "w", "p", "shear_stress", "mu", "Tg", "g")
+    FIELDS = ("phi", "u", "w", "p", "shear_stress", "mu", "Tg")
 
     def field(self, name: str) -> np.ndarray:
         return getattr(self, name)
+
+
+def fluidity(u_z, w_z, normal_difference, shear_stress, p):
+    """Fluidity g = gamma_dot/mu (Kamrin & Koval 2012) from (averaged) components:
+    gamma_dot = 2||S|| = sqrt(u_z^2 + w_z^2) (ERRATA 1), mu = ||tau||/p with ||tau|| =
+    sqrt(((sxx - szz)/2)^2 + sxz^2). Pass means (over repeats, frames): components first,
+    the ratio after, as for mu in compare.rheometry -- the norms of single noisy bins and
+    frames are biased upward (mu of one bin and frame of the steady Figure 8 state averages
+    0.55 against the cell's 0.41)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.hypot(u_z, w_z) * p / np.hypot(normal_difference, shear_stress)
 
 
 def _centred_z(f, h, jump):

@@ -14,12 +14,33 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.coarse_grain import Profiles, bin_fields
+from compare.coarse_grain import Profiles, bin_fields, fluidity
 from compare.dump_reader import read_dump
 from compare.errors import bin_edges
 from compare.frames import Frame
 
-FIELDS = ("phi", "u", "w", "p", "shear_stress", "mu", "Tg", "g")  # Tg, g: bins only
+FIELDS = ("phi", "u", "w", "p", "shear_stress", "mu", "Tg")  # Tg: bins only
+# the samples behind the fluidity g (averaged over repeats first, the ratio after)
+G_COMPONENTS = ("u_z", "w_z", "normal_difference", "shear_stress", "p")
+
+def fluidity_jackknife(samples: dict, idx=None):
+    """g = gamma_dot/mu of the means over the repeats ``idx`` (all) of the components
+    (:data:`G_COMPONENTS`, :func:`compare.coarse_grain.fluidity`), and its jackknife
+    standard error over those repeats (zeros for one repeat)."""
+    n = len(samples["p"])
+    idx = list(range(n)) if idx is None else list(idx)
+
+    def g_of(ix):
+        return fluidity(*(np.nanmean(np.asarray(samples[k])[ix], axis=0)
+                          for k in G_COMPONENTS))
+
+    g = g_of(idx)
+    m = len(idx)
+    if m < 2:
+        return g, np.zeros_like(g)
+    loo = np.stack([g_of([i for i in idx if i != k]) for k in idx])
+    return g, np.sqrt((m - 1) / m * np.sum((loo - loo.mean(0)) ** 2, axis=0))
+
 
 def repeat_frames(repeat_dir, stage: str = "transient") -> Frame:
     """All frames of ``<repeat_dir>/<stage>.dump`` (stacked); times from its run.json
@@ -49,9 +70,11 @@ def repeat_profiles(repeat_dir, case, stage: str = "transient") -> Profiles:
 class EnsembleProfiles:
     """Mean and standard deviation over repeats, per field: arrays ``(nt, nb)``.
 
-    Fields: :data:`FIELDS` (``Tg`` granular temperature, ``g`` fluidity: see
-    :mod:`compare.coarse_grain`); a field some profile lacks (``Tg`` of kernel profiles) is
-    left out. ``std`` is the sample standard deviation (ddof = 1) of the repeats -- the error bars of
+    Fields: :data:`FIELDS` (``Tg`` granular temperature: :mod:`compare.coarse_grain`; a
+    field some profile lacks, ``Tg`` of kernel profiles, is left out) and ``g``, the
+    fluidity of the repeat-mean components (:func:`fluidity_jackknife`: its ``std`` is
+    sqrt(n) times the jackknife error, so that std/sqrt(n) is its error like the others'; its
+    components are in ``samples``). ``std`` is the sample standard deviation (ddof = 1) of the repeats -- the error bars of
     figure 8; ``n`` the number of repeats; ``samples`` the repeats themselves (n, nt, nb),
     for the statistical comparison (:mod:`compare.consistency`). ``w_max``: mean and std over repeats of the
     largest |w| over the bins at each time (figure 8d).
@@ -84,6 +107,11 @@ class EnsembleProfiles:
             samples[name] = a
             mean[name] = a.mean(axis=0)
             std[name] = a.std(axis=0, ddof=1) if len(runs) > 1 else np.zeros_like(mean[name])
+        for name in G_COMPONENTS:
+            if name not in samples:
+                samples[name] = np.stack([r.field(name)[:nt] for r in runs])
+        mean["g"], se = fluidity_jackknife(samples)
+        std["g"] = se * np.sqrt(len(runs))  # so that std/sqrt(n) is its error, like the rest
         wm = np.stack([np.nanmax(np.abs(r.w[:nt]), axis=1) for r in runs])
         wstd = wm.std(axis=0, ddof=1) if len(runs) > 1 else np.zeros(nt)
         return cls(runs[0].z, t, mean, std, len(runs), (wm.mean(axis=0), wstd),

@@ -13,8 +13,9 @@ phi there by construction; the relation says something only where phi and I are 
 by Phi(I): the transient. :func:`transient_test` fits, over every compared (t, z) of the
 ensemble, ``log F = c0 + c1 (phi - phi0) + c2 log(I/I_ref)`` (I the local inertial number
 gamma_dot d/sqrt(p/rho_*) of the same bin and time) and asks whether c2 = 0: Zhang & Kamrin
-predict it. Each (t, z) value is the ratio of the ensemble means over repeats (the g, Tg,
-p, phi of :class:`compare.ensemble.EnsembleProfiles`), and the errors of c0, c1, c2 and of
+predict it. Each (t, z) value is computed from the ensemble means over repeats of the
+components (u_z, w_z, the stresses, Tg, phi of :class:`compare.ensemble.EnsembleProfiles`:
+means first, ratios after), and the errors of c0, c1, c2 and of
 the residual scatter are jackknife errors over the repeats, which carry every correlation
 between bins and times of one repeat. :func:`steady_points` gives F per steady point of
 ``icidr fit`` (g = (V0/H)/mu, the imposed rate) with the delta-method error.
@@ -82,22 +83,28 @@ def _lsq(phi, I, F, phi0, I_ref):
 
 
 def _cells(samples: dict, idx, d: float, rho: float):
-    """phi, I, F of the ensemble means over the repeats ``idx`` (flattened (t, z))."""
-    m = {k: np.nanmean(samples[k][idx], axis=0) for k in ("phi", "g", "Tg", "p", "mu")}
-    gd = m["g"] * m["mu"]
+    """phi, I, F from the means over the repeats ``idx`` (flattened (t, z)): g from the mean
+    components (:func:`compare.coarse_grain.fluidity`), I = gamma_dot d/sqrt(p/rho*)."""
+    from compare.coarse_grain import fluidity
+    from compare.ensemble import G_COMPONENTS
+
+    m = {k: np.nanmean(np.asarray(samples[k])[idx], axis=0) for k in NEED}
+    g = fluidity(*(m[k] for k in G_COMPONENTS))
     with np.errstate(invalid="ignore", divide="ignore"):
-        I = gd * d / np.sqrt(m["p"] / rho)
-    return m["phi"].ravel(), I.ravel(), kinematic_ratio(m["g"], m["Tg"], d).ravel()
+        I = np.hypot(m["u_z"], m["w_z"]) * d / np.sqrt(m["p"] / rho)
+    return m["phi"].ravel(), I.ravel(), kinematic_ratio(g, m["Tg"], d).ravel()
+
+
+NEED = ("phi", "Tg", "u_z", "w_z", "normal_difference", "shear_stress", "p")
 
 
 def transient_test(ens, case, t_min: float = 0.0) -> KinematicTest | None:
     """The fit of the module doc over the ensemble's times > ``t_min``; None without the
     fields or with fewer than 3 repeats."""
-    need = ("phi", "g", "Tg", "p", "mu")
-    if ens.n < 3 or not all(k in ens.samples for k in need):
+    if ens.n < 3 or not all(k in ens.samples for k in NEED):
         return None
     sel = np.asarray(ens.t) > t_min
-    samples = {k: np.asarray(ens.samples[k])[:, sel] for k in need}
+    samples = {k: np.asarray(ens.samples[k])[:, sel] for k in NEED}
     d = float(np.mean(case.dem.diameters))
     rho, phi0 = case.dem.density, case.cell.phi0
     n = ens.n

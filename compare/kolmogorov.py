@@ -129,8 +129,7 @@ def _repeat_series(prof) -> dict:
     """Per-frame bin series (nf, nb) of one repeat."""
     tau = prof.shear_stress
     return {"phi": prof.phi, "u": prof.u, "Tg": prof.Tg, "p": prof.p, "tau": tau,
-            "shear_rate": prof.u_z, "balance_tau": tau - prof.rho * prof.u * prof.w,
-            "mu_local": prof.mu}
+            "shear_rate": prof.u_z, "balance_tau": tau - prof.rho * prof.u * prof.w}
 
 
 def measure(case, repeat_dirs) -> Measured:

@@ -284,9 +284,12 @@ def fluctuation_section(ens: EnsembleProfiles, case, stat: dict) -> list[str]:
              "mass in each bin, Tg = W/(2M) (RSS_x/nu_x + RSS_z/nu_z), about the within-bin "
              "linear fit of vx(z) and the bin mean of vz of that repeat and frame, with the "
              "degrees of freedom of the fitted mean restored (compare/coarse_grain.py); "
-             "`g_mean`, `g_std`: fluidity g = gamma_dot/mu, gamma_dot = sqrt(u_z^2 + w_z^2) "
-             "by centred differences of the bin means over the neighbouring bins, mu = "
-             "||tau||/p of the same bin and frame. Stresses here (p, shear_stress, mu, g) are "
+             "`g_mean`, `g_std`: fluidity g = gamma_dot/mu of the repeat means of the "
+             "components (means first, the ratio after: single noisy bins and frames bias "
+             "norms upward), gamma_dot = sqrt(u_z^2 + w_z^2) by centred differences of the "
+             "bin means over the neighbouring bins, mu = ||tau||/p; `g_std` = sqrt(R) times "
+             "its jackknife error over the R repeats, so that g_std/sqrt(R) is its error as "
+             "for the other columns. Stresses here (p, shear_stress, mu, g) are "
              "the dumps' per-atom contact virial plus the kinetic part about each bin's own "
              "mean velocity, not the slab files' (whose kinetic part is about V0 z/H).", ""]
     kin = fluidity.transient_test(ens, case)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from compare.coarse_grain import bin_fields, n_bins, shear_rate
+from compare.coarse_grain import bin_fields, fluidity, n_bins, shear_rate
 from compare.frames import Frame, stack
 from compare.kernel import kernel_fields
 
@@ -282,7 +282,8 @@ def test_fluidity_of_a_linear_profile_with_a_known_stress_ratio():
     p = bin_fields(fr, bin_height=h, method="centre")
     np.testing.assert_allclose(p.mu, tau0 / p0, rtol=1e-12)
     np.testing.assert_allclose(p.gamma_dot, 1 / H, rtol=1e-12)
-    np.testing.assert_allclose(p.g, p0 / (tau0 * H), rtol=1e-12)
+    g = fluidity(p.u_z, p.w_z, p.normal_difference, p.shear_stress, p.p)
+    np.testing.assert_allclose(g, p0 / (tau0 * H), rtol=1e-12)
     # w_z counts in the rate: w = 0.01 sin(2 pi z/H) adds its centred difference
     k = 2 * np.pi / H
     fr2 = Frame(y=y, vx=y / H, vy=0.01 * np.sin(k * y), radius=r, mass=np.pi * r * r,
@@ -290,4 +291,15 @@ def test_fluidity_of_a_linear_profile_with_a_known_stress_ratio():
     q = bin_fields(fr2, bin_height=h, method="centre")
     wz = 0.01 * np.sin(k * h) / h * np.cos(k * zc)  # centred difference of the sine, exact
     np.testing.assert_allclose(q.w_z[0], wz, atol=1e-14)
-    np.testing.assert_allclose(q.g[0], np.hypot(1 / H, wz) * p0 / tau0, rtol=1e-10)
+    g = fluidity(q.u_z, q.w_z, q.normal_difference, q.shear_stress, q.p)
+    np.testing.assert_allclose(g[0], np.hypot(1 / H, wz) * p0 / tau0, rtol=1e-10)
+    # a normal-stress difference counts in ||tau||: sxx - szz = 2 n0 gives mu = hypot(n0, tau0)/p0
+    n0 = 0.3
+    st2 = st.copy()
+    st2[:, 0] -= n0 * a
+    st2[:, 1] += n0 * a
+    f3 = Frame(y=y, vx=y / H, vy=np.zeros_like(y), radius=r, mass=np.pi * r * r, lx=lx,
+               ly=H, stress=st2, stress_bias="contact")
+    q3 = bin_fields(f3, bin_height=h, method="centre")
+    g3 = fluidity(q3.u_z, q3.w_z, q3.normal_difference, q3.shear_stress, q3.p)
+    np.testing.assert_allclose(g3, p0 / (np.hypot(-n0, tau0) * H), rtol=1e-12)

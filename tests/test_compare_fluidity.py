@@ -20,13 +20,16 @@ def synthetic(rng, c2, n=10, noise=0.05):
     F = np.exp(-1.0 + 8.0 * (phi - 0.78) + c2 * np.log(I / 0.12))
     g = I / mu  # gamma_dot = I sqrt(p/rho)/d = I
     Tg = 0.5 * (g / F) ** 2
-    s = {k: [] for k in ("phi", "g", "Tg", "p", "mu")}
+    s = {k: [] for k in ("phi", "Tg", "u_z", "w_z", "normal_difference", "shear_stress",
+                         "p")}
     for _ in range(n):
         s["phi"].append(phi + 0.002 * rng.normal(size=phi.shape))
-        s["g"].append(g * (1 + noise * rng.normal(size=g.shape)))
+        s["u_z"].append(I * (1 + noise * rng.normal(size=g.shape)))  # gamma_dot = I
+        s["w_z"].append(np.zeros(g.shape))
         s["Tg"].append(Tg * (1 + noise * rng.normal(size=g.shape)))
         s["p"].append(np.full(g.shape, p))
-        s["mu"].append(np.full(g.shape, mu))
+        s["normal_difference"].append(np.zeros(g.shape))
+        s["shear_stress"].append(np.full(g.shape, mu * p))
     s = {k: np.array(v) for k, v in s.items()}
     return EnsembleProfiles(z, t, {k: v.mean(0) for k, v in s.items()}, {}, n, (), 2.0, 30.0,
                             s)
@@ -80,3 +83,29 @@ def test_temperature_law_recovers_a_power_law_with_honest_errors():
     assert abs(np.mean(est) - 1.6) < 3 * np.std(est) / np.sqrt(len(est))
     assert abs(np.std(est) / np.mean(err) - 1) < 0.15
     assert temperature_law(pts[:2]) is None
+
+
+def test_fluidity_of_the_mean_components_is_unbiased_and_its_jackknife_error_honest():
+    from compare.coarse_grain import fluidity
+    from compare.ensemble import fluidity_jackknife
+
+    rng = np.random.default_rng(3)
+    uz, p, tau = 1 / 30, 0.07, 0.028  # true g = uz p/tau = 0.0833
+    est, err, naive = [], [], []
+    for _ in range(300):
+        n = 10
+        s = {"u_z": uz + 0.01 * rng.normal(size=(n, 1, 4)),
+             "w_z": 0.01 * rng.normal(size=(n, 1, 4)),
+             "normal_difference": 0.01 * rng.normal(size=(n, 1, 4)),
+             "shear_stress": tau + 0.01 * rng.normal(size=(n, 1, 4)),
+             "p": p + 0.005 * rng.normal(size=(n, 1, 4))}
+        g, se = fluidity_jackknife(s)
+        est.append(g[0, 0]), err.append(se[0, 0])
+        naive.append(np.mean(fluidity(*(s[k][:, 0, 0] for k in ("u_z", "w_z",
+                                                                "normal_difference",
+                                                                "shear_stress", "p")))))
+    true = uz * p / tau
+    est = np.array(est)
+    assert abs(est.mean() - true) < 3 * est.std() / np.sqrt(len(est)) + 0.01 * true
+    assert abs(est.std() / np.sqrt(np.mean(np.square(err))) - 1) < 0.2
+    assert np.mean(naive) - true > 10 * est.std() / np.sqrt(len(est))  # per-repeat norms: biased
