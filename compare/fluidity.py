@@ -11,7 +11,9 @@ diameter, so
 In steady homogeneous shear phi, I, g and Tg are all functions of I, so F is a function of
 phi there by construction; the relation says something only where phi and I are not tied
 by Phi(I): the transient. :func:`transient_test` fits, over every compared (t, z) of the
-ensemble, ``log F = c0 + c1 (phi - phi0) + c2 log(I/I_ref)`` (I the local inertial number
+ensemble, ``log F = c0 + c1 (phi - phi0) + c2 log(I/I_ref)`` (weighted by the errors of
+log F; only values whose local shear rate is known to 10 %: its noise enters g and I alike
+and would bias c2 upward) (I the local inertial number
 gamma_dot d/sqrt(p/rho_*) of the same bin and time) and asks whether c2 = 0: Zhang & Kamrin
 predict it. Each (t, z) value is computed from the ensemble means over repeats of the
 components (u_z, w_z, the stresses, Tg, phi of :class:`compare.ensemble.EnsembleProfiles`:
@@ -35,6 +37,9 @@ def kinematic_ratio(g, Tg, d: float = 1.0):
         return np.where(Tg > 0, g * d / np.sqrt(2 * np.where(Tg > 0, Tg, 1.0)), np.nan)
 
 
+MAX_REL_SE_RATE = 0.1  # values whose local shear rate is known to better than 10 % only
+
+
 @dataclass
 class KinematicTest:
     """The fit log F = c0 + c1 (phi - phi0) + c2 log(I/I_ref) over the transient."""
@@ -42,10 +47,10 @@ class KinematicTest:
     coef: np.ndarray  # c0, c1, c2
     se: np.ndarray  # jackknife over repeats
     coef_phi_only: np.ndarray  # c0, c1 without the I term
-    rms_phi_only: float  # rms residual of log F about F(phi) alone
-    rms_phi_only_se: float
-    rms_noise: float  # rms of the jackknife SE of the log F values (the noise level)
+    chi2_phi_only: float  # mean squared residual about F(phi) alone, in SE units
+    chi2_phi_only_se: float
     n_values: int
+    n_dropped: int  # values left out: rate not known to MAX_REL_SE_RATE, or not finite
     n_repeats: int
     I_ref: float
     phi0: float
@@ -58,28 +63,31 @@ class KinematicTest:
     def markdown(self) -> list[str]:
         c, s = self.coef, self.se
         return [
-            f"Kinematic fluidity relation (Zhang & Kamrin 2017), F = g d/sqrt(2 Tg): least "
-            f"squares of log F = c0 + c1 (phi - {self.phi0:g}) + c2 log(I/{self.I_ref:.3g}) "
-            f"over {self.n_values} (t, z) values of the transient (t > 0), errors jackknifed "
-            f"over the {self.n_repeats} repeats:", "",
+            f"Kinematic fluidity relation (Zhang & Kamrin 2017), F = g d/sqrt(2 Tg): weighted "
+            f"least squares (weights 1/SE^2 of log F) of log F = c0 + c1 (phi - {self.phi0:g}) "
+            f"+ c2 log(I/{self.I_ref:.3g}) over {self.n_values} (t > 0, z) values of the "
+            f"transient ({self.n_dropped} left out: local shear rate not known to "
+            f"{100 * MAX_REL_SE_RATE:g} %, where its noise, shared by g and I, would bias c2), "
+            f"errors jackknifed over the {self.n_repeats} repeats:", "",
             "| | c0 | c1 | c2 (I dependence) |", "|---|---|---|---|",
             f"| fit | {c[0]:.4f} ± {s[0]:.4f} | {c[1]:.2f} ± {s[1]:.2f} | "
             f"{c[2]:.4f} ± {s[2]:.4f} ({self.z_I:+.1f} SE) |", "",
             f"F(phi) alone: exp({self.coef_phi_only[0]:.3f} + {self.coef_phi_only[1]:.2f} "
-            f"(phi - {self.phi0:g})); rms residual of log F about it {self.rms_phi_only:.4f} "
-            f"± {self.rms_phi_only_se:.4f} against a noise level (rms SE of log F) of "
-            f"{self.rms_noise:.4f}. Zhang & Kamrin predict c2 = 0 and a residual at the noise "
-            "level.", ""]
+            f"(phi - {self.phi0:g})); mean squared residual about it "
+            f"{self.chi2_phi_only:.2f} ± {self.chi2_phi_only_se:.2f} SE^2 (1 if F is a "
+            "function of phi alone; bins of one time are correlated, so read it as a guide). "
+            "Zhang & Kamrin predict c2 = 0.", ""]
 
 
-def _lsq(phi, I, F, phi0, I_ref):
-    ok = np.isfinite(phi) & np.isfinite(I) & np.isfinite(F) & (I > 0) & (F > 0)
-    y = np.log(F[ok])
-    X = np.stack([np.ones(ok.sum()), phi[ok] - phi0, np.log(I[ok] / I_ref)], 1)
-    c = np.linalg.lstsq(X, y, rcond=None)[0]
-    c2 = np.linalg.lstsq(X[:, :2], y, rcond=None)[0]
-    rms = float(np.sqrt(np.mean((y - X[:, :2] @ c2) ** 2)))
-    return c, c2, rms, ok
+def _lsq(phi, I, F, phi0, I_ref, keep, wgt):
+    """Weighted fits over the values ``keep`` (weights ``wgt`` = 1/SE of log F)."""
+    y = np.log(F[keep])
+    w = wgt[keep]
+    X = np.stack([np.ones(keep.sum()), phi[keep] - phi0, np.log(I[keep] / I_ref)], 1)
+    c = np.linalg.lstsq(X * w[:, None], y * w, rcond=None)[0]
+    c2 = np.linalg.lstsq(X[:, :2] * w[:, None], y * w, rcond=None)[0]
+    chi2 = float(np.mean(((y - X[:, :2] @ c2) * w) ** 2))
+    return c, c2, chi2
 
 
 def _cells(samples: dict, idx, d: float, rho: float):
@@ -109,26 +117,30 @@ def transient_test(ens, case, t_min: float = 0.0) -> KinematicTest | None:
     rho, phi0 = case.dem.density, case.cell.phi0
     n = ens.n
     phi, I, F = _cells(samples, slice(None), d, rho)
-    I_ref = float(np.nanmedian(I[I > 0]))
-    c, c_phi, rms, ok = _lsq(phi, I, F, phi0, I_ref)
-    jc, jr, jlog = [], [], []
-    for k in range(n):
-        idx = [i for i in range(n) if i != k]
-        p_, I_, F_ = _cells(samples, idx, d, rho)
-        ck, _, rk, _ = _lsq(p_, I_, F_, phi0, I_ref)
-        jc.append(ck)
-        jr.append(rk)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            jlog.append(np.log(F_))
-    jc, jr, jlog = np.array(jc), np.array(jr), np.array(jlog)
+    loo = [_cells(samples, [i for i in range(n) if i != k], d, rho) for k in range(n)]
 
     def jk(a):
+        a = np.asarray(a)
         return np.sqrt((n - 1) / n * np.sum((a - a.mean(axis=0)) ** 2, axis=0))
 
-    se_log = jk(jlog)[ok]
-    return KinematicTest(c, jk(jc), c_phi, rms, float(jk(jr)),
-                         float(np.sqrt(np.nanmean(se_log ** 2))), int(ok.sum()), n, I_ref,
-                         phi0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        se_logF = jk([np.log(x[2]) for x in loo])
+        se_logI = jk([np.log(x[1]) for x in loo])
+    keep = (np.isfinite(phi) & np.isfinite(I) & np.isfinite(F) & (I > 0) & (F > 0) &
+            np.isfinite(se_logF) & (se_logF > 0) & (se_logI < MAX_REL_SE_RATE))
+    if keep.sum() < 4:
+        return None
+    wgt = np.where(keep, 1.0 / np.where(keep, se_logF, 1.0), 0.0)
+    I_ref = float(np.median(I[keep]))
+    c, c_phi, chi2 = _lsq(phi, I, F, phi0, I_ref, keep, wgt)
+    jc, jx = [], []
+    for p_, I_, F_ in loo:
+        ok = keep & np.isfinite(F_) & (F_ > 0) & (I_ > 0)
+        ck, _, xk = _lsq(p_, I_, F_, phi0, I_ref, ok, wgt)
+        jc.append(ck)
+        jx.append(xk)
+    return KinematicTest(c, jk(jc), c_phi, chi2, float(jk(jx)), int(keep.sum()),
+                         int(keep.size - keep.sum()), n, I_ref, phi0)
 
 
 def steady_points(points, d: float = 1.0) -> list[dict]:
@@ -191,3 +203,46 @@ def temperature_law_markdown(law) -> list[str]:
             f"{law['s_c']:.2g}, alpha = {law['alpha']:.3f} ± {law['s_alpha']:.3f} "
             f"(correlation {law['corr']:+.2f}), chi^2/dof {law['chi2']:.1f}/{law['dof']} "
             f"(p = {law['p_value']:.3g}).", ""]
+
+
+def local_ratios(samples: dict, t, case, material, law, idx=None) -> dict:
+    """DEM over local prediction of Tg and g per time, from the means over the repeats
+    ``idx`` of the components: at each bin the local I = gamma_dot d/sqrt(p/rho*) of the
+    DEM itself, Tg_loc = (p/rho*) c I^alpha (``law``: :func:`temperature_law`), g_loc =
+    gamma_dot/mu(I) (the material's (2.10)). -> {'Tg': (nt,), 'g': (nt,)}: the mean over
+    bins of log(DEM/local), so exp(.) - 1 is the typical relative excess."""
+    from compare.coarse_grain import fluidity
+    from compare.ensemble import G_COMPONENTS
+
+    n = len(samples["p"])
+    idx = list(range(n)) if idx is None else list(idx)
+    m = {k: np.nanmean(np.asarray(samples[k])[idx], axis=0) for k in NEED}
+    d, rho = float(np.mean(case.dem.diameters)), case.dem.density
+    gd = np.hypot(m["u_z"], m["w_z"])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        I = gd * d / np.sqrt(m["p"] / rho)
+        Tg_loc = m["p"] / rho * law["c"] * I ** law["alpha"]
+        g_loc = gd / np.asarray(material.mu(I), float)
+        g = fluidity(*(m[k] for k in G_COMPONENTS))
+        return {"Tg": np.nanmean(np.log(m["Tg"] / Tg_loc), axis=1),
+                "g": np.nanmean(np.log(g / g_loc), axis=1), "I": np.nanmean(I, axis=1)}
+
+
+def local_ratio_table(ens, case, material, law, times) -> list[str]:
+    """Markdown rows: exp(mean log(DEM/local)) of Tg and g per time, jackknife errors."""
+    samples = {k: np.asarray(ens.samples[k]) for k in NEED}
+    full = local_ratios(samples, ens.t, case, material, law)
+    n = ens.n
+    loo = [local_ratios(samples, ens.t, case, material, law,
+                        [i for i in range(n) if i != k]) for k in range(n)]
+    rows = ["| t | mean local I | Tg DEM / Tg_loc(I) | g DEM / g_loc(I) |", "|---|---|---|---|"]
+    for x in times:
+        j = int(np.argmin(np.abs(np.asarray(ens.t) - x)))
+        out = []
+        for key in ("Tg", "g"):
+            a = np.array([r[key][j] for r in loo])
+            se = np.sqrt((n - 1) / n * np.sum((a - a.mean()) ** 2))
+            v = np.exp(full[key][j])
+            out.append(f"{v:.3f} ± {v * se:.3f}")
+        rows.append(f"| {ens.t[j]:g} | {full['I'][j]:.3f} | {out[0]} | {out[1]} |")
+    return rows

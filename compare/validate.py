@@ -297,9 +297,10 @@ def fluctuation_section(ens: EnsembleProfiles, case, stat: dict) -> list[str]:
         stat["kinematic_fluidity"] = None
         return lines + ["Kinematic relation not tested: it needs >= 3 repeats.", ""]
     stat["kinematic_fluidity"] = {"coef": kin.coef.tolist(), "se": kin.se.tolist(),
-                                  "z_I": kin.z_I, "rms_phi_only": kin.rms_phi_only,
-                                  "rms_phi_only_se": kin.rms_phi_only_se,
-                                  "rms_noise": kin.rms_noise, "n_values": kin.n_values,
+                                  "z_I": kin.z_I, "coef_phi_only": kin.coef_phi_only.tolist(),
+                                  "chi2_phi_only": kin.chi2_phi_only,
+                                  "chi2_phi_only_se": kin.chi2_phi_only_se,
+                                  "n_values": kin.n_values, "n_dropped": kin.n_dropped,
                                   "I_ref": kin.I_ref}
     return lines + kin.markdown()
 

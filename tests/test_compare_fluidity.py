@@ -47,9 +47,10 @@ def test_transient_fit_finds_an_I_dependence_only_where_there_is_one(c2):
     assert abs(k.coef[1] - 8.0) < 3 * k.se[1] + 0.5
     if c2 == 0:
         assert abs(k.z_I) < 3
-        assert k.rms_phi_only < 2 * k.rms_noise  # F(phi) alone leaves only the noise
+        assert k.chi2_phi_only < 1.6  # F(phi) alone leaves only the noise
     else:
-        assert k.z_I > 10 and k.rms_phi_only > 3 * k.rms_noise
+        assert k.z_I > 10 and k.chi2_phi_only > 3
+    assert k.n_values + k.n_dropped == 8 * 15 and k.n_values > 100
     assert "Zhang & Kamrin" in "\n".join(k.markdown())
 
 
