@@ -102,9 +102,11 @@ def figure_8(ens: EnsembleProfiles, sols: dict, case, path, times=None) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
-    if times is None:
-        times = [t for t in ens.t if t > 0][:: max(1, len(ens.t) // 4)][:4] or list(ens.t)
+    if times is None:  # chosen among the compared times (extra frames do not move them)
+        tc = compared_times(ens, case).t
+        times = [t for t in tc if t > 0][:: max(1, len(tc) // 4)][:4] or list(tc)
     nz_fine = max(sols)
     sol = sols[nz_fine]
     fig, axs = plt.subplots(2, 3, figsize=(14, 8))
@@ -131,6 +133,7 @@ def figure_8(ens: EnsembleProfiles, sols: dict, case, path, times=None) -> None:
         a.set(xlabel=lab, ylabel=r"$\hat z$")
         if name in ens.mean:
             a.set_xscale("log")
+            a.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     for a, lab in zip(ax[:3], (r"$\phi$", r"$\hat u$", r"$\hat w$")):
         a.set(xlabel=lab, ylabel=r"$\hat z$")
     ax[0].legend(fontsize=6)
