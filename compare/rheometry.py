@@ -10,11 +10,14 @@ steady window (the last ``dem.steady_window`` of the stage):
 * I = gamma_dot d / sqrt(p/rho_*) (1.1) with gamma_dot = V0/H, the rate Lees–Edwards
   imposes; the slope of the time-averaged slab velocities is reported beside it as a
   shear-banding check (``gamma_dot``, the column's meaning since protocol 1);
-* the granular temperature per unit mass Tg = <kinetic_energy>/sum m, with
-  ``kinetic_energy`` = sum m |v - V0 y/H|^2/2 of ``compute temp/deform`` (LAMMPS's T_L
-  times (2N - 2)/2): the estimator of :mod:`compare.coarse_grain` for a uniform steady
-  shear, where the mean flow is the imposed V0 y/H (no degrees of freedom are fitted: the
-  profile is imposed, and LAMMPS's 2N - 2 only enters T_L), with its error like mu's;
+* the granular temperature per unit mass Tg: the estimator of :mod:`compare.coarse_grain`
+  (about each bin's own mean flow, within-bin shear removed, degrees of freedom restored)
+  on the ``steady.dump`` frames of the window, its mass-weighted mean over the bins per
+  frame, averaged over frames and repeats with its error like mu's -- the same Tg as the
+  transient's, so that Tg_loc(I) applies there. (``kinetic_energy``/sum m of
+  ``series.csv``, about the imposed V0 y/H, also counts the mean flow's own slow
+  departures from V0 y/H and the velocity correlations longer than a bin: 9 % more at
+  phi0 = 0.78, see the README);
 * errors by the delta method: mu and I are linearised about the means, giving one
   correlated series each per repeat (g_t = (n.tau_t - mu p_t)/p, h_t = -I (p_t - p)/(2p));
   their standard errors come from the integrated autocorrelation time within each repeat
@@ -36,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from compare.timeseries import drift_p_value, ensemble_mean, standard_error
-from dem.lees_edwards import cell_length, shear_rate, total_mass
+from dem.lees_edwards import cell_length, shear_rate
 from dem.outputs import read_series_csv, read_slabs
 
 DRIFT_QUANTITIES = ("p", "mu", "kinetic_energy")
@@ -55,6 +58,7 @@ class RepeatSeries:
     slab_z: np.ndarray
     slab_u: np.ndarray
     slab_phi: np.ndarray
+    Tg: np.ndarray | None = None  # per steady.dump frame: bin (mass-weighted) mean of Tg
 
     @property
     def p(self):
@@ -74,7 +78,20 @@ def read_repeat(rdir, case) -> RepeatSeries:
     t0 = float(np.min(s["step"][st])) * case.dem.dt - float(s["t"][st][0])
     return RepeatSeries(s["t"][st], s["pxx"][st], s["pyy"][st], s["pxy"][st],
                         s["kinetic_energy"][st], sl["step"] * case.dem.dt - t0, sl["z"],
-                        sl["u"], sl["phi"])
+                        sl["u"], sl["phi"], steady_temperature(rdir, case))
+
+
+def steady_temperature(rdir, case) -> np.ndarray | None:
+    """Per frame of ``steady.dump``: the mass-weighted bin mean of the granular temperature
+    (:mod:`compare.coarse_grain`, the case's bins); None without the dump."""
+    from compare.coarse_grain import bin_fields
+    from compare.ensemble import repeat_frames
+
+    if not (Path(rdir) / "steady.dump").is_file():
+        return None
+    prof = bin_fields(repeat_frames(rdir, "steady"), bin_height=case.compare.bin_height,
+                      method=case.compare.phi_method)
+    return np.nansum(prof.Tg * prof.rho, axis=1) / np.sum(prof.rho, axis=1)
 
 
 def _window(t, t_end, w, k=0):
@@ -155,8 +172,8 @@ def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
     em_mu, em_I = ensemble_mean(lin.g), ensemble_mean(lin.h)
     em_sum = ensemble_mean([a + b for a, b in zip(lin.g, lin.h)])
     em_p = ensemble_mean([r.p[m] for r, m in zip(reps, sel)])
-    mass = total_mass(case)
-    em_T = ensemble_mean([r.kinetic_energy[m] / mass for r, m in zip(reps, sel)])
+    have_T = all(r.Tg is not None and len(r.Tg) > 1 for r in reps)
+    em_T = ensemble_mean([r.Tg for r in reps]) if have_T else None
     cov = 0.5 * (em_sum.se ** 2 - em_mu.se ** 2 - em_I.se ** 2)
     # shear-banding check and phi uniformity from the slab averages over the window
     slopes, phis, nonu = [], [], []
@@ -177,7 +194,8 @@ def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
         per.append({"repeat": k, "I": one.I, "sI": standard_error(one.h[0]), "mu": one.mu,
                     "smu": standard_error(one.g[0]), "p": one.p,
                     "gamma_dot": float(slopes[k]),
-                    "Tg": float(em_T.repeat_means[k]), "sTg": float(em_T.repeat_se[k])})
+                    "Tg": float(em_T.repeat_means[k]) if em_T else float("nan"),
+                    "sTg": float(em_T.repeat_se[k]) if em_T else float("nan")})
     return Measurement(
         phi0=phi0, I=lin.I, mu=lin.mu, p=lin.p, sI=em_I.se, smu=em_mu.se, sp=em_p.se,
         cov_I_mu=float(cov), N1_over_p=2 * lin.N / lin.p, gamma_dot=float(slopes.mean()),
@@ -186,7 +204,8 @@ def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
         phi_nonuniformity=float(np.mean(nonu)), n_samples=int(sum(m.sum() for m in sel)),
         n_repeats=n, tau_int=float(np.median(em_mu.tau) * dt_row),
         se_from="between" if em_mu.se > em_mu.se_within else "within",
-        drift_p=drift_tests(reps, case), repeats=per, Tg=em_T.mean, sTg=em_T.se)
+        drift_p=drift_tests(reps, case), repeats=per,
+        Tg=em_T.mean if em_T else float("nan"), sTg=em_T.se if em_T else float("nan"))
 
 
 def drift_tests(reps: list[RepeatSeries], case) -> dict:

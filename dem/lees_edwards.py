@@ -27,11 +27,6 @@ def cell_length(case) -> float:
     return float(disk_areas(case).mean() * case.dem.n_particles / (case.cell.H * case.cell.phi0))
 
 
-def total_mass(case) -> float:
-    """Mass of all disks: rho_* times their area (equal numbers of each size)."""
-    return float(case.dem.density * disk_areas(case).mean() * case.dem.n_particles)
-
-
 def shear_rate(case) -> float:
     """Mean shear rate V0/H of the cell (the engineering strain rate of ``fix deform``)."""
     return V0 / case.cell.H

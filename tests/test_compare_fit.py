@@ -88,15 +88,14 @@ def _ar1(rng, n, rho=0.8):
     return lfilter([1.0], [1.0, -rho], rng.standard_normal(n)) * np.sqrt(1 - rho ** 2)
 
 
-def synthetic_repeat(rng, p=0.1, tau=0.04, noise=0.01, n1=0.0, ke_noise=0.0):
+def synthetic_repeat(rng, p=0.1, tau=0.04, noise=0.01, n1=0.0):
     t = np.arange(1, 1001) * 0.1
     pp = p + noise * _ar1(rng, len(t))
     N = n1 * p + noise * _ar1(rng, len(t))  # (pyy - pxx)/2
     S = tau + noise * _ar1(rng, len(t))
-    ke = 1 + (ke_noise * _ar1(rng, len(t), rho=0.9) if ke_noise else 0 * t)
     ts = np.arange(1, 101) * 1.0
     z = (np.arange(15) + 0.5) * 2.0
-    return RepeatSeries(t, pxx=pp - N, pyy=pp + N, pxy=-S, kinetic_energy=ke,
+    return RepeatSeries(t, pxx=pp - N, pyy=pp + N, pxy=-S, kinetic_energy=1 + 0 * t,
                         slab_t=ts, slab_z=z, slab_u=np.tile(z / 30, (100, 1)),
                         slab_phi=np.full((100, 15), 0.78))
 
@@ -128,19 +127,20 @@ def test_rheometry_errors_are_honest():
     assert emp > 0 and abs(np.mean(cov) / emp - 1) < 0.35
 
 
-def test_steady_granular_temperature_is_kinetic_energy_per_mass_with_an_honest_error():
-    from dem.lees_edwards import cell_length, total_mass
+def test_steady_granular_temperature_is_the_frame_mean_with_an_honest_error():
+    from dataclasses import replace
 
-    M = total_mass(CASE)  # rho_* phi0 L H
-    assert M == pytest.approx(0.78 * 30 * cell_length(CASE), rel=1e-12)
     rng = np.random.default_rng(8)
     Tg, sTg = [], []
-    for _ in range(60):
-        m = measure(0.78, [synthetic_repeat(rng, ke_noise=0.05) for _ in range(5)], CASE)
+    for _ in range(60):  # 26 frames a repeat, AR(1) in time, true mean 1e-3
+        reps = [replace(synthetic_repeat(rng), Tg=1e-3 * (1 + 0.05 * _ar1(rng, 26, 0.5)))
+                for _ in range(5)]
+        m = measure(0.78, reps, CASE)
         Tg.append(m.Tg), sTg.append(m.sTg)
         assert len(m.repeats) == 5 and all("Tg" in r for r in m.repeats)
     Tg, sTg = np.array(Tg), np.array(sTg)
-    assert abs(Tg.mean() - 1 / M) < 3 * Tg.std(ddof=1) / np.sqrt(len(Tg))
+    assert abs(Tg.mean() - 1e-3) < 3 * Tg.std(ddof=1) / np.sqrt(len(Tg))
+    assert np.isnan(measure(0.78, [synthetic_repeat(rng) for _ in range(3)], CASE).Tg)  # no dump
     assert abs(Tg.std(ddof=1) / np.sqrt(np.mean(sTg ** 2)) - 1) < 0.25
     # points.csv: the public columns keep their order, Tg and sTg come last
     from compare.fit import POINT_COLUMNS, SteadyPoint, points_csv
