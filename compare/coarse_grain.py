@@ -38,15 +38,17 @@ Conventions, stated once:
   over the disks i of the bin with weights c_i = w_i m_i (w_i the share of disk i in the
   bin, 1 with ``method="centre"``), zeta_i = y_i - z_bin, M = sum c_i, W = sum w_i; the
   x fit is the within-bin weighted linear fit of vx(zeta), so a linear u(z) inside the
-  bin is mean flow, not fluctuation. nu_x = W - tr[(X^T C X)^-1 X^T C^2 M^-1 X] (X = [1,
-  zeta]) and nu_z = W - sum w_i^2 m_i / M are the residual degrees of freedom: for
+  bin is mean flow, not fluctuation. nu_x = W - tr[(X^T C X)^-1 X^T D X] (X = [1, zeta],
+  C = diag(c_i), D = diag(w_i^2 m_i)) and nu_z = W - sum w_i^2 m_i / M are the residual
+  degrees of freedom: for
   independent fluctuations with equipartition, var(v_i) = kT/m_i per component, E[RSS] =
   nu kT exactly, so E[Tg] = kT W/M = sum c_i <|v_i'|^2>/(2 M) (for w_i = 1: nu_x = n - 2,
   nu_z = n - 1, and Tg = sum m|v - vbar|^2/(2 sum m) with the fitted mean's n/(n - p)
   restored). LAMMPS's temperatures (``compute temp/deform`` in ``series.csv``) are T_L =
-  sum m|v - V0 y/H|^2/(2N - 2) over the whole cell, an energy per degree of freedom: for
-  a uniform steady shear Tg = T_L (N - 1)/sum m, i.e. T_L / m_mean up to 1/N
-  (``kinetic_energy``/sum m exactly).
+  sum m|v - V0 y/H|^2/(2N - 2) over the whole cell, an energy per degree of freedom:
+  ``kinetic_energy``/sum m = T_L (N - 1)/sum m (~ T_L/m_mean) has Tg's normalisation but is
+  about the imposed V0 y/H, not each bin's mean (5-20 % above the bin Tg in steady shear,
+  the README's "Fluctuations").
 * Fluidity (:func:`fluidity`): g = gamma_dot/mu from averaged components, with
   :attr:`Profiles.u_z`, :attr:`Profiles.w_z` (centred differences of the bin means).
 
@@ -121,12 +123,6 @@ class Profiles:
     def w_z(self) -> np.ndarray:
         """dw/dz per bin, centred difference as :attr:`u_z` (periodic, no jump)."""
         return _centred_z(self.w, self.bin_height, jump=0.0)
-
-    @property
-    def gamma_dot(self) -> np.ndarray:
-        """Local shear rate 2||S|| = sqrt(u_z^2 + w_z^2) (ERRATA 1: ||S|| = |(u_z, w_z)|/2
-        in the shear cell; the rate of (1.1) and of mu = ||tau||/p)."""
-        return np.hypot(self.u_z, self.w_z)
 
     @property
     def normal_difference(self) -> np.ndarray:

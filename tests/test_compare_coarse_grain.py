@@ -281,7 +281,7 @@ def test_fluidity_of_a_linear_profile_with_a_known_stress_ratio():
                ly=H, stress=st, stress_bias="contact")
     p = bin_fields(fr, bin_height=h, method="centre")
     np.testing.assert_allclose(p.mu, tau0 / p0, rtol=1e-12)
-    np.testing.assert_allclose(p.gamma_dot, 1 / H, rtol=1e-12)
+    np.testing.assert_allclose(np.hypot(p.u_z, p.w_z), 1 / H, rtol=1e-12)
     g = fluidity(p.u_z, p.w_z, p.normal_difference, p.shear_stress, p.p)
     np.testing.assert_allclose(g, p0 / (tau0 * H), rtol=1e-12)
     # w_z counts in the rate: w = 0.01 sin(2 pi z/H) adds its centred difference
