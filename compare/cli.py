@@ -86,8 +86,10 @@ def _kolmogorov(args) -> int:
         s = run_kolmogorov(case, out, fit_dir=args.fit, progress=not args.quiet,
                            workers=args.workers, repeats=args.repeats)
     fb, cr = s["force_balance"], s["creep"]
-    print(f"icidr kolmogorov: force balance chi^2 = {fb['chi2']:.1f}/{fb['dof']} (p = "
-          f"{fb['p_value']:.3f}); creep where |tau|/p < mu_s: "
+    fb_text = (f"chi^2 = {fb['chi2']:.1f}/{fb['dof']} (p = {fb['p_value']:.3f})" if fb else
+               "not tested (fewer than 3 repeats)")
+    print(f"icidr kolmogorov: {'steady' if s['steady'] else 'DRIFTS'}; force balance "
+          f"{fb_text}; creep where |tau|/p < mu_s: "
           + (f"{cr['rate']:.5f} +- {cr['rate_se']:.5f} ({cr['bins']} bins)" if cr["bins"]
              else "no sub-yield bins") + f"\nicidr kolmogorov: report in {out / 'report.md'}")
     if s["repeats_failed"]:

@@ -13,7 +13,10 @@ rho* phi F/k; the constant goes into tau_bar). :func:`force_balance` evaluates i
 measured phi piecewise constant on the bins, averaged over each bin exactly (the bin average
 of cos(kz) is cos(k z_j) sinc(kh/2): 0.73 % below the point value for h = 2, H = 30), and
 judges the measured tau_j - (tau_bar + balance_j) by chi^2 over the bins with tau_bar fitted
-(nb - 1 degrees of freedom).
+(nb - 1 degrees of freedom). Where the state still drifts, the same balance with the
+measured momentum change, d/dz (s_xz - rho u w) = d(rho u)/dt - rho* phi (F sin kz - a)
+(d(rho u)/dt per bin the least-squares slope over the window, per repeat), is the full x
+momentum balance; the report gives both.
 
 Measured profiles (:func:`measure`): the ``steady.dump`` frames of the last
 ``dem.steady_window`` of every repeat, coarse-grained into bins (:mod:`compare.coarse_grain`:
@@ -110,6 +113,23 @@ def force_balance(tau, tau_se, phi, h, F, k, rho=1.0) -> BalanceTest:
                        float(1 - np.sin(k * h / 2) / (k * h / 2)))
 
 
+def balance_test(m, case, *, acceleration: bool = False) -> BalanceTest | None:
+    """:func:`force_balance` of the measured tau = s_xz - rho u w (``acceleration``: less
+    the integrated d(rho u)/dt). Errors from the scatter of the repeats' time means after
+    removing each repeat's mean over the bins: a repeat's stress level (its tau(0), which
+    the test fits) is common to its bins and is not an error of the profile's shape. None
+    with fewer than 3 repeats."""
+    reps = m.corrected_reps if acceleration else m.balance_reps
+    if reps is None or len(reps) < 3:
+        return None
+    R = len(reps)
+    shape = reps - reps.mean(axis=1, keepdims=True)
+    se = shape.std(axis=0, ddof=1) / np.sqrt(R)
+    F, k = case.forcing.amplitude, 2 * np.pi * case.forcing.mode / case.cell.H
+    return force_balance(reps.mean(0), se, m.mean["phi"], m.bin_height, F, k,
+                         case.dem.density)
+
+
 # ---------------------------------------------------------------- measured profiles
 
 @dataclass
@@ -123,6 +143,10 @@ class Measured:
     balance_tau_se: np.ndarray
     drift_p: dict
     bin_height: float
+    accel: np.ndarray | None = None  # d(rho u)/dt per bin over the window (mean of repeats)
+    accel_se: np.ndarray | None = None
+    balance_reps: np.ndarray | None = None  # (R, nb) time means of s_xz - rho u w
+    corrected_reps: np.ndarray | None = None  # the same less int_0^z d(rho u)/dt dz
 
 
 def _repeat_series(prof) -> dict:
@@ -139,13 +163,22 @@ def measure(case, repeat_dirs) -> Measured:
     from compare.ensemble import repeat_frames
     from compare.timeseries import ensemble_mean
 
-    series, reps = [], []
+    series, reps, acc = [], [], []
     for d in repeat_dirs:
         prof = bin_fields(repeat_frames(d, "steady"), bin_height=case.compare.bin_height,
                           method=case.compare.phi_method)
         series.append(_repeat_series(prof))
         reps.append(rheometry.read_repeat(d, case))
+        t = np.asarray(prof.t, float)  # least-squares slope of the momentum over the window
+        acc.append(np.polyfit(t - t.mean(), prof.rho * prof.u, 1)[0])
     z = prof.z
+    h = prof.bin_height
+    acc = np.array(acc)
+    cum = np.cumsum(acc, axis=1) * h - 0.5 * acc * h  # bin averages of int_0^z, per repeat
+    R = len(acc)
+
+    def sem(a):
+        return a.std(axis=0, ddof=1) / np.sqrt(R) if R > 1 else np.zeros(a.shape[1])
     nb = len(z)
     mean, se = {}, {}
     for name in series[0]:
@@ -155,8 +188,12 @@ def measure(case, repeat_dirs) -> Measured:
             m[j], s[j] = em.mean, em.se
         mean[name], se[name] = m, s
     bt, bts = mean.pop("balance_tau"), se.pop("balance_tau")
+    # per repeat: the time mean of tau less the integrated momentum change (both from the
+    # same frames, so their correlation is in the scatter of the repeats)
+    corrected = np.array([np.mean(r["balance_tau"], axis=0) for r in series]) - cum
     return Measured(z, mean, se, len(series), int(series[0]["phi"].shape[0]), bt, bts,
-                    rheometry.drift_tests(reps, case), prof.bin_height)
+                    rheometry.drift_tests(reps, case), prof.bin_height, acc.mean(0), sem(acc),
+                    np.array([np.mean(r["balance_tau"], axis=0) for r in series]), corrected)
 
 
 # ---------------------------------------------------------------- local prediction
@@ -297,7 +334,8 @@ def figure(m: Measured, loc: Local, bal: BalanceTest, case, path, mu_s: float) -
         if pred is not None:
             a.plot(pred, loc.z, "r-", label="local mu(I), Phi(I)")
         a.set(xlabel=lab)
-    ax[3].plot(bal.prediction, m.z, "b--", label="force balance")
+    if bal is not None:
+        ax[3].plot(bal.prediction, m.z, "b--", label="force balance")
     ax[3].plot(mu_s * m.mean["p"], m.z, ":", color="0.5", label=r"$\pm\mu_s p$")
     ax[3].plot(-mu_s * m.mean["p"], m.z, ":", color="0.5")
     ax[0].set(ylabel="z")
@@ -328,7 +366,7 @@ def _material(case, fit_dir):
 
 
 def report(case, m: Measured, loc: Local, bal: BalanceTest, cr: dict, mat, source: str,
-           timings: dict, alpha: float) -> str:
+           timings: dict, alpha: float, bal_acc: BalanceTest | None = None) -> str:
     n_tests = len(m.drift_p)
     a = alpha / max(n_tests, 1)
     steady = all(v > a for v in m.drift_p.values())
@@ -344,12 +382,22 @@ def report(case, m: Measured, loc: Local, bal: BalanceTest, cr: dict, mat, sourc
         f"**{'steady' if steady else 'DRIFTS'}** (smallest p = "
         f"{min(m.drift_p.values()):.3g}).", "",
         "![profiles](profiles.png)", "",
-        "## Force balance", "", *bal.markdown(),
+        "## Force balance", "", "Errors: the scatter of the repeats' time means, each "
+        "repeat's mean over the bins removed (its stress level is fitted as tau(0)); with "
+        f"{m.n_repeats} repeats the chi^2 has estimated variances (heavier tail).", "",
+        "Steady form (d(rho u)/dt = 0):", "",
+        *(bal.markdown() if bal is not None else ["Not tested: fewer than 3 repeats.", ""]),
+        *(["With the measured momentum change d(rho u)/dt over the window (largest "
+           f"|d(rho u)/dt| {np.max(np.abs(m.accel)):.2e} ± "
+           f"{m.accel_se[np.argmax(np.abs(m.accel))]:.1e} per time unit; its integral "
+           "subtracted from tau in each repeat):", "", *bal_acc.markdown()]
+          if bal_acc is not None else []),
         "## Local prediction", "",
         f"mu(I), Phi(I) of {source} (mu_s {mat.mu_s:.4g}, mu_d {mat.mu_d:.4g}, I0 "
         f"{mat.I0:.4g}, phi_c {mat.phi_c:.4g}, a {mat.a:.4g}); no free parameter: p = "
         f"{loc.p:.5f} (DEM mean p {np.mean(m.mean['p']):.5f}), tau_bar = {loc.tau_bar:.5f} "
-        f"(DEM {bal.tau_bar:.5f} ± {bal.tau_bar_se:.5f}); plug (|tau|/p <= mu_s) over "
+        + (f"(DEM {bal.tau_bar:.5f} ± {bal.tau_bar_se:.5f})" if bal is not None else "")
+        + "; plug (|tau|/p <= mu_s) over "
         f"{100 * np.mean(loc.plug):.1f} % of the height." + (
             "" if loc.solved else " **The local equations have no solution here** (the "
             "solver did not converge: the numbers above are its last iterate)."), "",
@@ -414,8 +462,8 @@ def run_kolmogorov(case, out_dir, *, fit_dir=None, progress=True, workers=None,
         raise RuntimeError("no repeat finished")
     m = measure(case, good)
     F, k = case.forcing.amplitude, 2 * np.pi * case.forcing.mode / case.cell.H
-    bal = force_balance(m.balance_tau, m.balance_tau_se, m.mean["phi"], m.bin_height, F, k,
-                        case.dem.density)
+    bal = balance_test(m, case)
+    bal_acc = balance_test(m, case, acceleration=True)
     mat = _material(case, fit_dir)
     tg = tg_relation(Path(fit_dir) / "points.csv") if fit_dir is not None else None
     loc = local_prediction(case, mat, u_mean=float(np.mean(m.mean["u"])), tg_of_I=tg)
@@ -425,9 +473,16 @@ def run_kolmogorov(case, out_dir, *, fit_dir=None, progress=True, workers=None,
     figure(m, loc, bal, case, out / "profiles.png", mat.mu_s)
     source = f"`{fit_dir}`" if fit_dir is not None else "the case's [material]"
     write_text_atomic(out / "report.md", report(case, m, loc, bal, cr, mat, source, timings,
-                                                case.compare.drift_alpha))
-    summary = {"force_balance": {"chi2": bal.chi2, "dof": bal.dof, "p_value": bal.p_value,
-                                 "tau_bar": bal.tau_bar, "tau_bar_se": bal.tau_bar_se},
+                                                case.compare.drift_alpha, bal_acc))
+    summary = {"force_balance": None if bal is None else {
+                   "chi2": bal.chi2, "dof": bal.dof, "p_value": bal.p_value,
+                   "tau_bar": bal.tau_bar, "tau_bar_se": bal.tau_bar_se},
+               "force_balance_with_acceleration": None if bal_acc is None else {
+                   "chi2": bal_acc.chi2, "dof": bal_acc.dof, "p_value": bal_acc.p_value,
+                   "tau_bar": bal_acc.tau_bar, "max_abs_accel": float(np.max(np.abs(
+                       m.accel)))},
+               "steady": all(v > case.compare.drift_alpha / max(len(m.drift_p), 1)
+                             for v in m.drift_p.values()),
                "creep": cr, "drift_p": m.drift_p, "local": {"p": loc.p, "tau_bar": loc.tau_bar,
                                                            "plug_fraction": float(
                                                                np.mean(loc.plug))},
@@ -436,6 +491,5 @@ def run_kolmogorov(case, out_dir, *, fit_dir=None, progress=True, workers=None,
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float))
     if not failed:
         finish_results(out, [p for p in out.iterdir() if p.is_file()], "icidr kolmogorov")
-    _say(f"force balance chi^2 = {bal.chi2:.1f}/{bal.dof} (p = {bal.p_value:.3f}); report "
-         f"{out / 'report.md'}", progress)
+    _say(f"report {out / 'report.md'}", progress)
     return summary

@@ -106,7 +106,7 @@ def test_creep_and_profiles_csv():
     assert len(lines) == NB + 1
 
 
-TINY = ["dem.n_particles=100", "cell.H=6.0", "dem.repeats=2", "dem.steady_time=6.0",
+TINY = ["dem.n_particles=100", "cell.H=6.0", "dem.repeats=3", "dem.steady_time=6.0",
         "dem.steady_window=3.0", "dem.prepare_time=1.0", "dem.steady_dump_interval=0.5",
         "forcing.amplitude=0.1"]
 
@@ -126,7 +126,7 @@ def test_icidr_kolmogorov_end_to_end_at_tiny_size(tmp_path, capsys):
     head = (out / "profiles.csv").read_text().splitlines()[0].split(",")
     assert head == list(PROFILE_COLUMNS)
     s = __import__("json").loads((out / "summary.json").read_text())
-    assert s["repeats_ok"] == 2 and s["force_balance"]["dof"] == 2  # 3 bins
+    assert s["repeats_ok"] == 3 and s["force_balance"]["dof"] == 2  # 3 bins
     assert "force balance chi^2" in capsys.readouterr().out
     # an unforced case is refused in one line, before any run
     assert icidr_main(args[:-2] + ["--set", "forcing.amplitude=0.0"]) == 2
@@ -136,7 +136,7 @@ def test_icidr_kolmogorov_end_to_end_at_tiny_size(tmp_path, capsys):
 def test_forced_cell_stress_passes_the_force_balance_and_a_wrong_force_fails(tmp_path):
     """N = 250, H = 10, 4 repeats: the measured tau(z) against the slab-averaged force
     balance, judged by chi^2 over the bins; the same profile against 0.6 F is rejected."""
-    from compare.kolmogorov import measure
+    from compare.kolmogorov import balance_test, measure
     from dem import run_ensemble
 
     case = load_case(packaged_case("kolmogorov"), {
@@ -146,11 +146,10 @@ def test_forced_cell_stress_passes_the_force_balance_and_a_wrong_force_fails(tmp
                        progress=False)
     assert all(r.ok for r in res.repeats)
     m = measure(case, [r.dir for r in res.repeats])
-    k = 2 * np.pi / case.cell.H
-    bal = force_balance(m.balance_tau, m.balance_tau_se, m.mean["phi"], m.bin_height, 0.2, k)
-    wrong = force_balance(m.balance_tau, m.balance_tau_se, m.mean["phi"], m.bin_height,
-                          0.12, k)
-    amp = np.ptp(bal.prediction)
-    assert amp > 8 * np.median(m.balance_tau_se)  # the test has power
+    # the full x momentum balance (the measured d(rho u)/dt of the window included)
+    bal = balance_test(m, case, acceleration=True)
+    wrong = balance_test(m, case.replace({"forcing.amplitude": 0.12}), acceleration=True)
+    se = m.corrected_reps.std(axis=0, ddof=1) / 2
+    assert np.ptp(bal.prediction) > 8 * np.median(se)  # the test has power
     assert bal.p_value > 0.001, (bal.chi2, bal.dof, bal.residual_se)
     assert wrong.p_value < 1e-4, (wrong.chi2, wrong.dof)
