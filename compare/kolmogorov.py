@@ -303,6 +303,17 @@ def profiles_csv(m: Measured) -> str:
     return "\n".join(lines) + "\n"
 
 
+def local_rate_at(m: Measured, mat, case) -> np.ndarray:
+    """u_z that mu(I) gives at the DEM's own measured tau and p of each bin (0 where
+    |tau|/p <= mu_s): the local law without its own prediction of the stresses."""
+    r = np.abs(m.mean["tau"]) / m.mean["p"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        I = np.where(r > mat.mu_s, mat.I0 * (r - mat.mu_s) / np.maximum(mat.mu_d - r, 1e-12),
+                     0.0)
+    d = float(np.mean(case.dem.diameters))
+    return np.sign(m.mean["tau"]) * I * np.sqrt(m.mean["p"] / case.dem.density) / d
+
+
 def creep(m: Measured, mu_s: float) -> dict:
     """The DEM's |u_z| in the bins where its own |tau|/p < mu_s (the local plug)."""
     ratio = np.abs(m.mean["tau"]) / m.mean["p"]
@@ -401,11 +412,12 @@ def report(case, m: Measured, loc: Local, bal: BalanceTest, cr: dict, mat, sourc
         f"{100 * np.mean(loc.plug):.1f} % of the height." + (
             "" if loc.solved else " **The local equations have no solution here** (the "
             "solver did not converge: the numbers above are its last iterate)."), "",
-        "| z | phi DEM | phi local | u_z DEM | u_z local | abs(tau)/p DEM | Tg DEM | Tg local |",
-        "|---|---|---|---|---|---|---|---|"]
+        "| z | phi DEM | phi local | u_z DEM | u_z local | u_z local at the DEM's tau, p | "
+        "abs(tau)/p DEM | Tg DEM | Tg local |",
+        "|---|---|---|---|---|---|---|---|---|"]
     H = case.cell.H
     edges = np.linspace(0, H, len(m.z) + 1)
-    idx = np.clip(np.searchsorted(loc.z, m.z), 0, len(loc.z) - 1)
+    at_dem = local_rate_at(m, mat, case)
 
     def binavg(f):
         if f is None:
@@ -417,9 +429,9 @@ def report(case, m: Measured, loc: Local, bal: BalanceTest, cr: dict, mat, sourc
         tg = f"{lTg[j]:.3e}" if lTg is not None else "(no fit)"
         lines.append(f"| {z:g} | {m.mean['phi'][j]:.4f} ± {m.se['phi'][j]:.4f} | "
                      f"{lphi[j]:.4f} | {m.mean['shear_rate'][j]:+.4f} ± "
-                     f"{m.se['shear_rate'][j]:.4f} | {lsr[j]:+.4f} | {ratio[j]:.3f} | "
+                     f"{m.se['shear_rate'][j]:.4f} | {lsr[j]:+.4f} | {at_dem[j]:+.4f} | "
+                     f"{ratio[j]:.3f} | "
                      f"{m.mean['Tg'][j]:.3e} ± {m.se['Tg'][j]:.1e} | {tg} |")
-    del idx
     lines += ["", "## Creep where the local law has a plug", ""]
     if cr["bins"]:
         lines.append(f"Bins with the DEM's |tau|/p < mu_s = {mat.mu_s:.4g}: {cr['bins']} "
