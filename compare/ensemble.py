@@ -9,6 +9,7 @@ time and bin.
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,8 +32,10 @@ def fluidity_jackknife(samples: dict, idx=None):
     idx = list(range(n)) if idx is None else list(idx)
 
     def g_of(ix):
-        return fluidity(*(np.nanmean(np.asarray(samples[k])[ix], axis=0)
-                          for k in G_COMPONENTS))
+        with warnings.catch_warnings():  # bins empty in every repeat stay NaN, silently
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return fluidity(*(np.nanmean(np.asarray(samples[k])[ix], axis=0)
+                              for k in G_COMPONENTS))
 
     g = g_of(idx)
     m = len(idx)
