@@ -10,6 +10,14 @@ steady window (the last ``dem.steady_window`` of the stage):
 * I = gamma_dot d / sqrt(p/rho_*) (1.1) with gamma_dot = V0/H, the rate Lees–Edwards
   imposes; the slope of the time-averaged slab velocities is reported beside it as a
   shear-banding check (``gamma_dot``, the column's meaning since protocol 1);
+* the granular temperature per unit mass Tg: the estimator of :mod:`compare.coarse_grain`
+  (about each bin's own mean flow, within-bin shear removed, degrees of freedom restored)
+  on the ``steady.dump`` frames of the window, its mass-weighted mean over the bins per
+  frame, averaged over frames and repeats with its error like mu's -- the same Tg as the
+  transient's, so that Tg_loc(I) applies there. (``kinetic_energy``/sum m of
+  ``series.csv``, about the imposed V0 y/H, also counts the mean flow's own slow
+  departures from V0 y/H and the velocity correlations longer than a bin: 9 % more at
+  phi0 = 0.78, see the README);
 * errors by the delta method: mu and I are linearised about the means, giving one
   correlated series each per repeat (g_t = (n.tau_t - mu p_t)/p, h_t = -I (p_t - p)/(2p));
   their joint covariance (SE(mu), SE(I), cov(I, mu)) is one estimate, either the
@@ -52,6 +60,7 @@ class RepeatSeries:
     slab_z: np.ndarray
     slab_u: np.ndarray
     slab_phi: np.ndarray
+    Tg: np.ndarray | None = None  # per steady.dump frame: bin (mass-weighted) mean of Tg
 
     @property
     def p(self):
@@ -71,7 +80,20 @@ def read_repeat(rdir, case) -> RepeatSeries:
     t0 = float(np.min(s["step"][st])) * case.dem.dt - float(s["t"][st][0])
     return RepeatSeries(s["t"][st], s["pxx"][st], s["pyy"][st], s["pxy"][st],
                         s["kinetic_energy"][st], sl["step"] * case.dem.dt - t0, sl["z"],
-                        sl["u"], sl["phi"])
+                        sl["u"], sl["phi"], steady_temperature(rdir, case))
+
+
+def steady_temperature(rdir, case) -> np.ndarray | None:
+    """Per frame of ``steady.dump``: the mass-weighted bin mean of the granular temperature
+    (:mod:`compare.coarse_grain`, the case's bins); None without the dump."""
+    from compare.coarse_grain import bin_fields
+    from compare.ensemble import repeat_frames
+
+    if not (Path(rdir) / "steady.dump").is_file():
+        return None
+    prof = bin_fields(repeat_frames(rdir, "steady"), bin_height=case.compare.bin_height,
+                      method=case.compare.phi_method)
+    return np.nansum(prof.Tg * prof.rho, axis=1) / np.sum(prof.rho, axis=1)
 
 
 def _window(t, t_end, w, k=0):
@@ -137,6 +159,8 @@ class Measurement:
     se_from: str  # 'within' (autocorrelation) or 'between' (repeat scatter)
     drift_p: dict = field(default_factory=dict)  # test -> p-value
     repeats: list = field(default_factory=list)  # per repeat: dict(I, sI, mu, smu, p, ...)
+    Tg: float = float("nan")  # granular temperature per unit mass (module doc)
+    sTg: float = float("nan")
 
 
 def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
@@ -149,6 +173,8 @@ def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
     lin = linearise(reps, sel, gamma_dot=gd, d=d, rho=rho)
     joint = ensemble_covariance(lin.g, lin.h)                 # (mu, I)
     em_p = ensemble_mean([r.p[m] for r, m in zip(reps, sel)])
+    have_T = all(r.Tg is not None and len(r.Tg) > 1 for r in reps)
+    em_T = ensemble_mean([r.Tg for r in reps]) if have_T else None
     # shear-banding check and phi uniformity from the slab averages over the window
     slopes, phis, nonu = [], [], []
     for r in reps:
@@ -167,7 +193,9 @@ def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
         one = linearise([r], [m], gamma_dot=gd, d=d, rho=rho)
         per.append({"repeat": k, "I": one.I, "sI": standard_error(one.h[0]), "mu": one.mu,
                     "smu": standard_error(one.g[0]), "p": one.p,
-                    "gamma_dot": float(slopes[k])})
+                    "gamma_dot": float(slopes[k]),
+                    "Tg": float(em_T.repeat_means[k]) if em_T else float("nan"),
+                    "sTg": float(em_T.repeat_se[k]) if em_T else float("nan")})
     return Measurement(
         phi0=phi0, I=lin.I, mu=lin.mu, p=lin.p, sI=float(joint.se[1]), smu=float(joint.se[0]),
         sp=em_p.se, cov_I_mu=float(joint.cov[0, 1]), N1_over_p=2 * lin.N / lin.p, gamma_dot=float(slopes.mean()),
@@ -176,7 +204,8 @@ def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
         phi_nonuniformity=float(np.mean(nonu)), n_samples=int(sum(m.sum() for m in sel)),
         n_repeats=n, tau_int=float(np.median([integrated_time(x) for x in lin.g]) * dt_row),
         se_from=joint.source,
-        drift_p=drift_tests(reps, case), repeats=per)
+        drift_p=drift_tests(reps, case), repeats=per,
+        Tg=em_T.mean if em_T else float("nan"), sTg=em_T.se if em_T else float("nan"))
 
 
 def drift_tests(reps: list[RepeatSeries], case) -> dict:

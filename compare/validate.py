@@ -15,7 +15,8 @@ DEM mean = iCIDR at ``compare.alpha``, and (7) what the ensemble constrains
 ``fig8_sensitivity.png``).
 
 Files written atomically into ``out_dir``: ``report.md``, ``fig8.png``, ``errors.csv``,
-``dem_profiles.csv`` (mean and std per time and bin), ``summary.json``, ``icidr_nz<N>.nc``,
+``dem_profiles.csv`` (mean and std per time and bin of phi, u, w, p, shear_stress, mu, the
+granular temperature Tg and the fluidity g), ``summary.json``, ``icidr_nz<N>.nc``,
 and the DEM repeats under ``dem/``.
 """
 
@@ -78,7 +79,14 @@ def dem_ensemble_profiles(case, dem_dir: Path, repeats, *, progress=True):
     return chk.ensemble
 
 
+def compared_times(ens: EnsembleProfiles, case) -> EnsembleProfiles:
+    """The ensemble at the case's output times only: the errors, the noise floor and the
+    statistic keep their times when ``dem.transient_dump_interval`` adds frames."""
+    return ens.at_times(case.output_times, 0.5 * case.dem.dt + 1e-9)
+
+
 def compare_to(ens: EnsembleProfiles, sol, case) -> ErrorTable:
+    ens = compared_times(ens, case)
     return relative_errors(ens.z, ens.t, ens.mean, sol.z, sol.t,
                            {"phi": sol.phi, "u": sol.u, "w": sol.w},
                            bin_height=ens.bin_height, phi0=case.cell.phi0, V0=1.0,
@@ -87,14 +95,19 @@ def compare_to(ens: EnsembleProfiles, sol, case) -> ErrorTable:
 
 def figure_8(ens: EnsembleProfiles, sols: dict, case, path, times=None) -> None:
     """(a-c) phi, u, w profiles at several times: DEM mean +- std (circles) vs iCIDR (lines);
-    (d) |w|max vs t: DEM max over bins vs iCIDR (max over the same bins, and pointwise)."""
+    (d) |w|max vs t: DEM max over bins vs iCIDR (max over the same bins, and pointwise);
+    (e, f) the DEM's granular temperature Tg and fluidity g at the same times (no iCIDR
+    counterpart: a local theory has neither field)."""
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
-    if times is None:
-        times = [t for t in ens.t if t > 0][:: max(1, len(ens.t) // 4)][:4] or list(ens.t)
+    if times is None:  # chosen among the compared times (extra frames do not move them)
+        tc = compared_times(ens, case).t
+        times = [t for t in tc if t > 0][:: max(1, len(tc) // 4)][:4] or list(tc)
     nz_fine = max(sols)
     sol = sols[nz_fine]
-    fig, ax = plt.subplots(1, 4, figsize=(15, 4))
+    fig, axs = plt.subplots(2, 3, figsize=(14, 8))
+    ax = [axs[0, 0], axs[0, 1], axs[0, 2], axs[1, 2], axs[1, 0], axs[1, 1]]
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for c, t in zip(colors, times):
         i = int(np.argmin(np.abs(ens.t - t)))
@@ -108,6 +121,16 @@ def figure_8(ens: EnsembleProfiles, sols: dict, case, path, times=None) -> None:
                 if nz != nz_fine:
                     jj = int(np.argmin(np.abs(s.t - t)))
                     a.plot(getattr(s, name)[jj], s.z, ":", color=c)
+        for a, name in zip(ax[4:], ("Tg", "g")):
+            if name in ens.mean:
+                a.errorbar(ens.mean[name][i], ens.z, xerr=ens.std[name][i], fmt="o-", ms=4,
+                           color=c, mfc="none", lw=0.6, label=f"DEM t = {ens.t[i]:g}")
+    for a, name, lab in zip(ax[4:], ("Tg", "g"), (r"$T_g$ (per unit mass)",
+                                                   r"$g = \dot\gamma/\mu$")):
+        a.set(xlabel=lab, ylabel=r"$\hat z$")
+        if name in ens.mean:
+            a.set_xscale("log")
+            a.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     for a, lab in zip(ax[:3], (r"$\phi$", r"$\hat u$", r"$\hat w$")):
         a.set(xlabel=lab, ylabel=r"$\hat z$")
     ax[0].legend(fontsize=6)
@@ -265,6 +288,37 @@ def statistical_section(case, data, model, sol, out: Path, *, sens=True, repeats
                   *sn.markdown(s), "", "![What Figure 8 constrains](fig8_sensitivity.png)", ""]
         summary["fisher"] = s.as_dict()
     return summary, lines
+
+
+def fluctuation_section(ens: EnsembleProfiles, case, stat: dict) -> list[str]:
+    """Report lines on Tg and g (and ``stat['kinematic_fluidity']``): what the columns
+    are, which stresses, and the Zhang–Kamrin test (:mod:`compare.fluidity`)."""
+    from compare import fluidity
+
+    lines = ["## Fluctuations: granular temperature and fluidity", "",
+             "`dem_profiles.csv` columns `Tg_mean`, `Tg_std`: granular temperature per unit "
+             "mass in each bin, Tg = W/(2M) (RSS_x/nu_x + RSS_z/nu_z), about the within-bin "
+             "linear fit of vx(z) and the bin mean of vz of that repeat and frame, with the "
+             "degrees of freedom of the fitted mean restored (compare/coarse_grain.py); "
+             "`g_mean`, `g_std`: fluidity g = gamma_dot/mu of the repeat means of the "
+             "components (means first, the ratio after: single noisy bins and frames bias "
+             "norms upward), gamma_dot = sqrt(u_z^2 + w_z^2) by centred differences of the "
+             "bin means over the neighbouring bins, mu = ||tau||/p; `g_std` = sqrt(R) times "
+             "its jackknife error over the R repeats, so that g_std/sqrt(R) is its error as "
+             "for the other columns. Stresses here (p, shear_stress, mu, g) are "
+             "the dumps' per-atom contact virial plus the kinetic part about each bin's own "
+             "mean velocity, not the slab files' (whose kinetic part is about V0 z/H).", ""]
+    kin = fluidity.transient_test(ens, case)
+    if kin is None:
+        stat["kinematic_fluidity"] = None
+        return lines + ["Kinematic relation not tested: it needs >= 3 repeats.", ""]
+    stat["kinematic_fluidity"] = {"coef": kin.coef.tolist(), "se": kin.se.tolist(),
+                                  "z_I": kin.z_I, "coef_phi_only": kin.coef_phi_only.tolist(),
+                                  "chi2_phi_only": kin.chi2_phi_only,
+                                  "chi2_phi_only_se": kin.chi2_phi_only_se,
+                                  "n_values": kin.n_values, "n_dropped": kin.n_dropped,
+                                  "I_ref": kin.I_ref}
+    return lines + kin.markdown()
 
 
 def verdict(table: ErrorTable, tolerance: float) -> str:
@@ -482,7 +536,8 @@ def _validate(case, out_dir, *, progress, workers, repeats, steady_from, sensiti
     with _timed(timings, "analysis (coarse-graining, errors)"):
         chk = checked_ensemble(case, res.repeats, rerun=ensemble if rerun_damaged else None,
                                say=(lambda m: _say(m, True)) if progress else None)
-        ens = chk.ensemble
+        full = chk.ensemble  # every frame (dem.transient_dump_interval adds some)
+        ens = compared_times(full, case)  # the case's output times: the compared ones
         tables = {nz: compare_to(ens, s, case) for nz, s in sols.items()}
     nz_fine = max(sols)
     with _timed(timings, "statistics and sensitivity"):
@@ -491,8 +546,9 @@ def _validate(case, out_dir, *, progress, workers, repeats, steady_from, sensiti
             case, data, ForwardModel(case, data, nz=nz_fine), sols[nz_fine], out,
             sens=sensitivity, repeats=_intact_names(chk))
         pert = perturbation_errors(ens, sols[nz_fine], tables[nz_fine], case)
+        stat_lines += fluctuation_section(full, case, stat)
     with _timed(timings, "report (figure, files)"):
-        write_profile_files(ens, sols, tables[nz_fine], case, out)
+        write_profile_files(full, sols, tables[nz_fine], case, out)
     lammps_s = lammps_wall_seconds(res.repeats)
     summary = summary_dict(case, ens, tables, sols, chk, timings, lammps_s, pert, stat)
     summary["stale_removed"] = [p.name for p in stale]

@@ -25,7 +25,12 @@ Stages:
    ``dem.steady_dump_interval`` in the last ``dem.steady_window``; ``steady.restart``.
 3. ``transient``: velocities replaced by the ``[initial]`` field (``dem/velocity_field.py``),
    run to ``continuum.t_end``; ``transient.dump`` frames at ``case.output_times`` measured
-   from the replacement (t = 0 is the first frame); ``transient.restart``.
+   from the replacement (t = 0 is the first frame), and every ``dem.transient_dump_interval``
+   when that is > 0; ``transient.restart``.
+
+With ``forcing.amplitude`` F > 0 both shearing stages add the body force of the Kolmogorov
+cell, f_x = m F sin(2 pi n y/H) less its instantaneous mean (``fix addforce`` with an
+atom-style variable, :func:`_forcing`); with F = 0 (the default) the deck is unchanged.
 
 Each shearing stage writes ``series_<stage>.dat`` (``fix ave/time`` averages over
 ``dem.series_interval`` of samples every SERIES_NEVERY steps): pressure (Pxx + Pyy)/2, Pxy,
@@ -38,6 +43,8 @@ of about ``dem.slab_height``): centre-counted density, mean velocity and stress 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from icidr.case import CaseError
 from icidr.provenance import versions
@@ -104,7 +111,12 @@ def schedule(case) -> Schedule:
     steady_frames = tuple(range(window_start, steady_end + 1, k))
     t_end = case.continuum.t_end
     transient_end = steady_end + max(1, _steps(t_end, dt))
-    tr = sorted({steady_end + _steps(t, dt) for t in case.output_times})
+    tr = {steady_end + _steps(t, dt) for t in case.output_times}
+    if d.transient_dump_interval > 0:  # extra frames (figures, fluctuations), same clock
+        n_extra = int(np.floor(t_end / d.transient_dump_interval + 1e-9))
+        tr |= {steady_end + _steps(i * d.transient_dump_interval, dt)
+               for i in range(n_extra + 1)}  # i*interval: the output times' own steps
+    tr = sorted(tr)
     n_int = _every(d.series_interval, dt)
     return Schedule(dt, hot, prep_end, window_start, steady_end, transient_end,
                     steady_frames, tuple(tr), n_int,
@@ -161,7 +173,24 @@ def _shear_block(case, sch: Schedule, stage: str) -> list[str]:
         f"c_press[4] c_temp_deform c_ke_tot c_ke_rot c_press[1] c_press[2] "
         f"file series_{stage}.dat",
         *_slabs(case, sch, stage),
+        *_forcing(case),
         *_thermo(sch, "c_temp_deform c_press c_press[4]"),
+    ]
+
+
+def _forcing(case) -> list[str]:
+    """Kolmogorov forcing (``[forcing]``): f_x = m F sin(2 pi n y/H) on each disk minus m
+    times the instantaneous mean acceleration sum_j m_j F sin(2 pi n y_j/H)/sum_j m_j, so the
+    total force is zero every step (no drift of the centre of mass); none when F = 0."""
+    F, n = case.forcing.amplitude, case.forcing.mode
+    if F == 0:
+        return []
+    return [
+        f"variable kolmo_f atom mass*{F!r}*sin(2.0*PI*{n}*y/ly)  # forcing.amplitude, mode",
+        "compute kolmo_sum all reduce sum v_kolmo_f",
+        "variable kolmo_acc equal c_kolmo_sum/mass(all)  # the mean acceleration",
+        "variable kolmo_fx atom v_kolmo_f-mass*v_kolmo_acc  # mean force removed",
+        "fix kolmo all addforce v_kolmo_fx 0.0 0.0",
     ]
 
 

@@ -174,9 +174,25 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "slab_interval": Key(1.0, FLOAT, "averaging interval of the slabs_<stage>.dat rows "
                              "(a whole number of series intervals)",
                              "", check=_pos, allowed="> 0"),
+        "transient_dump_interval": Key(0.0, FLOAT, "extra transient.dump frames every this "
+                                       "time on [0, continuum.t_end] besides the output "
+                                       "times (0: none). For figures, movies and the "
+                                       "fluctuation fields; the comparisons and the "
+                                       "statistic keep the output times (e.g. 0.5: 41 "
+                                       "frames on [0, 20])", "sec. 6, fig. 8",
+                                       check=_nonneg, allowed=">= 0"),
         "replace_bin_height": Key(2.0, FLOAT, "height of the bins of the mean velocity about "
                                   "which fluctuations are kept at the velocity replacement",
                                   "sec. 6, app. C", check=_pos, allowed="> 0"),
+    },
+    "forcing": {
+        "amplitude": Key(0.0, FLOAT, "F: body force per unit mass f_x = F sin(2 pi n z/H) "
+                         "(Kolmogorov flow; 0: no forcing, the plain shear cell). The DEM "
+                         "removes the instantaneous mean force each step (no centre-of-mass "
+                         "drift); it acts in the steady stage and after", "issue 17 (beyond "
+                         "the paper)", check=_nonneg, allowed=">= 0"),
+        "mode": Key(1, int, "n: number of force periods across the cell height", "",
+                    check=lambda n: n >= 1, allowed=">= 1"),
     },
     "compare": {
         "bin_height": Key(2.0, FLOAT, "height of coarse-graining bins (grain diameters)",

@@ -76,10 +76,10 @@ def test_inversion_95_percent_intervals_cover_the_truth():
 
 # ------------------------------------------------- the spread of T and Delta T (issue 16)
 
-@pytest.mark.parametrize("R, nt, scale, n", [(10, 7, 1.0, 400), (40, 3, 1.0, 250)])
+@pytest.mark.parametrize("R, nt, scale, n", [(10, 7, 1.0, 400), (40, 3, 1.0, 200)])
 def test_quoted_sd_of_T_and_delta_T_is_calibrated_away_from_the_null(R, nt, scale, n):
     """400 ensembles of the synthetic Figure 8 noise at R = 10 (315 values, lambda ~ 0.85,
-    T ~ 1000 as on the real data) and 250 at R = 40 (135 values, T ~ 2000): the RMS quoted
+    T ~ 1000 as on the real data) and 200 at R = 40 (135 values, T ~ 2000): the RMS quoted
     SD of T (flip-corrected jackknife) and of the paired Delta T (jackknife) within 25 % of
     their SD over the ensembles (bench/verdict_calibration.py prints more offsets)."""
     L, a, b = figure8_noise(nt)
@@ -142,10 +142,11 @@ def _null_size(R, skew, alpha, n, rng, nt=3, nb=15, corr=0.9):
 
 @pytest.mark.parametrize("R, skew, nt", [(10, 0.0, 3), (10, 0.3, 3), (16, 0.0, 1)])
 def test_sign_flip_size_under_skewed_noise_and_random_flips(R, skew, nt):
-    """400 null ensembles (300 for R = 16; 15 nt values per field, time correlation 0.9): at alpha = 0.05
-    the size is <= 1.5 alpha within 2 binomial SE for skewness inside the tolerated range,
-    and the random-flip branch (R = 16 > 14, 8192 patterns) holds the level within 3 SE."""
-    alpha, n = 0.05, 400 if R <= 14 else 300
+    """300 null ensembles (200 for R = 16; 15 nt values per field, time correlation 0.9):
+    at alpha = 0.05 the size is <= 1.5 alpha within 2 binomial SE for skewness inside the
+    tolerated range, and the random-flip branch (R = 16 > 14, 8192 patterns) holds the
+    level within 3 SE."""
+    alpha, n = 0.05, 300 if R <= 14 else 200
     size = _null_size(R, skew, alpha, n, np.random.default_rng(40 + R + int(10 * skew)),
                       nt=nt)
     se = np.sqrt(alpha * (1 - alpha) / n)

@@ -146,3 +146,29 @@ def test_rheometry_errors_are_honest_and_joint():
     d2 = [(e - truth) @ np.linalg.solve(c, e - truth) for e, c in zip(est, covs)]
     cover = np.mean(np.array(d2) <= stats.chi2.ppf(0.95, 2))
     assert 0.88 <= cover <= 0.99, cover
+
+
+def test_steady_granular_temperature_is_the_frame_mean_with_an_honest_error():
+    from dataclasses import replace
+
+    rng = np.random.default_rng(8)
+    Tg, sTg = [], []
+    for _ in range(60):  # 26 frames a repeat, AR(1) in time, true mean 1e-3
+        reps = [replace(synthetic_repeat(rng), Tg=1e-3 * (1 + 0.05 * _ar1(rng, 26, 0.5)))
+                for _ in range(5)]
+        m = measure(0.78, reps, CASE)
+        Tg.append(m.Tg), sTg.append(m.sTg)
+        assert len(m.repeats) == 5 and all("Tg" in r for r in m.repeats)
+    Tg, sTg = np.array(Tg), np.array(sTg)
+    assert abs(Tg.mean() - 1e-3) < 3 * Tg.std(ddof=1) / np.sqrt(len(Tg))
+    assert np.isnan(measure(0.78, [synthetic_repeat(rng) for _ in range(3)], CASE).Tg)  # no dump
+    assert abs(Tg.std(ddof=1) / np.sqrt(np.mean(sTg ** 2)) - 1) < 0.25
+    # points.csv: the public columns keep their order, Tg and sTg come last
+    from compare.fit import POINT_COLUMNS, SteadyPoint, points_csv
+
+    head = points_csv([SteadyPoint.from_measurement(m)]).splitlines()[0].split(",")
+    assert head[:10] == ["phi0", "I", "sI", "mu", "smu", "phi", "sphi", "p", "gamma_dot",
+                         "n_samples"]
+    assert head[-2:] == ["Tg", "sTg"] and head == list(POINT_COLUMNS)
+    row = points_csv([SteadyPoint.from_measurement(m)]).splitlines()[1].split(",")
+    assert float(row[-2]) == pytest.approx(m.Tg, rel=1e-5)
