@@ -167,6 +167,23 @@ def min_p_value(R: int) -> float:
     return 2.0 / 2 ** R if R <= MAX_EXACT_REPEATS else 1.0 / N_RANDOM_FLIPS
 
 
+def flipped_statistics(E: np.ndarray, eps: np.ndarray, chunk: int = 1024) -> np.ndarray:
+    """T of the deviations ``E`` (R, m) under each sign pattern (rows of ``eps``)."""
+    return np.concatenate([hotelling_shrunk(eps[i:i + chunk, :, None] * E[None])[0]
+                           for i in range(0, len(eps), chunk)])
+
+
+def _verdict(p: float, R: int, alpha: float, min_repeats: int) -> tuple[str, str]:
+    """(verdict, reason): "too few repeats" below compare.min_repeats or when no p-value
+    could reach alpha, else consistent | inconsistent."""
+    if R < min_repeats:
+        return TOO_FEW, f"{R} repeats < compare.min_repeats = {min_repeats}"
+    if min_p_value(R) > alpha:
+        return TOO_FEW, (f"with {R} repeats the smallest sign-flip p-value is "
+                         f"{min_p_value(R):.3g} > alpha = {alpha:g}")
+    return (CONSISTENT if p > alpha else INCONSISTENT), ""
+
+
 def consistency_test(E: np.ndarray, *, alpha: float = 0.01, min_repeats: int = 8,
                      rng=0, chunk: int = 1024) -> Consistency:
     """Sign-flip test of "the mean of the rows of ``E`` (R, m) is zero" (module doc).
@@ -185,19 +202,11 @@ def consistency_test(E: np.ndarray, *, alpha: float = 0.01, min_repeats: int = 8
     t_obs, lam = hotelling_shrunk(E)
     chi = naive_chi2(E) / max(m, 1)
     eps = sign_patterns(R, rng)
-    Ts = np.concatenate([hotelling_shrunk(eps[i:i + chunk, :, None] * E[None])[0]
-                         for i in range(0, len(eps), chunk)])
+    Ts = flipped_statistics(E, eps, chunk)
     # ties within round-off count as >= (the global flip gives the identical T)
     p = float(np.mean(Ts >= t_obs * (1 - 1e-10)))
     sd = statistic_sd(E, flip_variance=float(np.var(Ts)), rng=rng)
-    reason = ""
-    if R < min_repeats:
-        verdict, reason = TOO_FEW, f"{R} repeats < compare.min_repeats = {min_repeats}"
-    elif min_p_value(R) > alpha:
-        verdict, reason = TOO_FEW, (f"with {R} repeats the smallest sign-flip p-value is "
-                                    f"{min_p_value(R):.3g} > alpha = {alpha:g}")
-    else:
-        verdict = CONSISTENT if p > alpha else INCONSISTENT
+    verdict, reason = _verdict(p, R, alpha, min_repeats)
     g, g_se = pooled_skewness(E)
     tol = tolerated_skewness(alpha)
     return Consistency(float(t_obs), p, alpha, verdict, R, m, float(lam), float(chi),
@@ -367,7 +376,7 @@ class GlobalTest:
 
 
 def global_test(Es: list, *, alpha: float = 0.01, min_repeats: int = 8, rng=0,
-                chunk: int = 256) -> GlobalTest:
+                chunk: int = 1024) -> GlobalTest:
     """One test of "every state's DEM mean is its prediction": T_global = sum_s T_s, each
     state's T with its own shrunk covariance, and the null by flipping repeat k in every
     state together (``Es``: per state the deviations (R, m_s), row k = repeat k in all).
@@ -383,17 +392,7 @@ def global_test(Es: list, *, alpha: float = 0.01, min_repeats: int = 8, rng=0,
         return GlobalTest(float("nan"), float("nan"), alpha, TOO_FEW, len(Es), R, 0,
                           f"{R} repeat(s): no covariance")
     eps = sign_patterns(R, rng)
-    Ts = np.zeros(len(eps))
-    for E in Es:
-        Ts += np.concatenate([hotelling_shrunk(eps[i:i + chunk, :, None] * E[None])[0]
-                              for i in range(0, len(eps), chunk)])
+    Ts = sum(flipped_statistics(E, eps, chunk) for E in Es)
     p = float(np.mean(Ts >= Ts[0] * (1 - 1e-10)))
-    reason = ""
-    if R < min_repeats:
-        verdict, reason = TOO_FEW, f"{R} repeats < compare.min_repeats = {min_repeats}"
-    elif min_p_value(R) > alpha:
-        verdict, reason = TOO_FEW, (f"with {R} repeats the smallest sign-flip p-value is "
-                                    f"{min_p_value(R):.3g} > alpha = {alpha:g}")
-    else:
-        verdict = CONSISTENT if p > alpha else INCONSISTENT
+    verdict, reason = _verdict(p, R, alpha, min_repeats)
     return GlobalTest(float(Ts[0]), p, alpha, verdict, len(Es), R, len(eps), reason)
