@@ -198,7 +198,8 @@ def measure(phi0: float, reps: list[RepeatSeries], case) -> Measurement:
                     "sTg": float(em_T.repeat_se[k]) if em_T else float("nan")})
     return Measurement(
         phi0=phi0, I=lin.I, mu=lin.mu, p=lin.p, sI=float(joint.se[1]), smu=float(joint.se[0]),
-        sp=em_p.se, cov_I_mu=float(joint.cov[0, 1]), N1_over_p=2 * lin.N / lin.p, gamma_dot=float(slopes.mean()),
+        sp=em_p.se, cov_I_mu=float(joint.cov[0, 1]), N1_over_p=2 * lin.N / lin.p,
+        gamma_dot=float(slopes.mean()),
         s_gamma_dot=sg, gamma_dot_nominal=gd, phi=float(np.mean(phis)),
         sphi=float(np.std(phis, ddof=1) / np.sqrt(n)) if n > 1 else 0.0,
         phi_nonuniformity=float(np.mean(nonu)), n_samples=int(sum(m.sum() for m in sel)),

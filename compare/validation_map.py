@@ -11,8 +11,8 @@ then share their steady states, so their transients are correlated with each oth
 the repeats within each state stay independent.
 
 Per state: the statistical verdict and p-value of ``validate`` (when it reports one;
-*uncorrected* for the number of states), the smallest detectable change of each material parameter (the marginal Fisher standard
-deviation), and the worst relative error of the paper's criterion. Beside them **one
+*uncorrected* for the number of states), T ± SD, the smallest detectable change of each
+material parameter (the marginal Fisher standard deviation), and the worst relative error of the paper's criterion. Beside them **one
 global test** of all states (:func:`compare.consistency.global_test`: T summed over states,
 repeat k flipped in every state together, valid because states that share steady states
 share the repeat index), the answer to "is iCIDR consistent with the DEM over the map" that
@@ -119,7 +119,7 @@ PARAMS = ("mu_s", "mu_d", "I0", "phi_c", "a")
 
 
 def markdown(rows, glob=None) -> str:
-    from compare.verdict import p_text
+    from compare.verdict import p_text, statistic_text
 
     lines = []
     if glob:
@@ -129,14 +129,15 @@ def markdown(rows, glob=None) -> str:
                      f"{glob['n_states']} states and {glob['n_repeats']} repeats"
                      if "statistic" in glob else f"{glob['verdict']} ({glob['reason']})")
                   + ". Per-state p-values below are uncorrected for the number of states.", ""]
-    lines += ["| state | phi0 | H | a-hat | repeats | statistical verdict | p (uncorrected) | worst rel. "
-             "error (field) | paper's < 2.5 % | smallest detectable change: " +
-             ", ".join(PARAMS) + " |", "|---" * 10 + "|"]
+    lines += ["| state | phi0 | H | a-hat | repeats | statistical verdict | p (uncorrected) | "
+              "T ± SD | worst rel. error (field) | paper's < 2.5 % | smallest detectable "
+              "change: " + ", ".join(PARAMS) + " |", "|---" * 11 + "|"]
     for r in rows:
         det = ", ".join(f"{r['detectable'][k]:.3g}" if k in r["detectable"] else "n/a"
                         for k in PARAMS)
         lines.append(f"| {r['state']} | {r['phi0']:g} | {r['H']:g} | {r['u_amplitude']:g} | "
-                     f"{r['repeats']} | {r['statistical_verdict']} | {p_text(r['p_value'], '.3g')} | "
+                     f"{r['repeats']} | {r['statistical_verdict']} | "
+                     f"{p_text(r['p_value'], '.3g')} | {statistic_text(r)} | "
                      f"{100 * r['worst_relative_error']:.2f} % ({r['worst_field']}) | "
                      f"{r['paper_criterion']} | {det} |")
     return "\n".join(lines) + "\n"

@@ -3,8 +3,8 @@
 Shared by ``icidr validate``, ``icidr invert`` and ``icidr loop``: for each prediction the
 test of :mod:`compare.consistency` (statistic T with its calibrated SD, sign-flip
 p-value, verdict at ``compare.alpha``, "too few repeats" below ``compare.min_repeats``), the
-paired difference T - T(first) with its jackknife SD, and the residuals DEM mean - iCIDR in units of their standard
-error (std/sqrt(R)) per field and time.
+paired difference T - T(first) with its jackknife SD, and the residuals DEM mean - iCIDR
+in units of their standard error (std/sqrt(R)) per field and time.
 """
 
 from __future__ import annotations
@@ -106,7 +106,8 @@ def per_field(data, mu, case) -> dict:
 
 def per_field_markdown(result: dict) -> list[str]:
     rows = ["Each field alone (diagnostic, same test; not corrected for three tests):", "",
-            "| field | values | T ± SD | mean t^2 | p-value | verdict |", "|---|---|---|---|---|---|"]
+            "| field | values | T ± SD | mean t^2 | p-value | verdict |",
+            "|---|---|---|---|---|---|"]
     for f, r in result["per_field"].items():
         rows.append(f"| {f} | {r['n_values']} | {statistic_text(r)} | "
                     f"{r['naive_chi2_per_value']:.2f} | {p_text(r['p_value'])} | {r['verdict']} |")
