@@ -43,7 +43,7 @@ def sd_part(n):
 def size_part(n, gammas):
     import numpy as np
 
-    from compare.consistency import INCONSISTENT, consistency_test
+    from compare.consistency import consistency_test
     from compare.synthetic import noise_covariance, skewed
 
     C = noise_covariance(7, 15, corr_time=0.9)

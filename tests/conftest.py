@@ -12,6 +12,15 @@ SMALL = ["dem.n_particles=100", "cell.H=6.0", "dem.repeats=2", "dem.ranks=1",
          "compare.validate_nz=[21]"]
 
 
+def copy_run(src, tmp_path):
+    """A private copy of a finished run directory (to damage or rerun)."""
+    import shutil
+
+    d = tmp_path / "v"
+    shutil.copytree(src, d)
+    return d
+
+
 def validate(out, *extra):
     args = ["validate", "fig8_validate", "--out", str(out), "--quiet", "--workers", "1"]
     for s in SMALL:

@@ -21,7 +21,7 @@ from icidr.provenance import is_complete
 
 from test_reliability import not_root, one_line
 
-from conftest import SMALL, validate  # noqa: E402  (the small validate run: conftest.py)
+from conftest import SMALL, copy_run, validate  # noqa: E402  (the small validate run: conftest.py)
 
 CASE = load_case(packaged_case("fig8_validate"), SMALL)
 FRAME_LINES = 9 + 100  # header + atoms of one transient.dump frame
@@ -32,18 +32,13 @@ def base(small_validate):
     return small_validate
 
 
-def _copy(base, tmp_path) -> Path:
-    d = tmp_path / "v"
-    shutil.copytree(base, d)
-    return d
-
 
 def _times(out):
     return [line.split(",")[0] for line in (out / "errors.csv").read_text().splitlines()]
 
 
 def test_truncated_repeat_is_reported_left_out_and_rerun_identically(base, tmp_path, capsys):
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     dump = d / "dem/repeat_001/transient.dump"
     original = dump.read_bytes()
     lines = original.decode().splitlines(True)
@@ -70,7 +65,7 @@ def test_truncated_repeat_is_reported_left_out_and_rerun_identically(base, tmp_p
 
 
 def test_corrupted_number_is_one_line_naming_file_frame_and_line(base, tmp_path, capsys):
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     dump = d / "dem/repeat_000/transient.dump"
     lines = dump.read_text().splitlines(True)
     k = FRAME_LINES + 9 + 4  # the 5th atom line of frame 1 (line k + 1 of the file)
@@ -87,7 +82,7 @@ def test_corrupted_number_is_one_line_naming_file_frame_and_line(base, tmp_path,
 
 
 def test_wrong_times_missing_file_and_non_finite_values(base, tmp_path):
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     r0, r1 = d / "dem/repeat_000", d / "dem/repeat_001"
     text = (r0 / "transient.dump").read_text()
     lines = text.splitlines(True)

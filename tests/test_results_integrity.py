@@ -7,7 +7,6 @@ listed, the first damage named on the terminal. Tiny real runs (the shared 100-d
 import json
 import os
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -22,7 +21,7 @@ from icidr.case import load_case, packaged_case
 from icidr.cli import main as icidr_main
 from icidr.provenance import COMPLETE, is_complete
 
-from conftest import SMALL, validate
+from conftest import SMALL, copy_run, validate
 from test_reliability import one_line
 
 CASE = load_case(packaged_case("fig8_validate"), SMALL)
@@ -33,11 +32,6 @@ FRAME_LINES = 9 + 100
 def base(small_validate):
     return small_validate
 
-
-def _copy(base, tmp_path) -> Path:
-    d = tmp_path / "v"
-    shutil.copytree(base, d)
-    return d
 
 
 # -- locks -----------------------------------------------------------------------------------
@@ -87,7 +81,7 @@ def test_a_second_writer_is_refused_at_once_and_a_dead_holder_is_taken_over(
     """`icidr validate --out D` while another command writes D: exit 2 in one line naming
     the holder, the finished result (COMPLETE) untouched; once the holder is SIGKILLed its
     stale lock is taken over with a notice and the run finishes."""
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     mark = (d / COMPLETE).read_bytes()
     p = _holder(d, "exclusive")
     try:
@@ -117,7 +111,7 @@ def test_a_damaged_run_json_makes_the_repeat_damaged_never_an_empty_identity(bas
     """Issue 18 item 2: garbage in the run.json of a phi0 = 0.78 ensemble, rerun at
     phi0 = 0.76: before, the 0.78 dumps were reused under a rewritten run.json and COMPLETE
     written. Now both repeats are damaged (exit 3, the file named), nothing is rewritten."""
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     dumps = {k: (d / f"dem/repeat_00{k}/transient.dump").read_bytes() for k in (0, 1)}
     for k in (0, 1):
         (d / f"dem/repeat_00{k}/run.json").write_text("garbage")
@@ -133,7 +127,7 @@ def test_a_damaged_run_json_makes_the_repeat_damaged_never_an_empty_identity(bas
 
 
 def test_one_damaged_run_json_is_named_first_on_the_terminal(base, tmp_path, capsys):
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     (d / "dem/repeat_001/run.json").write_text('{"status": "finished", "identity": ')
     capsys.readouterr()
     assert validate(d) == 3
@@ -147,7 +141,7 @@ def test_one_damaged_run_json_is_named_first_on_the_terminal(base, tmp_path, cap
 
 def test_the_terminal_line_names_the_first_damage_of_a_dump(base, tmp_path, capsys):
     """Item 11: file, frame and what, as the report has it."""
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     dump = d / "dem/repeat_001/transient.dump"
     lines = dump.read_text().splitlines(True)
     dump.write_text("".join(lines[:3 * FRAME_LINES + 50])[:-7])
@@ -168,7 +162,7 @@ def test_a_changed_continuum_cache_is_recomputed_not_reused(base, tmp_path, caps
 
     from continuum.io import ProfilesDamaged, read_profiles
 
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     nc = d / "icidr_nz21.nc"
     size = nc.stat().st_size
     f = netcdf_file(str(nc), "a", mmap=False)
@@ -192,7 +186,7 @@ def test_a_changed_continuum_cache_is_recomputed_not_reused(base, tmp_path, caps
 def test_stale_continuum_runs_are_removed_and_not_listed(base, tmp_path, capsys):
     """Item 8: an icidr_nz15.nc of an earlier validate_nz stays out of the new COMPLETE
     (removed, and the report says so); COMPLETE lists only this result's files."""
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     shutil.copy(d / "icidr_nz21.nc", d / "icidr_nz15.nc")
     (d / "notes.txt").write_text("mine")  # a user's file: kept, never listed
     assert validate(d) in (0, 1)
@@ -213,7 +207,7 @@ def test_stale_continuum_runs_are_removed_and_not_listed(base, tmp_path, capsys)
 def test_an_rc2_error_never_removes_a_finished_result(base, tmp_path, capsys, extra, words):
     """Items 5 and 7: refusals come before the directory is touched; sizes that cannot
     fit this machine are refused with the estimate."""
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     before = {p: p.stat().st_mtime_ns for p in d.rglob("*") if p.is_file()
               and locks.LOCK_DIR not in p.parts}
     capsys.readouterr()
@@ -312,7 +306,7 @@ def test_loop_exits_3_for_a_damaged_transient_or_fit_repeat(base, tmp_path, caps
     fit = {"material": dict(PAPER_TABLE_1), "params": dict(PAPER_TABLE_1)}
     monkeypatch.setattr(compare.table1, "run_fit", lambda *a, **k: dict(fit))
     monkeypatch.setattr(compare.integrity, "unfinished_fit_repeats", lambda *a: [])
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     assert _small("loop", "fig8_validate", "--out", str(d)) == 0  # intact: a result
     fit["damaged_repeats"] = ["phi0_0.7800/repeat_001/series.csv: line 70: 10 of 13 columns"]
     capsys.readouterr()
@@ -350,7 +344,7 @@ def test_invert_exits_3_naming_the_first_damage(base, tmp_path, capsys, monkeypa
     (compare.min_repeats is lifted for this tiny test)."""
     import compare.invert
 
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     assert _small("validate", "fig8_validate", "--out", str(d), "--set",
                   "dem.repeats=4") in (0, 1)  # two more repeats, the two stored reused
     _truncate(d / "dem/repeat_001")
@@ -387,7 +381,7 @@ def test_movie_checks_out_and_fps_before_any_work(base, tmp_path, capsys, monkey
 def test_movie_of_a_killed_run_says_what_is_missing_and_exits_3(base, tmp_path, capsys):
     """Item 9: a run killed before its iCIDR file, one repeat still `running`: before, exit 0
     and a 1-repeat movie titled "DEM vs iCIDR" without a word."""
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     (d / "icidr_nz21.nc").unlink()
     p = d / "dem/repeat_001/run.json"
     p.write_text(json.dumps(dict(json.loads(p.read_text()), status="running")))
@@ -413,7 +407,7 @@ def test_environment_values_are_checked_like_case_keys(base, tmp_path, capsys, m
                                                        name, value, allowed):
     """Item 10: before, ICIDR_DASK_TIMEOUT=abc was an internal ValueError (exit 3), -5 a
     message quoting '1-5.0', nan an internal KeyError."""
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     monkeypatch.setenv(name, value)
     capsys.readouterr()
     assert validate(d) == 2
@@ -426,7 +420,7 @@ def test_environment_values_are_checked_like_case_keys(base, tmp_path, capsys, m
 def test_an_unreachable_dask_scheduler_keeps_the_finished_result(base, tmp_path, capsys,
                                                                 monkeypatch):
     pytest.importorskip("distributed")
-    d = _copy(base, tmp_path)
+    d = copy_run(base, tmp_path)
     monkeypatch.setenv("ICIDR_DASK_TIMEOUT", "1")
     capsys.readouterr()
     assert validate(d, "--dask", "tcp://127.0.0.1:9") == 2
