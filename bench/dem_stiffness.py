@@ -58,7 +58,10 @@ def main():
             c = c.replace({"dem.repeats": len(list((sub / "dem").glob("repeat_*")))})
         else:
             c = c.replace({"dem.repeats": a.repeats})
-        ok, runs = _dem(c, sub, False, a.workers)
+        bad = {}
+        ok, runs = _dem(c, sub, False, a.workers, bad)
+        for k, v in bad.items():
+            print(f"kn x {s:g}: left out {k}: {v}")
         wall = sum(sum(json.loads((r.dir / "run.json").read_text())["wall_seconds"].values())
                    for r in ok)
         cmp = _compare(c, runs, sol)
