@@ -57,7 +57,7 @@ def mass_flux(phi, w, g):
     """Face fluxes F_{i+1/2} = phi* w_f of (3.1) in conservative form (1-D fields)."""
     wf = 0.5 * (w[1:] + w[:-1])
     if g.upwind:
-        return np.where(wf >= 0, phi[:-1], phi[1:]) * wf
+        return np.where(np.real(wf) >= 0, phi[:-1], phi[1:]) * wf
     return 0.5 * (phi[1:] + phi[:-1]) * wf
 
 

@@ -37,7 +37,7 @@ from continuum.fd import FDGrid
 GRIDS = {"fd": FDGrid, "chebyshev": ChebyshevGrid}
 
 # The right-hand side's operators as functions of a grid's record (``grid.params``, a
-# namedtuple whose type names the grid): what :func:`continuum.model.rates` calls, in
+# namedtuple whose type names the grid): what :func:`continuum.rates.rates` calls, in
 # Python or compiled (:mod:`continuum.jit`). A grid module defines each of OPERATORS.
 OPERATORS = ("to_stress_points", "gradient", "div", "mass_flux", "nodal_from_gradient")
 RECORDS = {fd.FDRecord: fd, chebyshev.ChebyshevRecord: chebyshev}

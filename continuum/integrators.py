@@ -20,7 +20,7 @@ GMRES preconditioned by a single-precision LU of I - gamma J with the exact J
 (:class:`_LUPreconditioner`, mass-conserving), which lets the LU be reused over larger
 changes of gamma than CVODE's dense solver does. CVODE's right-hand side is the model's
 compiled kernel when numba is present (:meth:`ShearCellModel.rhs_kernel`,
-:mod:`continuum.jit`), and so is its events function (:func:`continuum.model.domain_margins`).
+:mod:`continuum.jit`), and so is its events function (:func:`continuum.rates.domain_margins`).
 """
 
 from __future__ import annotations

@@ -1,13 +1,13 @@
 """The compiled right-hand side: the same Python functions, compiled by numba when present.
 
-:func:`continuum.model.rates` and everything it calls -- the grid operators
+:func:`continuum.rates.rates` and everything it calls -- the grid operators
 (:mod:`continuum.grid`), the flux functions (:mod:`continuum.rheology`) and the mu(I),
 Phi(I) forms (:mod:`icidr.forms`) -- are plain functions of arrays and of *parameter
 records* (namedtuples whose type names the grid, the model and the forms). Run as Python
 they are the numpy right-hand side. With numba (``pip install 'icidr[jit]'``) this module
 registers them as jit-able, turns each ``*_of`` / grid-operator dispatch into an overload
 that makes the same choice (by the record's type) at compile time, and compiles
-:func:`continuum.model.rhs_into` once per combination of record types: there is no second
+:func:`continuum.rates.rhs_into` once per combination of record types: there is no second
 copy of any formula. Results are those of numpy to round-off (the same operations, no
 fast-math; bit-identical in the tests).
 
@@ -94,7 +94,7 @@ def _register():
     """Register the right-hand side's call tree with numba (once per process)."""
     from numba.extending import register_jitable
 
-    from continuum import grid, model, rheology
+    from continuum import grid, rates, rheology
     from icidr import forms
 
     _jitable(rheology._icidr_sqrt_pressure, register_jitable)
@@ -103,7 +103,8 @@ def _register():
     _overload_by_record(rheology.stresses_of, rheology.FLUX_BY_RECORD)
     for op in grid.OPERATORS:
         _overload_by_record(getattr(grid, op), grid.BY_RECORD[op])
-    _jitable(model.rates, register_jitable)
+    _jitable(rates.transport_rates, register_jitable)
+    _jitable(rates.rates, register_jitable)
     _state["registered"] = True
 
 
@@ -132,7 +133,7 @@ def _dispatcher(fn):
 
 
 def compiled(fn, grid_record):
-    """``fn`` (:func:`continuum.model.rhs_into`, :func:`continuum.model.domain_margins`)
+    """``fn`` (:func:`continuum.rates.rhs_into`, :func:`continuum.rates.domain_margins`)
     compiled for grids of ``grid_record``'s type, or ``fn`` itself (numpy) when numba is
     absent, off, or the grid not compiled."""
     if not isinstance(grid_record, COMPILED_GRIDS) or not enabled():

@@ -77,7 +77,7 @@ def stability_table(case, rheologies=("muI", "icidr"), xi=None, state=None):
 
     Returns a dict of arrays on the stress points of the case's grid.
     """
-    from continuum.model import grid_from_case
+    from continuum.grid import grid_from_case
     from continuum.rheology import RHEOLOGIES, chi
     from icidr.initial import InitialField
 

@@ -8,7 +8,8 @@ import pytest
 
 from continuum import solve
 from continuum.integrators import STEPPERS, cvode_available
-from continuum.model import ShearCellModel, domain_margins
+from continuum.model import ShearCellModel
+from continuum.rates import domain_margins
 from icidr.case import load_case
 
 needs_cvode = pytest.mark.skipif(not cvode_available(), reason="scikit-sundae not installed")

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from continuum import jit, solve
-from continuum.model import ShearCellModel, domain_margins, rhs_into
+from continuum.model import ShearCellModel
+from continuum.rates import domain_margins, rhs_into
 from icidr.case import load_case
 from icidr.initial import InitialField
 
