@@ -20,7 +20,8 @@ whose ``name`` is one of :data:`icidr.forms.RHEOLOGIES`.
 from __future__ import annotations
 
 from collections import namedtuple
-from dataclasses import dataclass, fields
+from dataclasses import field as dc_field
+from dataclasses import fields, make_dataclass
 
 import numpy as np
 
@@ -29,25 +30,8 @@ from icidr import forms
 _CSTEP = 1e-30  # complex-step size: derivatives exact to round-off, no cancellation
 
 
-@dataclass(frozen=True)
-class Material:
-    """Material parameters (Table 1 by default) and the choice of mu(I) and Phi(I) forms.
-
-    The forms and their parameters are those of the rheology registry :mod:`icidr.forms`
-    (one mu(I), one Phi(I), one Table 1 for the whole suite); construct by keyword,
-    e.g. ``Material(mu_s=0.25, mu_d=0.6, I0=0.15)``, or from a case."""
-
-    mu_s: float = forms.PARAMS["mu_s"].default
-    mu_d: float = forms.PARAMS["mu_d"].default
-    I0: float = forms.PARAMS["I0"].default
-    phi_c: float = forms.PARAMS["phi_c"].default
-    a: float = forms.PARAMS["a"].default
-    phi_form: str = forms.FORM_KEYS["phi_form"][2]
-    phi_min: float = forms.PARAMS["phi_min"].default
-    I_star: float = forms.PARAMS["I_star"].default
-    mu_form: str = forms.FORM_KEYS["mu_form"][2]
-    mu_w: float = forms.PARAMS["mu_w"].default
-    I_w: float = forms.PARAMS["I_w"].default
+class _MaterialLaws:
+    """The constitutive laws of a :class:`Material` (its fields: :data:`icidr.forms.MATERIAL_KEYS`)."""
 
     def __post_init__(self):
         for kind, name, reg in (("mu_form", self.mu_form, forms.MU_FORMS),
@@ -81,6 +65,23 @@ class Material:
     def M(self, phi):
         """M(phi) = mu(Psi(phi)) (A 11a)."""
         return self.mu(self.Psi(phi))
+
+
+def _material_field(key: str):
+    if key in forms.FORM_KEYS:
+        return key, str, dc_field(default=forms.FORM_KEYS[key][2])
+    return key, float, dc_field(default=forms.PARAMS[key].default)
+
+
+# Material parameters (Table 1 by default) and the choice of mu(I) and Phi(I) forms: one
+# field per row of the rheology registry (icidr.forms.MATERIAL_KEYS, in its order), so a
+# new parameter is declared once, there. Construct by keyword, e.g.
+# Material(mu_s=0.25, mu_d=0.6, I0=0.15), or Material.from_case(case).
+Material = make_dataclass("Material", [_material_field(k) for k in forms.MATERIAL_KEYS],
+                          bases=(_MaterialLaws,), frozen=True)
+Material.__module__ = __name__
+Material.__doc__ = ("Material parameters and form choices of the rheology registry "
+                    "(:data:`icidr.forms.MATERIAL_KEYS`; Table 1 by default).")
 
 
 def bagnold_pressure(mat: Material, phi, u_z, w_z):
@@ -229,7 +230,16 @@ class ICIDR(Rheology):
         return icidr_pressure(self.mat, phi, u_z, w_z)
 
 
-RHEOLOGIES = {cls.name: cls for cls in (MuIPhiI, ICIDR)}
+class Fluidity(ICIDR):
+    """iCIDR with a non-local granular fluidity (:mod:`continuum.nonlocal_fluidity`): its
+    local flux functions are iCIDR's (the limit A = 0, T0 -> 0), which the local analyses
+    (stability of the (phi, u, w) block, chi) use; the solver runs its own model class."""
+
+    name = "fluidity"
+    model = "continuum.nonlocal_fluidity:FluidityModel"
+
+
+RHEOLOGIES = {cls.name: cls for cls in (MuIPhiI, ICIDR, Fluidity)}
 assert set(RHEOLOGIES) == set(forms.RHEOLOGIES), "continuum.rheology and icidr.forms disagree"
 # a model's parameter record: (mu record, Phi record), its type naming the model
 RECORDS = {name: namedtuple(f"{name}_record", ("mu", "phi"), module=__name__)

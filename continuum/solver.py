@@ -41,6 +41,22 @@ class Solution:
     last_state: dict = field(default_factory=dict)  # phi, u, w at t_end (last good state)
     stats: dict = field(default_factory=dict)       # steps, rhs and Jacobian calls, wall time
     integrator: str = ""                            # the backend that ran ("cvode", "scipy")
+    extra: dict = field(default_factory=dict)       # a model's extra fields, (nt, n_points)
+
+
+def model_from_case(case):
+    """The model class of ``continuum.rheology``: :class:`ShearCellModel` for a local
+    rheology, or the class a rheology names in its ``model`` attribute ("module:Class",
+    e.g. the non-local fluidity model), built from the case."""
+    from importlib import import_module
+
+    from continuum.rheology import RHEOLOGIES
+
+    spec = getattr(RHEOLOGIES[case.continuum.rheology], "model", None)
+    if spec is None:
+        return ShearCellModel.from_case(case)
+    mod, name = spec.split(":")
+    return getattr(import_module(mod), name).from_case(case)
 
 
 def solve(case, *, progress=None, jacobian: str | None = None, model=None,
@@ -57,10 +73,12 @@ def solve(case, *, progress=None, jacobian: str | None = None, model=None,
     the default ones (outputs, model diagnostics, blow-up, progress).
     """
     c = case.continuum
-    model = model or ShearCellModel.from_case(case)
+    model = model or model_from_case(case)
     y0 = model.initial_state(InitialField.from_case(case))
     t_out = np.asarray(case.output_times, dtype=float)
     name = resolve(integrator or c.integrator)
+    if name not in getattr(model, "integrators", STEPPERS):
+        name = model.integrators[0]   # e.g. the fluidity model: scipy only (no CVODE kernel)
     watchers = [Outputs(), Diagnostics(), BlowUp()]
     if progress is not None:
         watchers.append(Progress(None if progress is True else progress))

@@ -69,6 +69,8 @@ class Outputs(Tracker):
         sol.t = np.array(self.times, dtype=float)
         fields = np.array([m.unpack(y) for y in self.states]).reshape(len(self.states), 3, m.n)
         sol.phi, sol.u, sol.w = (fields[:, k].copy() for k in range(3))
+        for name in getattr(m, "extra_fields", ()):     # e.g. the fluidity g at the faces
+            sol.extra[name] = np.array([m.extra(y)[name] for y in self.states])
 
 
 class Diagnostics(Tracker):

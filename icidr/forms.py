@@ -19,8 +19,8 @@ of these registries, nothing else. Each form also has a parameter record
 (:attr:`Form.params_type`, a namedtuple of its ``params``); :func:`mu_of` and
 :func:`psi_of` pick the form from the record's type. Adding a
 form: write the function, add a :class:`Form` entry and the :class:`Param` rows of any new
-parameter (and its place in :data:`MATERIAL_KEYS`) here, a field per new parameter in
-:class:`continuum.rheology.Material`, and regenerate the README key table (``icidr keys``).
+parameter (and its place in :data:`MATERIAL_KEYS`) here (:class:`continuum.rheology.Material`
+is built from :data:`MATERIAL_KEYS`), and regenerate the README key table (``icidr keys``).
 Nothing else reads the form names.
 
 This module is part of the neutral core: it imports numpy only.
@@ -144,6 +144,15 @@ PARAMS: dict[str, Param] = {
                   "'nonmonotonic'", "sec. 7.3 (DeGiuli & Wyart 2017)", _nonneg, ">= 0"),
     "I_w": Param(0.1, "inertial number scale of the weakening term of mu_form = "
                  "'nonmonotonic'", "sec. 7.3 (DeGiuli & Wyart 2017)", _pos, "> 0"),
+    "fluidity_A": Param(0.5, "non-local amplitude of rheology = 'fluidity': cooperativity "
+                        "length xi = A d/sqrt(|mu - mu_s|); 0 is iCIDR with a relaxing "
+                        "fluidity", "Kamrin & Koval 2012; Henann & Kamrin 2013 (A = 0.48, "
+                        "glass beads); README 'Which physics does the DEM need?'",
+                        _nonneg, ">= 0"),
+    "fluidity_T0": Param(1.0, "fluidity relaxation time of rheology = 'fluidity' in inertial "
+                         "times d sqrt(rho_*/p): t_g = T0 d sqrt(rho_*/p)",
+                         "Kamrin & Henann 2015 (dynamic form); README 'Which physics does "
+                         "the DEM need?'", _pos, "> 0"),
 }
 
 
@@ -153,13 +162,15 @@ FORM_KEYS: dict[str, tuple] = {   # key: (what it chooses, registry, default, pa
     "mu_form": ("mu(I)", MU_FORMS, "monotonic", "(2.10), sec. 7.3"),
 }
 MATERIAL_KEYS = ("mu_s", "mu_d", "I0", "phi_c", "a", "phi_form", "phi_min", "I_star",
-                 "mu_form", "mu_w", "I_w")
+                 "mu_form", "mu_w", "I_w", "fluidity_A", "fluidity_T0")
 
 
 # -- the continuum models (flux functions in continuum.rheology) --------------------------------
 RHEOLOGIES: dict[str, str] = {
     "muI": "mu(I),Phi(I), 3.13-3.15",
     "icidr": "iCIDR, 5.3-5.6",
+    "fluidity": "iCIDR with a non-local granular fluidity g, README 'Which physics does the "
+                "DEM need?'",
 }
 
 assert set(MATERIAL_KEYS) == set(PARAMS) | set(FORM_KEYS)
