@@ -147,6 +147,7 @@ class Measured:
     accel_se: np.ndarray | None = None
     balance_reps: np.ndarray | None = None  # (R, nb) time means of s_xz - rho u w
     corrected_reps: np.ndarray | None = None  # the same less int_0^z d(rho u)/dt dz
+    reps: dict | None = None  # name -> (R, nb): each repeat's time mean (jackknife fits)
 
 
 def _repeat_series(prof) -> dict:
@@ -193,7 +194,8 @@ def measure(case, repeat_dirs) -> Measured:
     corrected = np.array([np.mean(r["balance_tau"], axis=0) for r in series]) - cum
     return Measured(z, mean, se, len(series), int(series[0]["phi"].shape[0]), bt, bts,
                     rheometry.drift_tests(reps, case), prof.bin_height, acc.mean(0), sem(acc),
-                    np.array([np.mean(r["balance_tau"], axis=0) for r in series]), corrected)
+                    np.array([np.mean(r["balance_tau"], axis=0) for r in series]), corrected,
+                    {k: np.array([np.mean(r[k], axis=0) for r in series]) for k in mean})
 
 
 # ---------------------------------------------------------------- local prediction

@@ -3,14 +3,25 @@
 iCIDR's deviatoric stress (5.2), tau = M sqrt(p)/Psi grad u, is a fluidity law
 tau = p grad u / g with the *local* fluidity g_loc = Psi sqrt(p)/M = |grad u|/mu_iCIDR
 (Kamrin & Koval 2012's g = gamma_dot/mu; with (5.6) g_loc = 2 (R - w_z)/M^2, finite at
-phi = phi_c). This model makes g a field with its own dynamics, the relaxational form of
-the non-local fluidity of Kamrin & Koval (PRL 108, 178301, 2012), with the cooperativity
-length of Henann & Kamrin (PNAS 110, 6730, 2013) and a relaxation time as in the dynamic
-form of Kamrin & Henann (Soft Matter 11, 179, 2015):
+phi = phi_c). This model makes g a field with its own dynamics: the dynamic form of the
+non-local granular fluidity model (Kamrin & Henann, Soft Matter 11, 179, 2015; the steady
+model of Kamrin & Koval, PRL 108, 178301, 2012 and Henann & Kamrin, PNAS 110, 6730, 2013),
 
-    t_g g_t = xi^2 g_zz - (g - g_loc(phi, u_z, w_z)),
-    xi = A d / sqrt(max(|mu - mu_s|, DMU_FLOOR)),   mu = |grad u|/g,
-    t_g = T0 d sqrt(rho_*/p),
+    t_g g_t = A^2 d^2 g_zz - (mu_s - mu) g - b sqrt(rho_* d^2/p) mu g^2,
+
+with mu = |tau|/p = |grad u|/g the stress ratio the fluidity carries, so that mu g = |grad u|
+and the last term is b I g = (mu_loc - mu_s) g for their linear local law mu_loc = mu_s + b I.
+With iCIDR's local law in its place (mu_loc = |grad u|/g_loc):
+
+    t_g g_t = A^2 d^2 g_zz + |grad u| - mu_loc g = A^2 d^2 g_zz - mu_loc (g - g_loc),
+    t_g = T0 d sqrt(rho_*/p).
+
+At fixed strain rate g relaxes to g_loc at the rate mu_loc/t_g over the length A d/sqrt(mu_loc);
+at fixed stress ratio (the reading of Kamrin & Koval's steady model, mu given by the
+momentum balance) the same equation linearises to the cooperativity length
+xi = A d/sqrt(|mu - mu_s|), which diverges at the yield point as Bouzid et al. (2013)
+measured. The equation is linear in g, so g stays positive (g_loc > 0, g_zz of a minimum
+>= 0).
 
 and the stresses tau_xz = p u_z/g, sigma_zz = -p + p w_z/g, with p iCIDR's (5.1, corrected
 5.6): the compressibility (5.3)-(5.6) is iCIDR's unchanged, only the friction becomes
@@ -34,6 +45,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg  # noqa: F401  (sp.linalg)
 
 from continuum.fd import FDRecord
 from continuum.grid import gradient, grid_from_case, to_stress_points
@@ -42,23 +54,19 @@ from continuum.rates import transport_rates
 from continuum.rheology import _icidr_sqrt_pressure, chi, rheology_from_case, stress_power
 from icidr import forms
 
-DMU_FLOOR = 1e-3   # |mu - mu_s| floor in xi: xi at the yield point is A d/sqrt(1e-3) = 32 A d
 _CSTEP = 1e-30
 _GROUP = 5         # columns 5 positions apart share no row (a column reaches +-1.5)
 _REACH = 2.0
 
 
-def _abs(x):
-    """|x| for real x, analytic in the complex step."""
-    return x * np.sign(np.real(x))
-
-
 def local_state(phis, u_z, w_z, q):
-    """iCIDR at the stress points: (p, g_loc) = (p of (5.6), Psi sqrt(p)/M)."""
+    """iCIDR at the stress points: (p, g_loc) = (p of (5.6), Psi sqrt(p)/M), the latter as
+    2 (R - w_z)/M^2 (the same, finite at Psi = 0)."""
     Psi = forms.psi_of(phis, q.phi)
     M = forms.mu_of(Psi, q.mu)
     s = _icidr_sqrt_pressure(M, Psi, u_z, w_z)
-    return s * s, Psi * s / M
+    R = np.sqrt(w_z * w_z + M * M * (u_z * u_z + w_z * w_z) / 4)
+    return s * s, 2 * (R - w_z) / (M * M)
 
 
 def face_laplacian(g, h):
@@ -72,16 +80,16 @@ def face_laplacian(g, h):
 
 def fluidity_rates(Y, gf, grec, q, A, T0, mu_s):
     """(phi_t, u_t, w_t) at the nodes (3, N) and g_t at the faces (N - 1,) of the fields
-    Y = (phi, u, w) and the face fluidity ``gf`` (module doc)."""
+    Y = (phi, u, w) and the face fluidity ``gf`` (module doc; ``mu_s`` is not used by the
+    iCIDR-local form, it is the yield point of the xi reading)."""
     Z = gradient(Y[1:], grec)
     u_z, w_z = Z[0], Z[1]
     p, g_loc = local_state(to_stress_points(Y[0], grec), u_z, w_z, q)
     T = p * u_z / gf
     S = -p + p * w_z / gf
     R = transport_rates(Y, Z, T, S, grec)
-    dmu = _abs(np.sqrt(u_z * u_z + w_z * w_z) / gf - mu_s)
-    xi2 = A * A / np.where(np.real(dmu) > DMU_FLOOR, dmu, DMU_FLOOR)
-    G = np.sqrt(p) / T0 * (xi2 * face_laplacian(gf, grec.h) - gf + g_loc)
+    rate = np.sqrt(u_z * u_z + w_z * w_z)
+    G = np.sqrt(p) / T0 * (A * A * face_laplacian(gf, grec.h) + rate - rate / g_loc * gf)
     return R, G
 
 
@@ -215,3 +223,55 @@ class FluidityModel:
         if np.ndim(y) == 1:
             return {k: float(v[0]) for k, v in res.items()}
         return res
+
+
+def steady_fluidity(tau, p, mat, A: float, h: float, *, tol: float = 1e-12,
+                    max_iter: int = 200) -> np.ndarray:
+    """The steady fluidity g(z) under given stresses, on a periodic grid of spacing ``h``:
+    the steady form of the model's g equation with w = 0, where |grad u| = g |tau|/p,
+    I = |grad u|/sqrt(p) and mu_loc = mu(I) (iCIDR's local law at w = 0, Psi(phi) = I):
+
+        A^2 g_zz = g (mu(g |tau|/p^{3/2}) - |tau|/p),
+
+    Kamrin & Koval's steady model with the steady fit's mu(I) ("stress given": tau(z) from
+    the force balance, p from the cell). ``tau``, ``p``: arrays on the grid; ``mat`` a
+    :class:`continuum.rheology.Material`. Below yield (|tau|/p < mu_s) the local solution is
+    g = 0; A > 0 carries fluidity into it (creep). Newton's method from the local solution
+    (plus a small positive floor, so it finds the flowing branch, not g = 0)."""
+    m = np.abs(tau) / p
+    scale = np.abs(tau) / p ** 1.5                          # I = scale g
+    I_loc = np.zeros_like(m)
+    ok = (m > mat.mu_s) & (m < mat.mu_d)                    # invert mu(I) = m
+    I_loc[ok] = _inverse_mu(mat, m[ok])
+    g = np.maximum(I_loc / scale, 1e-6 * np.max(I_loc / scale))
+    n = g.size
+    D2 = sp.diags([np.ones(n - 1), -2 * np.ones(n), np.ones(n - 1)], [-1, 0, 1],
+                  shape=(n, n), format="lil")
+    D2[0, -1] = D2[-1, 0] = 1.0
+    D2 = (D2.tocsc() / (h * h)) * (A * A)
+    for _ in range(max_iter):
+        I = scale * g
+        mu = mat.mu(I)
+        dmu = np.imag(mat.mu(I + 1j * 1e-30 * np.maximum(I, 1e-300))) / (1e-30 * np.maximum(I, 1e-300))
+        F = D2 @ g - g * (mu - m)
+        J = D2 - sp.diags(mu - m + I * dmu)
+        step = sp.linalg.spsolve(J.tocsc(), -F)
+        new = g + step
+        k = 1.0
+        while np.any(new <= 0) and k > 1e-6:                 # damped: g stays positive
+            k *= 0.5
+            new = g + k * step
+        if np.max(np.abs(new - g)) <= tol * np.max(np.abs(new)):
+            return new
+        g = new
+    raise RuntimeError(f"steady_fluidity: no convergence in {max_iter} Newton steps (A = {A})")
+
+
+def _inverse_mu(mat, m, lo=1e-12, hi=1e3):
+    """I with mu(I) = m (mu increasing), by bisection on arrays (any mu form)."""
+    a, b = np.full_like(m, lo), np.full_like(m, hi)
+    for _ in range(200):
+        c = np.sqrt(a * b)
+        up = mat.mu(c) < m
+        a, b = np.where(up, c, a), np.where(up, b, c)
+    return np.sqrt(a * b)

@@ -149,8 +149,9 @@ PARAMS: dict[str, Param] = {
                         "fluidity", "Kamrin & Koval 2012; Henann & Kamrin 2013 (A = 0.48, "
                         "glass beads); README 'Which physics does the DEM need?'",
                         _nonneg, ">= 0"),
-    "fluidity_T0": Param(1.0, "fluidity relaxation time of rheology = 'fluidity' in inertial "
-                         "times d sqrt(rho_*/p): t_g = T0 d sqrt(rho_*/p)",
+    "fluidity_T0": Param(0.01, "fluidity relaxation time of rheology = 'fluidity' in inertial "
+                         "times d sqrt(rho_*/p): t_g = T0 d sqrt(rho_*/p); T0 -> 0 is the "
+                         "quasi-static steady model",
                          "Kamrin & Henann 2015 (dynamic form); README 'Which physics does "
                          "the DEM need?'", _pos, "> 0"),
 }

@@ -1,0 +1,158 @@
+"""The non-local fluidity model (continuum.rheology = 'fluidity', issue 20): its iCIDR limit,
+exact steady states, conservation, positivity, well-posedness and grid convergence, and the
+calibration of its amplitude A on synthetic forced-cell data with a known answer."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from continuum.convergence import converge
+from continuum.nonlocal_fluidity import FluidityModel, _inverse_mu, steady_fluidity
+from continuum.rheology import Material
+from continuum.solver import model_from_case, solve
+from icidr.case import load_case, packaged_case
+from icidr.initial import InitialField
+
+FIG8 = load_case(packaged_case("fig8_validate"))
+
+
+def _case(**over):
+    c = FIG8.replace({"continuum.nz": 51, "continuum.integrator": "scipy",
+                      "continuum.t_end": 5.0, "continuum.output_times": [0.0, 1.0, 5.0]})
+    return c.replace({k.replace("__", "."): v for k, v in over.items()})
+
+
+def _fluidity(A, T0, **over):
+    return _case(continuum__rheology="fluidity", material__fluidity_A=A,
+                 material__fluidity_T0=T0, **over)
+
+
+def test_zero_strength_and_fast_relaxation_is_icidr():
+    """A = 0, T0 = 1e-5: within 10 x rtol of iCIDR (measured 3e-6 at Nz = 51)."""
+    ref = solve(_case())
+    sol = solve(_fluidity(0.0, 1e-5))
+    assert sol.status == ref.status == "finished"
+    tol = 10 * FIG8.continuum.rtol
+    for f in ("phi", "u", "w"):
+        assert np.abs(getattr(sol, f) - getattr(ref, f)).max() < tol, f
+    # ... and a real non-local strength changes the answer (the test can fail)
+    far = solve(_fluidity(0.7, 0.1))
+    assert np.abs(far.u - ref.u).max() > 100 * tol
+
+
+def test_homogeneous_steady_shear_is_an_exact_steady_state():
+    m = model_from_case(_fluidity(0.7, 0.01, initial__kind="steady"))
+    y = m.initial_state(InitialField.from_case(_fluidity(0.7, 0.01, initial__kind="steady")))
+    r = m.rhs(0.0, y)
+    assert np.abs(r).max() < 1e-12
+    g = y[m.nb:]
+    assert np.allclose(g, g[0], rtol=1e-12)          # uniform g = g_loc = |u_z|/M
+
+
+def test_complex_step_jacobian_matches_finite_differences():
+    c = _fluidity(0.7, 0.05)
+    m = FluidityModel.from_case(c)
+    y = m.initial_state(InitialField.from_case(c))
+    J = m.jacobian(0.0, y).toarray()
+    h = 1e-7
+    cols = np.random.default_rng(1).choice(m.size, 25, replace=False)
+    for k in cols:
+        e = np.zeros(m.size)
+        e[k] = h * max(1.0, abs(y[k]))
+        fd = (m.rhs(0, y + e) - m.rhs(0, y - e)) / (2 * e[k])
+        assert np.allclose(J[:, k], fd, rtol=1e-5, atol=1e-6 * np.abs(J).max()), k
+    # the mass weights annihilate the Jacobian (mass conserved by every Newton step)
+    assert np.abs(m.mass_weights() @ J).max() < 1e-12 * np.abs(J).max()
+
+
+def test_mass_conserved_to_round_off_and_fluidity_positive():
+    sol = solve(_fluidity(0.7, 0.01))
+    assert sol.status == "finished"
+    mass = sol.diagnostics["mass"]
+    assert np.abs(mass - mass[0]).max() < 1e-13 * mass[0]
+    assert sol.diagnostics["g_min"].min() > 0
+    assert sol.extra["g"].shape == (len(sol.t), sol.z.size - 1)
+
+
+@pytest.mark.slow
+def test_growth_rate_bounded_under_refinement_where_mu_i_is_ill_posed():
+    """Frozen-coefficient spectra at the (3.16) state: the largest growth rate of the
+    discrete Jacobian saturates for the fluidity model while mu(I)'s grows like Nz^2
+    (measured 0.9, 21, 148, 723 at Nz = 26, 51, 101, 201). Measured for A = 0.7: 1.47,
+    1.56 at Nz = 201, 401 with T0 = 0.1; 7.88, 8.82 with T0 = 0.01 -- bounded for T0 > 0,
+    the bound growing like 1/T0 (iCIDR's mu_loc = M(phi) does not depend on the shear
+    rate, so at fixed stress the fluidity's local relaxation is marginal)."""
+    def growth(rheology, nz, **over):
+        c = FIG8.replace({"continuum.nz": nz, "continuum.rheology": rheology,
+                          "initial.kind": "gaussian_w", **over})
+        m = model_from_case(c)
+        J = m.jacobian(0.0, m.initial_state(InitialField.from_case(c)))
+        J = J.toarray() if hasattr(J, "toarray") else np.asarray(J)
+        return float(np.linalg.eigvals(J).real.max())
+
+    nl = {"material.fluidity_A": 0.7, "material.fluidity_T0": 0.1}
+    fl = [growth("fluidity", nz, **nl) for nz in (201, 401)]
+    mu = [growth("muI", nz) for nz in (101, 201)]
+    assert mu[1] > 3 * mu[0] > 300                        # ill-posed: ~ Nz^2
+    assert fl[1] < 1.15 * fl[0] and fl[1] < 2.0           # well-posed: saturates
+
+
+@pytest.mark.slow
+def test_grid_converged_from_the_sine_initial_field_with_a_measured_order():
+    """Against Nz = 401 (measured, A = 0.7, T0 = 0.1, t <= 5): orders 2.1 (phi), 1.7 (u),
+    1.5 (w) between Nz = 101 and 201; T0 = 0.01 gives 1.6, 1.0, 1.0 (upwind FD)."""
+    res = converge(_fluidity(0.7, 0.1), [51, 101, 201, 401])
+    last, first = res["rows"][-1], res["rows"][0]
+    for f in ("phi", "u", "w"):
+        assert last["order_" + f] > 0.9, (f, last)
+        assert last[f] < first[f] / 2, (f, first, last)
+    assert all(s.status == "finished" for s in res["solutions"].values())
+
+
+MAT = Material(mu_s=0.25, mu_d=0.57, I0=0.13, phi_c=0.813, a=0.275)
+
+
+def test_steady_fluidity_local_limit_and_creep_decay_length():
+    """Above yield with tiny A the steady g is the local mu(I) solution; a sub-yield band
+    takes fluidity from its flowing neighbours with the decay length A d/sqrt(mu_s - m)."""
+    n, H = 2000, 200.0
+    h = H / n
+    z = (np.arange(n) + 0.5) * h
+    p = np.full(n, 0.07)
+    m_flow, m_plug = 0.40, 0.15
+    tau = np.where((z > 50) & (z < 150), m_plug, m_flow) * p
+    g = steady_fluidity(tau, p, MAT, 0.05, h)          # ~ local: xi = 0.16 d << bands
+    I = g * tau / p ** 1.5
+    far = (np.abs(z - 25) < 10) | (np.abs(z - 175) < 10)
+    assert np.allclose(I[far], _inverse_mu(MAT, np.array([m_flow]))[0], rtol=1e-6)
+    A = 2.0
+    g = steady_fluidity(tau, p, MAT, A, h)
+    assert np.all(g > 0)
+    inside = (z > 60) & (z < 90)                       # far from both edges of the plug
+    slope = np.polyfit(z[inside], np.log(g[inside]), 1)[0]
+    assert slope == pytest.approx(-np.sqrt(MAT.mu_s - m_plug) / A, rel=0.02)
+
+
+def test_calibration_recovers_a_known_amplitude_from_noisy_repeats():
+    """Synthetic forced cell: DEM-like bins from the steady model at A = 0.6 plus noise of
+    known size; the fit recovers A within 3 of its jackknife SEs and chi^2 ~ dof."""
+    from compare.nonlocal_calibration import fit_fluidity, predicted_profile
+
+    H, hb = 30.0, 2.0
+    z = np.arange(1.0, 30.0, 2.0)
+    p = np.full(z.size, 0.07)
+    tau = 0.038 + 0.0149 * np.cos(2 * np.pi * z / H)
+    rate, _ = predicted_profile(z, tau, p, MAT, 0.6, H, hb)
+    rng = np.random.default_rng(3)
+    R = 10
+    s_rate = 0.02 * rate + 1e-4
+    reps = {"tau": tau + 2e-4 * rng.standard_normal((R, z.size)),
+            "p": p + 5e-4 * rng.standard_normal((R, z.size)),
+            "shear_rate": rate + np.sqrt(R) * s_rate * rng.standard_normal((R, z.size))}
+    meas = SimpleNamespace(z=z, bin_height=hb, reps=reps,
+                           mean={k: v.mean(0) for k, v in reps.items()},
+                           se={"shear_rate": s_rate})
+    f = fit_fluidity(meas, MAT, H)
+    assert abs(f.A - 0.6) < 3 * f.A_se and f.A_se < 0.1
+    assert f.chi2 < 40 and f.chi2_local > 10 * f.chi2
