@@ -239,6 +239,9 @@ def steady_fluidity(tau, p, mat, A: float, h: float, *, tol: float = 1e-12,
     g = 0; A > 0 carries fluidity into it (creep). Newton's method from the local solution
     (plus a small positive floor, so it finds the flowing branch, not g = 0)."""
     m = np.abs(tau) / p
+    if np.any(m >= mat.mu_d):
+        raise ValueError(f"steady_fluidity: |tau|/p reaches {m.max():.4g} >= mu_d = "
+                         f"{mat.mu_d:.4g}: no steady flow (mu(I) < mu_d for every I)")
     scale = np.abs(tau) / p ** 1.5                          # I = scale g
     I_loc = np.zeros_like(m)
     ok = (m > mat.mu_s) & (m < mat.mu_d)                    # invert mu(I) = m

@@ -141,8 +141,8 @@ def test_calibration_recovers_a_known_amplitude_from_noisy_repeats():
 
     H, hb = 30.0, 2.0
     z = np.arange(1.0, 30.0, 2.0)
-    p = np.full(z.size, 0.07)
-    tau = 0.038 + 0.0149 * np.cos(2 * np.pi * z / H)
+    p = np.full(z.size, 0.066)                       # the packaged cell's stresses
+    tau = 0.022 + 0.0135 * np.cos(2 * np.pi * z / H)
     rate, _ = predicted_profile(z, tau, p, MAT, 0.6, H, hb)
     rng = np.random.default_rng(3)
     R = 10
