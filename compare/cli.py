@@ -129,6 +129,26 @@ def _invert(args) -> int:
     return job_exit("icidr invert", s, errors.OK)
 
 
+def _rank(args) -> int:
+    from compare.rank import run_rank
+
+    case = case_from_args(args)
+    out = writable_dir(args.out or "icidr_validate")
+    for opt, d in (("--fit", args.fit), ("--kolmogorov", args.kolmogorov), ("--map", args.map)):
+        if d is not None and not Path(d).is_dir():
+            print(f"icidr rank: {opt} {d}: not a directory", file=sys.stderr)
+            return errors.BAD_INPUT
+    with errors.run_failures():
+        s = run_rank(case, out, fit_dir=args.fit, kolmo_dir=args.kolmogorov,
+                     map_dir=args.map, invert=not args.no_invert, progress=not args.quiet,
+                     workers=args.workers)
+    best = min((r for r in s["rows"] if not r["in_sample"]), key=lambda r: r["statistic"])
+    print(f"icidr rank: {len(s['rows'])} rows; lowest T out of sample: {best['model']} "
+          f"({best['source']}, {best['state']}) T = {best['statistic']:.1f}, "
+          f"{best['verdict']}\nicidr rank: table in {out / 'models.md'}")
+    return job_exit("icidr rank", s, errors.OK)
+
+
 def _loop(args) -> int:
     from compare import verdict as vd
     from compare.loop import run_loop
@@ -277,6 +297,24 @@ def _invert_parser(sub) -> None:
     i.set_defaults(func=_invert)
 
 
+def _rank_parser(sub) -> None:
+    r = sub.add_parser("rank", help="candidate models (iCIDR, non-local fluidity) against "
+                       "the transient DEM, parameters from the steady cells (out of sample): "
+                       "models.csv, models.md")
+    add_case_args(r, optional=True, default="fig8_validate")
+    _common(r)
+    r.add_argument("--fit", default=None, metavar="DIR", help="an `icidr fit` output: the "
+                   "local parameters (default: the case's [material])")
+    r.add_argument("--kolmogorov", default=None, metavar="DIR", help="an `icidr "
+                   "kolmogorov` output: the fluidity amplitude A from its stored repeats "
+                   "(default: material.fluidity_A)")
+    r.add_argument("--map", default=None, metavar="DIR", help="an `icidr map` output: the "
+                   "same rows on each stored state and a global test per model")
+    r.add_argument("--no-invert", action="store_true", help="leave out the in-sample row "
+                   "(A fitted to this transient)")
+    r.set_defaults(func=_rank)
+
+
 def _loop_parser(sub) -> None:
     lp = sub.add_parser("loop", help="closed loop: steady DEM fit -> fitted [material] -> "
                         "iCIDR -> transient comparison, Table 1 and fitted side by side")
@@ -344,6 +382,7 @@ def _movie_parser(sub) -> None:
 
 def register(sub) -> None:
     """The sub-commands of compare/ (entry point ``icidr.commands``: compare)."""
-    for add in (_validate_parser, _fit_parser, _kolmogorov_parser, _invert_parser, _loop_parser, _paper_parser,
+    for add in (_validate_parser, _fit_parser, _kolmogorov_parser, _invert_parser, _rank_parser,
+                _loop_parser, _paper_parser,
                 _beyond_parser, _map_parser, _smoke_parser, _movie_parser):
         add(sub)

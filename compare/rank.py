@@ -1,0 +1,293 @@
+"""``icidr rank``: candidate continuum models against the transient DEM, out of sample.
+
+Each row is a model and a parameter source. The local parameters (mu_s, mu_d, I0, phi_c, a)
+come from the steady fit (``--fit DIR``, an ``icidr fit`` output; else the case's
+[material]); the non-local amplitude A of the fluidity model from the steady forced cell
+(``--kolmogorov DIR``, an ``icidr kolmogorov`` output: :func:`compare.nonlocal_calibration.
+fit_fluidity`, A ± jackknife SE; else the case's ``material.fluidity_A``). No parameter of
+an out-of-sample row has seen a transient. The fluidity relaxation time T0 is not set by a
+steady cell: the row uses the case's ``material.fluidity_T0`` and two more rows show the
+answer's sensitivity to it. One in-sample row, labelled so, fits A to the Figure 8 repeats
+themselves (T minimised over A at that T0; the second route of issue 20).
+
+Every row is judged by the statistic of ``icidr validate`` on the case's DEM repeats
+(:func:`compare.verdict.compare_materials`: T ± calibrated SD, p-value, verdict, per field)
+with ΔT ± paired SD against the iCIDR row of the same local parameters. ``--map DIR``
+repeats the out-of-sample rows on every state of an ``icidr map`` directory that exists
+and adds each model's global test over the states. Outputs: ``models.csv``, ``models.md``,
+``models.png`` (Kolmogorov shear rate, slow-mode decay, fluidity), ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from icidr.provenance import atomic_path, begin_results, finish_results, write_text_atomic
+
+LOCAL = ("mu_s", "mu_d", "I0", "phi_c", "a")
+CSV_COLUMNS = ("state", "model", "source", "parameters", "statistic", "statistic_sd",
+               "delta_statistic", "delta_statistic_sd", "p_value", "verdict", "T_phi",
+               "T_u", "T_w", "in_sample")
+T0_SENSITIVITY = (0.003, 0.1)
+
+
+def _say(msg, progress):
+    if progress:
+        print(f"rank: {msg}", file=sys.stderr, flush=True)
+
+
+def kolmogorov_fit(kolmo_dir, material: dict):
+    """A from an ``icidr kolmogorov`` directory (its stored repeats re-measured) with the
+    local ``material``; (fit, the forced cell's case)."""
+    from compare.kolmogorov import measure
+    from compare.nonlocal_calibration import fit_fluidity
+    from continuum.rheology import Material
+    from icidr.case import load_case
+
+    d = Path(kolmo_dir)
+    summary = d / "summary.json"
+    if not summary.exists():
+        raise FileNotFoundError(f"--kolmogorov {d}: no summary.json (not an icidr "
+                                "kolmogorov output)")
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:       # the stored run's own case
+        f = Path(tmp) / "kolmogorov.toml"
+        f.write_text(json.loads(summary.read_text())["case"])
+        kcase = load_case(f)
+    reps = sorted((d / "dem").glob("repeat_*"))
+    m = measure(kcase, reps)
+    return fit_fluidity(m, Material(**material), kcase.cell.H), m, kcase
+
+
+def _rows(case, data, local: dict, A: float, T0s, *, invert_A: bool, progress):
+    """{label: (model, source, parameters, prediction)} for one state."""
+    from compare.forward import ForwardModel
+    from continuum.solver import solve
+
+    fm = ForwardModel(case, data)
+    base = fm.case.replace({f"material.{k}": float(v) for k, v in local.items()})
+    rows = {"icidr": ("icidr", "steady fit", dict(local), fm([local[k] for k in fm.names]))}
+
+    def fluid(a, t0):
+        c = base.replace({"continuum.rheology": "fluidity", "material.fluidity_A": float(a),
+                          "material.fluidity_T0": float(t0)})
+        return data.predict(solve(c))
+    for k, t0 in enumerate(T0s):
+        src = "steady fit + kolmogorov" + ("" if k == 0 else " (T0 sensitivity)")
+        rows[f"fluidity T0={t0:g}"] = ("fluidity", src, {**local, "fluidity_A": A,
+                                                         "fluidity_T0": t0}, fluid(A, t0))
+    if invert_A:
+        from compare.consistency import consistency_test
+        from scipy.optimize import minimize_scalar
+
+        Y = data.flat()
+
+        def T(a):
+            return consistency_test(Y - fluid(a, T0s[0]).ravel()[None], alpha=case.compare.alpha,
+                                    min_repeats=case.compare.min_repeats).statistic
+        _say("in-sample A (T minimised over A in [0, 3])", progress)
+        r = minimize_scalar(T, bounds=(0.0, 3.0), method="bounded", options={"xatol": 0.02})
+        rows["fluidity in sample"] = ("fluidity", "steady fit + A fitted to this transient",
+                                      {**local, "fluidity_A": float(r.x),
+                                       "fluidity_T0": T0s[0]}, fluid(r.x, T0s[0]))
+    return rows
+
+
+def _table(state, rows, res) -> list[dict]:
+    out = []
+    for lab, (model, source, params, _) in rows.items():
+        r = res[lab]
+        pf = r.get("per_field", {})
+        out.append({"state": state, "model": model, "source": source,
+                    "parameters": "; ".join(f"{k}={v:.4g}" for k, v in params.items()),
+                    "statistic": r["statistic"], "statistic_sd": r["statistic_sd"],
+                    "delta_statistic": r["delta_statistic"],
+                    "delta_statistic_sd": r["delta_statistic_sd"], "p_value": r["p_value"],
+                    "verdict": r["verdict"],
+                    **{f"T_{f}": pf.get(f, {}).get("statistic", np.nan) for f in
+                       ("phi", "u", "w")},
+                    "in_sample": "in sample" in lab, "label": lab})
+    return out
+
+
+def _csv(rows) -> str:
+    lines = [",".join(CSV_COLUMNS)]
+    for r in rows:
+        cells = []
+        for c in CSV_COLUMNS:
+            v = r[c]
+            cells.append(f'"{v}"' if isinstance(v, str) and ("," in v or ";" in v) else
+                         (f"{v:.6g}" if isinstance(v, float) else str(v)))
+        lines.append(",".join(cells))
+    return "\n".join(lines) + "\n"
+
+
+def _markdown(case, rows, kfit, glob, source_local, timings) -> str:
+    from compare.verdict import delta_text, p_text, statistic_text
+
+    L = ["# icidr rank: which physics does the DEM need?", "",
+         f"Local parameters: {source_local}. "]
+    if kfit is not None:
+        L[-1] += (f"Non-local amplitude from the forced cell: **A = {kfit.A:.3f} ± "
+                  f"{kfit.A_se:.3f}** (jackknife over {kfit.n_repeats} repeats); its shear-rate "
+                  f"profile chi^2 = {kfit.chi2:.1f} for {kfit.dof} degrees of freedom, against "
+                  f"{kfit.chi2_local:.1f} for the local mu(I) law (A = 0).")
+    else:
+        L[-1] += f"A = material.fluidity_A = {case.material.fluidity_A:g} (the case's; no --kolmogorov)."
+    L += ["", "T0 (the fluidity's relaxation time in inertial times) is not set by a steady "
+          "cell: the first fluidity row uses material.fluidity_T0, the others show the "
+          "sensitivity. ΔT is against the iCIDR row of the same state and local parameters "
+          "(paired jackknife SD); p-values uncorrected per state.", ""]
+    for state in dict.fromkeys(r["state"] for r in rows):
+        L += [f"## {state}", "",
+              "| model | source | parameters | T ± SD | ΔT ± SD | p | verdict | T phi / u / w |",
+              "|---|---|---|---|---|---|---|---|"]
+        for r in (x for x in rows if x["state"] == state):
+            rr = {"statistic": r["statistic"], "statistic_sd": r["statistic_sd"],
+                  "delta_statistic": r["delta_statistic"],
+                  "delta_statistic_sd": r["delta_statistic_sd"]}
+            L.append(f"| {r['model']} | {r['source']} | {r['parameters']} | "
+                     f"{statistic_text(rr)} | {delta_text(rr)} | {p_text(r['p_value'])} | "
+                     f"{r['verdict']} | {r['T_phi']:.0f} / {r['T_u']:.0f} / {r['T_w']:.0f} |")
+        L.append("")
+    if glob:
+        L += ["## Global test over the map states (T summed, joint sign flips)", "",
+              "| model row | states | T | p | verdict |", "|---|---|---|---|---|"]
+        for lab, g in glob.items():
+            L.append(f"| {lab} | {g['n_states']} | {g['statistic']:.1f} | "
+                     f"{p_text(g['p_value'])} | {g['verdict']} |")
+        L.append("")
+    L += ["Time: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()), ""]
+    return "\n".join(L)
+
+
+def _figure(path, data, preds: dict, kfit, kmeas):
+    import matplotlib.pyplot as plt
+
+    from compare.beyond import residual_modes
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+    if kfit is not None:
+        se = kmeas.se["shear_rate"]
+        ax[0].errorbar(kfit.z, kmeas.mean["shear_rate"], 2 * se, fmt="ko", ms=3,
+                       label="DEM ± 2 SE")
+        ax[0].plot(kfit.z, np.maximum(kfit.shear_rate_local, 1e-5), "C0s--",
+                   label="local mu(I) (plug)")
+        ax[0].plot(kfit.z, kfit.shear_rate, "C3^-", label=f"fluidity, A = {kfit.A:.2f}")
+        ax[0].set_yscale("log")
+        ax[0].set_xlabel("z / d")
+        ax[0].set_ylabel("shear rate")
+        ax[0].set_title("forced cell (calibration)")
+        ax[0].legend(fontsize=8)
+    per = {f: data.Y[:, k] for k, f in enumerate(data.fields)}
+    zero = {f: np.zeros_like(per[f][0]) for f in per}
+    dem = residual_modes(per, zero, data.z, float(data.edges[-1] - data.edges[0]), data.t)
+    amp = [r["sin"] for r in dem["u"]]
+    err = [2 * r["sin_se"] for r in dem["u"]]
+    ax[1].errorbar(data.t, amp, err, fmt="ko", ms=3, label="DEM ± 2 SE")
+    for k, (lab, mu) in enumerate(preds.items()):
+        model = {f: np.asarray(mu).reshape(data.Y.shape[1:])[j] for j, f in
+                 enumerate(data.fields)}
+        m = residual_modes({f: model[f][None].repeat(2, 0) for f in model}, zero, data.z,
+                           float(data.edges[-1] - data.edges[0]), data.t)
+        ax[1].plot(data.t, [r["sin"] for r in m["u"]], f"C{k}-", label=lab)
+    ax[1].set_xlabel("t")
+    ax[1].set_ylabel("k = 1 sine amplitude of u")
+    ax[1].set_title("Figure 8: the slow mode")
+    ax[1].legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path) as p:
+        fig.savefig(p, dpi=110, format="png")
+    plt.close(fig)
+
+
+def run_rank(case, out_dir, *, fit_dir=None, kolmo_dir=None, map_dir=None, invert=True,
+             progress=True, workers=None) -> dict:
+    """The ranking (module doc); returns the summary written to summary.json."""
+    from compare.invert import checked_transient_data, steady_fit_material
+    from compare.verdict import compare_materials
+
+    out = begin_results(out_dir)
+    timings = {}
+    t0 = time.perf_counter()
+    local = {k: float(getattr(case.material, k)) for k in LOCAL}
+    source_local = "the case's [material]"
+    if fit_dir is not None:
+        fit = steady_fit_material(fit_dir)
+        if fit is None:
+            raise FileNotFoundError(f"--fit {fit_dir}: no icidr fit summary.json")
+        local = {k: float(fit[0][k]) for k in LOCAL}
+        source_local = f"the steady fit `{fit_dir}`"
+    kfit = kmeas = None
+    A = float(case.material.fluidity_A)
+    if kolmo_dir is not None:
+        _say(f"forced-cell calibration from {kolmo_dir}", progress)
+        kfit, kmeas, _ = kolmogorov_fit(kolmo_dir, local)
+        A = kfit.A
+    timings["calibration"] = time.perf_counter() - t0
+    T0s = (float(case.material.fluidity_T0),) + tuple(t for t in T0_SENSITIVITY
+                                                      if t != case.material.fluidity_T0)
+    t0 = time.perf_counter()
+    data, failed = checked_transient_data(case, out, progress=progress, workers=workers)
+    _say(f"Figure 8 state: {data.n} repeats; models", progress)
+    rows = _rows(case, data, local, A, T0s, invert_A=invert, progress=progress)
+    res = compare_materials(data, {k: v[3] for k, v in rows.items()}, case)
+    table = _table("figure 8 (the case)", rows, res)
+    preds = {k: v[3] for k, v in rows.items()}
+    timings["figure 8"] = time.perf_counter() - t0
+    glob = {}
+    if map_dir is not None:
+        t0 = time.perf_counter()
+        table_map, glob = _map(case, Path(map_dir), local, A, T0s[:1], progress)
+        table += table_map
+        timings["map"] = time.perf_counter() - t0
+    write_text_atomic(out / "models.csv", _csv(table))
+    write_text_atomic(out / "models.md", _markdown(case, table, kfit, glob, source_local,
+                                                   timings))
+    _figure(out / "models.png", data, preds, kfit, kmeas)
+    summary = {"rows": table, "global_test": glob, "local": local, "local_source": source_local,
+               "kolmogorov_fit": None if kfit is None else {k: v for k, v in kfit.as_dict().items()},
+               "repeats_failed": list(failed), "failures": dict(failed), "timings_s": timings,
+               "case": case.to_toml()}
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float))
+    if not failed:
+        finish_results(out, [out / n for n in ("models.csv", "models.md", "models.png",
+                                               "summary.json")], "icidr rank")
+    _say(f"report {out / 'models.md'}", progress)
+    return summary
+
+
+def _map(base, map_dir: Path, local, A, T0s, progress):
+    """Out-of-sample rows on each stored map state and each model's global test."""
+    from compare.consistency import global_test
+    from compare.invert import checked_transient_data
+    from compare.validation_map import states
+    from compare.verdict import compare_materials
+
+    table, devs = [], {}
+    for name, case in states(base).items():
+        d = map_dir / name
+        if not (d / "dem").is_dir():
+            _say(f"map state {name}: no {d / 'dem'}; left out", progress)
+            continue
+        _say(f"map state {name}", progress)
+        data, _ = checked_transient_data(case, d, progress=False)
+        rows = _rows(case, data, local, A, T0s, invert_A=False, progress=progress)
+        res = compare_materials(data, {k: v[3] for k, v in rows.items()}, case)
+        table += _table(name, rows, res)
+        Y = data.flat()
+        for lab, (_, _, _, mu) in rows.items():
+            devs.setdefault(lab, []).append(Y - np.asarray(mu).ravel()[None])
+    glob = {}
+    for lab, Es in devs.items():
+        R = min(E.shape[0] for E in Es)
+        g = global_test([E[:R] for E in Es], alpha=base.compare.alpha,
+                        min_repeats=base.compare.min_repeats)
+        glob[lab] = g.as_dict()
+    return table, glob
