@@ -15,7 +15,9 @@ Every row is judged by the statistic of ``icidr validate`` on the case's DEM rep
 with ΔT ± paired SD against the iCIDR row of the same local parameters. ``--map DIR``
 repeats the out-of-sample rows on every state of an ``icidr map`` directory that exists
 and adds each model's global test over the states. Outputs: ``models.csv``, ``models.md``,
-``models.png`` (Kolmogorov shear rate, slow-mode decay, fluidity), ``summary.json``.
+``models.png`` (Kolmogorov shear rate, slow-mode decay), ``models.json``, each written
+atomically beside the DEM repeats it reads, like ``icidr invert`` (the directory's own
+``summary.json`` and ``COMPLETE`` are validate's and stay untouched).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from icidr.provenance import atomic_path, begin_results, finish_results, write_text_atomic
+from icidr.provenance import atomic_path, write_text_atomic
 
 LOCAL = ("mu_s", "mu_d", "I0", "phi_c", "a")
 CSV_COLUMNS = ("state", "model", "source", "parameters", "statistic", "statistic_sd",
@@ -209,11 +211,12 @@ def _figure(path, data, preds: dict, kfit, kmeas):
 
 def run_rank(case, out_dir, *, fit_dir=None, kolmo_dir=None, map_dir=None, invert=True,
              progress=True, workers=None) -> dict:
-    """The ranking (module doc); returns the summary written to summary.json."""
+    """The ranking (module doc); returns the summary written to models.json."""
     from compare.invert import checked_transient_data, steady_fit_material
     from compare.verdict import compare_materials
 
-    out = begin_results(out_dir)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
     timings = {}
     t0 = time.perf_counter()
     local = {k: float(getattr(case.material, k)) for k in LOCAL}
@@ -255,10 +258,7 @@ def run_rank(case, out_dir, *, fit_dir=None, kolmo_dir=None, map_dir=None, inver
                "kolmogorov_fit": None if kfit is None else {k: v for k, v in kfit.as_dict().items()},
                "repeats_failed": list(failed), "failures": dict(failed), "timings_s": timings,
                "case": case.to_toml()}
-    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float))
-    if not failed:
-        finish_results(out, [out / n for n in ("models.csv", "models.md", "models.png",
-                                               "summary.json")], "icidr rank")
+    write_text_atomic(out / "models.json", json.dumps(summary, indent=1, default=float))
     _say(f"report {out / 'models.md'}", progress)
     return summary
 
