@@ -31,33 +31,21 @@ g = g_loc and the model is iCIDR exactly. The walls of the shear cell are the sy
 planes of the periodic Lees-Edwards cell (point reflection about z = 0 and H/2), where the
 scalar g is even: g_z = 0 there.
 
-Discretisation (FD only): g lives at the stress points (faces), where it is used, as a
-cell-centred finite-volume field whose wall ghost values mirror the first face (g_z = 0);
-phi, u, w as in :class:`continuum.model.ShearCellModel`, the conservation laws through the
-same :func:`continuum.rates.transport_rates` (mass conserved to round-off). The Jacobian is
-exact: complex-step derivatives of the right-hand side on groups of columns that share no
-row (:meth:`FluidityModel.jacobian`, 20 complex evaluations whatever Nz). Runs on scipy's
-BDF (no compiled kernel for CVODE: ``continuum.integrator = "cvode"`` falls back with a
-notice).
+Discretisation: g at the faces, the state layout, the exact Jacobian and the integrator of
+:class:`continuum.face_field.FaceFieldModel`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg  # noqa: F401  (sp.linalg)
+from scipy.sparse.linalg import spsolve
 
-from continuum.fd import FDRecord
-from continuum.grid import gradient, grid_from_case, to_stress_points
-from continuum.model import ShearCellModel
+from continuum.face_field import FaceFieldModel, face_laplacian
+from continuum.grid import gradient, to_stress_points
 from continuum.rates import transport_rates
-from continuum.rheology import _icidr_sqrt_pressure, chi, rheology_from_case, stress_power
+from continuum.rheology import _icidr_sqrt_pressure
 from icidr import forms
-
-_CSTEP = 1e-30
-_GROUP = 5         # columns 5 positions apart share no row (a column reaches +-1.5)
-_REACH = 2.0
-
 
 def local_state(phis, u_z, w_z, q):
     """iCIDR at the stress points: (p, g_loc) = (p of (5.6), Psi sqrt(p)/M), the latter as
@@ -67,15 +55,6 @@ def local_state(phis, u_z, w_z, q):
     s = _icidr_sqrt_pressure(M, Psi, u_z, w_z)
     R = np.sqrt(w_z * w_z + M * M * (u_z * u_z + w_z * w_z) / 4)
     return s * s, 2 * (R - w_z) / (M * M)
-
-
-def face_laplacian(g, h):
-    """g_zz at the faces, g_z = 0 at both walls (ghost faces mirror the first ones)."""
-    out = np.empty_like(g)
-    out[1:-1] = g[2:] - 2 * g[1:-1] + g[:-2]
-    out[0] = g[1] - g[0]
-    out[-1] = g[-2] - g[-1]
-    return out / (h * h)
 
 
 def fluidity_rates(Y, gf, grec, q, A, T0, mu_s):
@@ -93,136 +72,24 @@ def fluidity_rates(Y, gf, grec, q, A, T0, mu_s):
     return R, G
 
 
-class FluidityModel:
-    """The shear cell of :class:`continuum.model.ShearCellModel` with the fluidity g at the
-    faces as an extra field: unknowns ``[phi, u, w (the base model's), g (N - 1)]``."""
+class FluidityModel(FaceFieldModel):
+    """iCIDR with the fluidity g at the faces (module doc): unknowns [phi, u, w, g]."""
 
-    extra_fields = ("g",)
-    integrators = ("scipy",)
-    band_order = bandwidth = None
+    field = "g"
 
-    def __init__(self, grid, rheology, u_top: float = 1.0):
-        if not isinstance(grid.params, FDRecord):
-            raise ValueError("continuum.rheology = 'fluidity' needs continuum.scheme = 'fd' "
-                             f"(got a {type(grid).__name__})")
-        self.base = ShearCellModel(grid, rheology, u_top)
-        self.grid, self.rheo, self.n = grid, rheology, grid.n
-        m = rheology.mat
-        self.A, self.T0, self.mu_s = float(m.fluidity_A), float(m.fluidity_T0), float(m.mu_s)
-        self.nb = self.base.size
-        self.size = self.nb + grid.n - 1
-        self.unknown = self.base.unknown
-        self._groups, self._rows = self._colouring()
+    def read_parameters(self, mat) -> None:
+        self.A, self.T0, self.mu_s = float(mat.fluidity_A), float(mat.fluidity_T0), float(mat.mu_s)
 
-    @classmethod
-    def from_case(cls, case):
-        return cls(grid_from_case(case), rheology_from_case(case))
-
-    # -- state ------------------------------------------------------------------------------
-    def full(self, y, dtype=None):
-        return self.base.walls.full(y[:self.nb], dtype), y[self.nb:]
-
-    def unpack(self, y):
-        phi, u, w = self.base.walls.full(y[:self.nb], y.dtype)
-        return phi, u, w
-
-    def extra(self, y) -> dict:
-        """{"g": the fluidity at the faces (grid.stress_z)}."""
-        return {"g": np.asarray(y[self.nb:]).copy()}
-
-    def local_fluidity(self, phi, u, w):
-        at = self.grid.at_stress_points(phi, u, w)
-        return local_state(*at, self.rheo.params)
-
-    def initial_state(self, field):
-        z = self.grid.z
-        phi, u, w = field.phi(z), field.u(z), field.w(z)
-        _, g_loc = self.local_fluidity(phi, u, w)
-        return np.concatenate((self.base.pack(phi, u, w), g_loc))
-
-    def in_domain(self, y) -> bool:
-        """The base model's domain and g > 0."""
-        return bool(self.base.in_domain(y[:self.nb]) and np.all(y[self.nb:] > 0))
-
-    def mass_weights(self):
-        m = np.zeros(self.size)
-        m[:self.nb] = self.base.mass_weights()
-        return m
-
-    # -- right-hand side --------------------------------------------------------------------
-    def rhs(self, t, y, out=None, index=None):
-        Y, gf = self.full(y, np.result_type(y, float))
-        R, G = fluidity_rates(Y, gf, self.grid.params, self.rheo.params, self.A, self.T0,
+    def face_rates(self, Y, F):
+        return fluidity_rates(Y, F, self.grid.params, self.rheo.params, self.A, self.T0,
                               self.mu_s)
-        res = np.concatenate((R.reshape(-1)[self.unknown], G))
-        if out is not None:
-            out[:] = res
-            return out
-        return res
 
-    # -- Jacobian: complex step on groups of columns that share no row ---------------------
-    def _positions(self):
-        node = (self.unknown % self.n).astype(float)
-        field = self.unknown // self.n
-        faces = np.arange(self.n - 1) + 0.5
-        return np.concatenate((node, faces)), np.concatenate((field, np.full(self.n - 1, 3)))
+    def face_stresses(self, phis, u_z, w_z, F):
+        p, _ = local_state(phis, u_z, w_z, self.rheo.params)
+        return p * u_z / F, -p + p * w_z / F
 
-    def _colouring(self):
-        pos, field = self._positions()
-        key = field * _GROUP + np.floor(pos).astype(int) % _GROUP
-        groups = [np.flatnonzero(key == k) for k in np.unique(key)]
-        rows = []
-        for cols in groups:     # for each row, the group's column within reach (or -1)
-            d = np.abs(pos[:, None] - pos[cols][None, :])
-            near = np.argmin(d, axis=1)
-            ok = d[np.arange(len(pos)), near] <= _REACH
-            rows.append(np.where(ok, cols[near], -1))
-        return groups, rows
-
-    def jacobian(self, t, y):
-        """The exact Jacobian (CSC): derivatives by the complex step, one evaluation per
-        group of columns 5 positions apart (module doc)."""
-        y = np.asarray(y, float)
-        R, C, V = [], [], []
-        for cols, col_of_row in zip(self._groups, self._rows):
-            yc = y.astype(complex)
-            yc[cols] += 1j * _CSTEP
-            d = self.rhs(0.0, yc).imag / _CSTEP
-            r = np.flatnonzero((col_of_row >= 0) & (d != 0))
-            R.append(r)
-            C.append(col_of_row[r])
-            V.append(d[r])
-        return sp.csc_matrix((np.concatenate(V), (np.concatenate(R), np.concatenate(C))),
-                             shape=(self.size, self.size))
-
-    def sparsity(self):
-        rows = np.concatenate([np.flatnonzero(c >= 0) for c in self._rows])
-        cols = np.concatenate([c[c >= 0] for c in self._rows])
-        return sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(self.size,) * 2)
-
-    # -- diagnostics ------------------------------------------------------------------------
-    def diagnostics(self, y):
-        """As :meth:`ShearCellModel.diagnostics` with this model's stresses, plus the
-        smallest fluidity ``g_min``."""
-        ys = np.atleast_2d(y)
-        keys = ("w_max", "mass", "dissipation", "chi_max", "g_min")
-        out = {k: [] for k in keys}
-        g = self.grid
-        for yy in ys:
-            phi, u, w = self.unpack(yy)
-            gf = yy[self.nb:]
-            phis, uz, wz = g.at_stress_points(phi, u, w)
-            p, _ = local_state(phis, uz, wz, self.rheo.params)
-            T, S = p * uz / gf, -p + p * wz / gf
-            out["w_max"].append(np.max(np.abs(w)))
-            out["mass"].append(phi @ g.weights)
-            out["dissipation"].append(stress_power(T, S, uz, wz) @ g.stress_weights)
-            out["chi_max"].append(np.max(chi(self.rheo.mat, phis, uz, wz)))
-            out["g_min"].append(gf.min())
-        res = {k: np.array(v) for k, v in out.items()}
-        if np.ndim(y) == 1:
-            return {k: float(v[0]) for k, v in res.items()}
-        return res
+    def initial_face(self, phi, u, w):
+        return local_state(*self.grid.at_stress_points(phi, u, w), self.rheo.params)[1]
 
 
 def steady_fluidity(tau, p, mat, A: float, h: float, *, tol: float = 1e-12,
@@ -258,7 +125,7 @@ def steady_fluidity(tau, p, mat, A: float, h: float, *, tol: float = 1e-12,
         dmu = np.imag(mat.mu(I + 1j * 1e-30 * np.maximum(I, 1e-300))) / (1e-30 * np.maximum(I, 1e-300))
         F = D2 @ g - g * (mu - m)
         J = D2 - sp.diags(mu - m + I * dmu)
-        step = sp.linalg.spsolve(J.tocsc(), -F)
+        step = spsolve(J.tocsc(), -F)
         new = g + step
         k = 1.0
         while np.any(new <= 0) and k > 1e-6:                 # damped: g stays positive

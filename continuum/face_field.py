@@ -1,0 +1,194 @@
+"""Models with one extra field at the stress points (faces) of the FD shear cell.
+
+The non-local models of issue 20 (:mod:`continuum.nonlocal_fluidity`,
+:mod:`continuum.fluctuation_energy`) add a scalar ``F`` (the fluidity g, the granular
+temperature Tg) to iCIDR's (phi, u, w). It lives at the faces, where the stresses are
+evaluated, as a cell-centred finite-volume field; the walls of the shear cell are the
+symmetry planes of the periodic Lees-Edwards cell (point reflection about z = 0 and H/2),
+where a scalar is even, so its gradient vanishes there (ghost faces mirror the first ones).
+The unknowns are ``[phi, u, w]`` of :class:`continuum.model.ShearCellModel` followed by F
+(N - 1); the conservation laws are the same :func:`continuum.rates.transport_rates`, so the
+mass is conserved to round-off. A subclass gives :meth:`FaceFieldModel.face_rates` (the
+node rates and F's rate), :meth:`FaceFieldModel.face_stresses` and
+:meth:`FaceFieldModel.initial_face`; the Jacobian is exact, by complex-step derivatives
+of the right-hand side on groups of columns that share no row (20 complex evaluations
+whatever Nz). FD only; scipy's BDF (no compiled kernel for CVODE: ``continuum.integrator
+= "cvode"`` runs scipy).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from continuum.fd import FDRecord
+from continuum.grid import grid_from_case
+from continuum.model import ShearCellModel
+from continuum.rheology import chi, rheology_from_case, stress_power
+
+_CSTEP = 1e-30
+_GROUP = 5         # columns 5 positions apart share no row (a column reaches +-1.5)
+_REACH = 2.0
+
+
+def face_laplacian(g, h):
+    """g_zz at the faces, g_z = 0 at both walls (ghost faces mirror the first ones)."""
+    out = np.empty_like(g)
+    out[1:-1] = g[2:] - 2 * g[1:-1] + g[:-2]
+    out[0] = g[1] - g[0]
+    out[-1] = g[-2] - g[-1]
+    return out / (h * h)
+
+
+def face_divergence(kappa, F, h):
+    """(kappa F_z)_z at the faces: fluxes at the interior nodes between faces, none at the
+    walls; ``kappa`` at the interior nodes (N - 2)."""
+    q = kappa * (F[1:] - F[:-1]) / h
+    out = np.empty_like(F)
+    out[1:-1] = q[1:] - q[:-1]
+    out[0] = q[0]
+    out[-1] = -q[-1]
+    return out / h
+
+
+class FaceFieldModel:
+    """The shear cell with one extra field at the faces (module doc)."""
+
+    field = ""                      # the extra field's name (Solution.extra key)
+    extra_fields: tuple = ()
+    integrators = ("scipy",)
+    band_order = bandwidth = None
+
+    def __init__(self, grid, rheology, u_top: float = 1.0):
+        if not isinstance(grid.params, FDRecord):
+            raise ValueError(f"continuum.rheology = {rheology.name!r} needs continuum.scheme "
+                             f"= 'fd' (got a {type(grid).__name__})")
+        self.base = ShearCellModel(grid, rheology, u_top)
+        self.grid, self.rheo, self.n = grid, rheology, grid.n
+        self.extra_fields = (self.field,)
+        self.read_parameters(rheology.mat)
+        self.nb = self.base.size
+        self.size = self.nb + grid.n - 1
+        self.unknown = self.base.unknown
+        self._groups, self._rows = self._colouring()
+
+    @classmethod
+    def from_case(cls, case):
+        return cls(grid_from_case(case), rheology_from_case(case))
+
+    # -- state ------------------------------------------------------------------------------
+    def full(self, y, dtype=None):
+        return self.base.walls.full(y[:self.nb], dtype), y[self.nb:]
+
+    def unpack(self, y):
+        phi, u, w = self.base.walls.full(y[:self.nb], y.dtype)
+        return phi, u, w
+
+    def extra(self, y) -> dict:
+        """{field: its values at the faces (grid.stress_z)}."""
+        return {self.field: np.asarray(y[self.nb:]).copy()}
+
+    # -- what a subclass gives ----------------------------------------------------------------
+    def read_parameters(self, mat) -> None:
+        """Read the model's [material] parameters."""
+
+    def face_rates(self, Y, F):
+        """((3, N) node rates, (N - 1,) rate of F) of the fields Y and the face field F."""
+        raise NotImplementedError
+
+    def face_stresses(self, phis, u_z, w_z, F):
+        """(T, S) at the faces."""
+        raise NotImplementedError
+
+    def initial_face(self, phi, u, w):
+        """F at the faces of the initial fields (its local equilibrium)."""
+        raise NotImplementedError
+
+    # -- state ----------------------------------------------------------------------------------
+    def initial_state(self, field):
+        z = self.grid.z
+        phi, u, w = field.phi(z), field.u(z), field.w(z)
+        return np.concatenate((self.base.pack(phi, u, w), self.initial_face(phi, u, w)))
+
+    def in_domain(self, y) -> bool:
+        """The base model's domain and F > 0."""
+        return bool(self.base.in_domain(y[:self.nb]) and np.all(y[self.nb:] > 0))
+
+    def mass_weights(self):
+        m = np.zeros(self.size)
+        m[:self.nb] = self.base.mass_weights()
+        return m
+
+    # -- right-hand side --------------------------------------------------------------------
+    def rhs(self, t, y, out=None, index=None):
+        Y, F = self.full(y, np.result_type(y, float))
+        R, G = self.face_rates(Y, F)
+        res = np.concatenate((R.reshape(-1)[self.unknown], G))
+        if out is not None:
+            out[:] = res
+            return out
+        return res
+
+    # -- Jacobian: complex step on groups of columns that share no row ---------------------
+    def _positions(self):
+        node = (self.unknown % self.n).astype(float)
+        field = self.unknown // self.n
+        faces = np.arange(self.n - 1) + 0.5
+        return np.concatenate((node, faces)), np.concatenate((field, np.full(self.n - 1, 3)))
+
+    def _colouring(self):
+        pos, field = self._positions()
+        key = field * _GROUP + np.floor(pos).astype(int) % _GROUP
+        groups = [np.flatnonzero(key == k) for k in np.unique(key)]
+        rows = []
+        for cols in groups:     # for each row, the group's column within reach (or -1)
+            d = np.abs(pos[:, None] - pos[cols][None, :])
+            near = np.argmin(d, axis=1)
+            ok = d[np.arange(len(pos)), near] <= _REACH
+            rows.append(np.where(ok, cols[near], -1))
+        return groups, rows
+
+    def jacobian(self, t, y):
+        """The exact Jacobian (CSC): derivatives by the complex step, one evaluation per
+        group of columns 5 positions apart (module doc)."""
+        y = np.asarray(y, float)
+        R, C, V = [], [], []
+        for cols, col_of_row in zip(self._groups, self._rows):
+            yc = y.astype(complex)
+            yc[cols] += 1j * _CSTEP
+            d = self.rhs(0.0, yc).imag / _CSTEP
+            r = np.flatnonzero((col_of_row >= 0) & (d != 0))
+            R.append(r)
+            C.append(col_of_row[r])
+            V.append(d[r])
+        return sp.csc_matrix((np.concatenate(V), (np.concatenate(R), np.concatenate(C))),
+                             shape=(self.size, self.size))
+
+    def sparsity(self):
+        rows = np.concatenate([np.flatnonzero(c >= 0) for c in self._rows])
+        cols = np.concatenate([c[c >= 0] for c in self._rows])
+        return sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(self.size,) * 2)
+
+    # -- diagnostics ------------------------------------------------------------------------
+    def diagnostics(self, y):
+        """As :meth:`ShearCellModel.diagnostics` with this model's stresses, plus the
+        smallest value of the extra field (``<field>_min``)."""
+        ys = np.atleast_2d(y)
+        low = f"{self.field}_min"
+        keys = ("w_max", "mass", "dissipation", "chi_max", low)
+        out = {k: [] for k in keys}
+        g = self.grid
+        for yy in ys:
+            phi, u, w = self.unpack(yy)
+            F = yy[self.nb:]
+            phis, uz, wz = g.at_stress_points(phi, u, w)
+            T, S = self.face_stresses(phis, uz, wz, F)
+            out["w_max"].append(np.max(np.abs(w)))
+            out["mass"].append(phi @ g.weights)
+            out["dissipation"].append(stress_power(T, S, uz, wz) @ g.stress_weights)
+            out["chi_max"].append(np.max(chi(self.rheo.mat, phis, uz, wz)))
+            out[low].append(F.min())
+        res = {k: np.array(v) for k, v in out.items()}
+        if np.ndim(y) == 1:
+            return {k: float(v[0]) for k, v in res.items()}
+        return res
