@@ -239,7 +239,15 @@ class Fluidity(ICIDR):
     model = "continuum.nonlocal_fluidity:FluidityModel"
 
 
-RHEOLOGIES = {cls.name: cls for cls in (MuIPhiI, ICIDR, Fluidity)}
+class Temperature(ICIDR):
+    """iCIDR with a granular-temperature balance (:mod:`continuum.fluctuation_energy`); its
+    local flux functions are iCIDR's (the limit K = 0, inertia -> 0)."""
+
+    name = "temperature"
+    model = "continuum.fluctuation_energy:TemperatureModel"
+
+
+RHEOLOGIES = {cls.name: cls for cls in (MuIPhiI, ICIDR, Fluidity, Temperature)}
 assert set(RHEOLOGIES) == set(forms.RHEOLOGIES), "continuum.rheology and icidr.forms disagree"
 # a model's parameter record: (mu record, Phi record), its type naming the model
 RECORDS = {name: namedtuple(f"{name}_record", ("mu", "phi"), module=__name__)

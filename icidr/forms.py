@@ -154,6 +154,20 @@ PARAMS: dict[str, Param] = {
                          "quasi-static steady model",
                          "Kamrin & Henann 2015 (dynamic form); README 'Which physics does "
                          "the DEM need?'", _pos, "> 0"),
+    "temperature_c": Param(0.45, "prefactor c of the steady temperature law Tg rho_*/p = "
+                           "c I^alpha of rheology = 'temperature' (its equation of state "
+                           "p = Tg/(c Psi^alpha))", "icidr fit (temperature_law, 10 "
+                           "repeats: 0.451 +- 0.057); README 'Which physics does the DEM "
+                           "need?'", _pos, "> 0"),
+    "temperature_alpha": Param(1.53, "exponent alpha of the steady temperature law",
+                               "icidr fit (1.532 +- 0.065)", _pos, "> 0"),
+    "temperature_K": Param(0.0, "conductivity kappa = K rho_* phi d sqrt(Tg) of the "
+                           "fluctuation energy (rheology = 'temperature'): its non-local "
+                           "strength", "Jenkins & Berzi 2010 (kappa ~ d sqrt(T)); README "
+                           "'Which physics does the DEM need?'", _nonneg, ">= 0"),
+    "temperature_inertia": Param(1.0, "factor lambda of rho_* phi DTg/Dt (1: the physical "
+                                 "fluctuation energy; -> 0: iCIDR's instantaneous balance)",
+                                 "README 'Which physics does the DEM need?'", _pos, "> 0"),
 }
 
 
@@ -163,7 +177,8 @@ FORM_KEYS: dict[str, tuple] = {   # key: (what it chooses, registry, default, pa
     "mu_form": ("mu(I)", MU_FORMS, "monotonic", "(2.10), sec. 7.3"),
 }
 MATERIAL_KEYS = ("mu_s", "mu_d", "I0", "phi_c", "a", "phi_form", "phi_min", "I_star",
-                 "mu_form", "mu_w", "I_w", "fluidity_A", "fluidity_T0")
+                 "mu_form", "mu_w", "I_w", "fluidity_A", "fluidity_T0", "temperature_c",
+                 "temperature_alpha", "temperature_K", "temperature_inertia")
 
 
 # -- the continuum models (flux functions in continuum.rheology) --------------------------------
@@ -172,6 +187,8 @@ RHEOLOGIES: dict[str, str] = {
     "icidr": "iCIDR, 5.3-5.6",
     "fluidity": "iCIDR with a non-local granular fluidity g, README 'Which physics does the "
                 "DEM need?'",
+    "temperature": "iCIDR with the pressure carried by a granular-temperature balance, "
+                   "README 'Which physics does the DEM need?'",
 }
 
 assert set(MATERIAL_KEYS) == set(PARAMS) | set(FORM_KEYS)

@@ -1,0 +1,111 @@
+"""iCIDR with a granular-temperature balance: ``continuum.rheology = "temperature"`` (issue 20).
+
+The pressure is carried by the fluctuation energy instead of following the strain rate
+instantaneously. Fields phi, u, w and the granular temperature Tg (per unit mass, the
+DEM's bin definition, README "fluctuation fields") at the faces
+(:class:`continuum.face_field.FaceFieldModel`). With d = rho_* = V0 = 1:
+
+* **equation of state** measured in steady shear by ``icidr fit`` (its Tg_loc(I) law,
+  Tg rho_*/p = c I^alpha, at the steady state I = Psi(phi)):  p = Tg/(c Psi(phi)^alpha);
+  the extended kinetic theory's p = rho_p f(phi) Tg (Jenkins & Berzi 2010), its f(phi)
+  taken from the DEM's own steady states rather than from the dilute-gas closure;
+* **stresses** of iCIDR (5.2) with that pressure: tau = M sqrt(p)/Psi grad u, sigma_zz =
+  -p + M sqrt(p)/Psi w_z, so mu = M I/Psi with I = |grad u|/sqrt(p) as in iCIDR;
+* **fluctuation energy** (2-D: the energy per unit mass is Tg):
+
+      lambda phi (Tg_t + w Tg_z) = (kappa Tg_z)_z + W - Gamma,   kappa = K phi d sqrt(Tg),
+      W = tau_xz u_z + sigma_zz w_z  (the stress power, production by shear work),
+      Gamma = M Psi p^{3/2} + 3 w_z p  (collisional dissipation),
+
+  Gamma's first term is extended kinetic theory's Tg^{3/2} scaling (Jenkins 2006, 2007;
+  Jenkins & Berzi 2010), with its coefficient and the dilatancy term 3 w_z p chosen so that
+  the instantaneous balance W = Gamma is exactly iCIDR's (5.6): M Psi p + 4 w_z sqrt(p) -
+  (M/Psi)|grad u|^2 = 0 (the quadratic whose positive root is (5.6), ERRATA 2). lambda =
+  ``material.temperature_inertia`` (1: the physical rho phi DTg/Dt), K =
+  ``material.temperature_K`` (conduction: the non-local strength), c, alpha =
+  ``material.temperature_c``, ``temperature_alpha``.
+
+Initial Tg: that of the steady shear the perturbation is imposed on (the DEM keeps its
+fluctuations, ``dem.keep_fluctuations``), so the pressure does not start at (5.6)'s value
+of the perturbed velocities (near 0 in the dilating core of IC (5.7)).
+
+Limits: K = 0 and lambda -> 0 give iCIDR (the balance is then algebraic and is (5.6));
+a homogeneous steady shear is iCIDR's steady state exactly for any K, lambda. Above the
+root p of (5.6) the balance cools (W < Gamma), below it heats: Tg relaxes to its local
+value c Psi^alpha p_iCIDR on the time lambda phi Tg/Gamma (~0.5 in Figure 8's state).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from continuum.face_field import FaceFieldModel, face_divergence
+from continuum.grid import gradient, to_stress_points
+from continuum.rates import transport_rates
+from continuum.rheology import _icidr_sqrt_pressure
+from icidr import forms
+
+
+def temperature_rates(Y, F, grec, q, c, alpha, K, lam):
+    """(phi_t, u_t, w_t) at the nodes and Tg_t at the faces (module doc)."""
+    Z = gradient(Y[1:], grec)
+    u_z, w_z = Z[0], Z[1]
+    phis = to_stress_points(Y[0], grec)
+    Psi = forms.psi_of(phis, q.phi)
+    M = forms.mu_of(Psi, q.mu)
+    p = F / (c * Psi ** alpha)
+    s = np.sqrt(np.where(np.real(p) > 0, p, 1e-300))   # a Newton trial may cross Tg = 0
+    k = M * s / Psi
+    T = k * u_z
+    S = -p + k * w_z
+    R = transport_rates(Y, Z, T, S, grec)
+    W = T * u_z + S * w_z
+    Gamma = M * Psi * p * s + 3 * w_z * p
+    h = grec.h
+    kappa = K * Y[0][1:-1] * np.sqrt(0.5 * (F[1:] + F[:-1]))
+    wf = 0.5 * (Y[2][1:] + Y[2][:-1])
+    Fz = np.empty_like(F)
+    Fz[1:-1] = F[2:] - F[:-2]
+    Fz[0] = F[1] - F[0]
+    Fz[-1] = F[-1] - F[-2]
+    G = (face_divergence(kappa, F, h) + W - Gamma) / (lam * phis) - wf * Fz / (2 * h)
+    return R, G
+
+
+def local_temperature(phis, u_z, w_z, q, c, alpha):
+    """Tg in local equilibrium: c Psi^alpha p_iCIDR (5.6)."""
+    Psi = forms.psi_of(phis, q.phi)
+    s = _icidr_sqrt_pressure(forms.mu_of(Psi, q.mu), Psi, u_z, w_z)
+    return c * Psi ** alpha * s * s
+
+
+class TemperatureModel(FaceFieldModel):
+    """iCIDR with the granular temperature Tg at the faces (module doc)."""
+
+    field = "Tg"
+
+    def read_parameters(self, mat) -> None:
+        self.c, self.alpha = float(mat.temperature_c), float(mat.temperature_alpha)
+        self.K, self.lam = float(mat.temperature_K), float(mat.temperature_inertia)
+
+    def face_rates(self, Y, F):
+        return temperature_rates(Y, F, self.grid.params, self.rheo.params, self.c, self.alpha,
+                                 self.K, self.lam)
+
+    def face_stresses(self, phis, u_z, w_z, F):
+        q = self.rheo.params
+        Psi = forms.psi_of(phis, q.phi)
+        M = forms.mu_of(Psi, q.mu)
+        p = F / (self.c * Psi ** self.alpha)
+        k = M * np.sqrt(p) / Psi
+        return k * u_z, -p + k * w_z
+
+    def initial_face(self, phi, u, w):
+        """Tg of the steady shear the perturbation is put on (mean shear u_top/H, w = 0):
+        the DEM keeps its steady fluctuations when the initial velocity field is imposed
+        (``dem.keep_fluctuations``), so its temperature starts at the steady one, not at
+        the local equilibrium of the perturbed velocities."""
+        phis = self.grid.to_stress_points(phi)
+        mean = np.full_like(phis, self.base.u_top / self.grid.H)
+        return local_temperature(phis, mean, np.zeros_like(phis), self.rheo.params,
+                                 self.c, self.alpha)
