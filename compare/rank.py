@@ -10,6 +10,10 @@ steady cell: the row uses the case's ``material.fluidity_T0`` and two more rows 
 answer's sensitivity to it. One in-sample row, labelled so, fits A to the Figure 8 repeats
 themselves (T minimised over A at that T0; the second route of issue 20).
 
+The fluctuation-energy model's rows take its equation of state (c, alpha) from the steady
+fit's temperature law (``temperature_law`` of the fit's summary) with no conduction and the
+physical inertia (no free parameter), and two sensitivity rows (K = 1, lambda = 0.3).
+
 Every row is judged by the statistic of ``icidr validate`` on the case's DEM repeats
 (:func:`compare.verdict.compare_materials`: T ± calibrated SD, p-value, verdict, per field)
 with ΔT ± paired SD against the iCIDR row of the same local parameters. ``--map DIR``
@@ -67,7 +71,7 @@ def kolmogorov_fit(kolmo_dir, material: dict):
     return fit_fluidity(m, Material(**material), kcase.cell.H), m, kcase
 
 
-def _rows(case, data, local: dict, A: float, T0s, *, invert_A: bool, progress):
+def _rows(case, data, local: dict, A: float, T0s, tlaw: dict, *, invert_A: bool, progress):
     """{label: (model, source, parameters, prediction)} for one state."""
     from compare.forward import ForwardModel
     from continuum.solver import solve
@@ -84,6 +88,17 @@ def _rows(case, data, local: dict, A: float, T0s, *, invert_A: bool, progress):
         src = "steady fit + kolmogorov" + ("" if k == 0 else " (T0 sensitivity)")
         rows[f"fluidity T0={t0:g}"] = ("fluidity", src, {**local, "fluidity_A": A,
                                                          "fluidity_T0": t0}, fluid(A, t0))
+    def temperature(K, lam):
+        c = base.replace({"continuum.rheology": "temperature", "material.temperature_K": K,
+                          "material.temperature_inertia": lam,
+                          **{f"material.{k}": v for k, v in tlaw.items()}})
+        return data.predict(solve(c))
+    for K, lam, tag in ((0.0, 1.0, ""), (1.0, 1.0, " (K sensitivity)"),
+                        (0.0, 0.3, " (inertia sensitivity)")):
+        rows[f"temperature K={K:g} lambda={lam:g}"] = (
+            "temperature", "steady fit (Tg law)" + tag,
+            {**local, **tlaw, "temperature_K": K, "temperature_inertia": lam},
+            temperature(K, lam))
     if invert_A:
         from compare.consistency import consistency_test
         from scipy.optimize import minimize_scalar
@@ -220,12 +235,17 @@ def run_rank(case, out_dir, *, fit_dir=None, kolmo_dir=None, map_dir=None, inver
     timings = {}
     t0 = time.perf_counter()
     local = {k: float(getattr(case.material, k)) for k in LOCAL}
+    tlaw = {"temperature_c": float(case.material.temperature_c),
+            "temperature_alpha": float(case.material.temperature_alpha)}
     source_local = "the case's [material]"
     if fit_dir is not None:
         fit = steady_fit_material(fit_dir)
         if fit is None:
             raise FileNotFoundError(f"--fit {fit_dir}: no icidr fit summary.json")
         local = {k: float(fit[0][k]) for k in LOCAL}
+        law = fit[1].get("temperature_law") or {}
+        if "c" in law and "alpha" in law:
+            tlaw = {"temperature_c": float(law["c"]), "temperature_alpha": float(law["alpha"])}
         source_local = f"the steady fit `{fit_dir}`"
     kfit = kmeas = None
     A = float(case.material.fluidity_A)
@@ -239,7 +259,7 @@ def run_rank(case, out_dir, *, fit_dir=None, kolmo_dir=None, map_dir=None, inver
     t0 = time.perf_counter()
     data, failed = checked_transient_data(case, out, progress=progress, workers=workers)
     _say(f"Figure 8 state: {data.n} repeats; models", progress)
-    rows = _rows(case, data, local, A, T0s, invert_A=invert, progress=progress)
+    rows = _rows(case, data, local, A, T0s, tlaw, invert_A=invert, progress=progress)
     res = compare_materials(data, {k: v[3] for k, v in rows.items()}, case)
     table = _table("figure 8 (the case)", rows, res)
     preds = {k: v[3] for k, v in rows.items()}
@@ -247,7 +267,7 @@ def run_rank(case, out_dir, *, fit_dir=None, kolmo_dir=None, map_dir=None, inver
     glob = {}
     if map_dir is not None:
         t0 = time.perf_counter()
-        table_map, glob = _map(case, Path(map_dir), local, A, T0s[:1], progress)
+        table_map, glob = _map(case, Path(map_dir), local, A, T0s[:1], tlaw, progress)
         table += table_map
         timings["map"] = time.perf_counter() - t0
     write_text_atomic(out / "models.csv", _csv(table))
@@ -263,7 +283,7 @@ def run_rank(case, out_dir, *, fit_dir=None, kolmo_dir=None, map_dir=None, inver
     return summary
 
 
-def _map(base, map_dir: Path, local, A, T0s, progress):
+def _map(base, map_dir: Path, local, A, T0s, tlaw, progress):
     """Out-of-sample rows on each stored map state and each model's global test."""
     from compare.consistency import global_test
     from compare.invert import checked_transient_data
@@ -278,7 +298,7 @@ def _map(base, map_dir: Path, local, A, T0s, progress):
             continue
         _say(f"map state {name}", progress)
         data, _ = checked_transient_data(case, d, progress=False)
-        rows = _rows(case, data, local, A, T0s, invert_A=False, progress=progress)
+        rows = _rows(case, data, local, A, T0s, tlaw, invert_A=False, progress=progress)
         res = compare_materials(data, {k: v[3] for k, v in rows.items()}, case)
         table += _table(name, rows, res)
         Y = data.flat()

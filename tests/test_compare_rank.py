@@ -24,7 +24,7 @@ def test_icidr_rank_on_stored_repeats(tmp_path):
     assert is_complete(d) and (d / "summary.json").read_bytes() == before  # validate's, kept
     rows = list(csv.DictReader(open(d / "models.csv")))
     assert tuple(rows[0]) == CSV_COLUMNS
-    assert [r["model"] for r in rows] == ["icidr", "fluidity", "fluidity", "fluidity"]
+    assert [r["model"] for r in rows] == ["icidr"] + ["fluidity"] * 3 + ["temperature"] * 3
     assert float(rows[0]["delta_statistic"]) == 0.0
     # the iCIDR row is validate's own statistic: same repeats, same material, same grid
     v = json.loads((d / "models.json").read_text())

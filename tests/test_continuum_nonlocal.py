@@ -96,6 +96,9 @@ def test_growth_rate_bounded_under_refinement_where_mu_i_is_ill_posed():
     mu = [growth("muI", nz) for nz in (101, 201)]
     assert mu[1] > 3 * mu[0] > 300                        # ill-posed: ~ Nz^2
     assert fl[1] < 1.15 * fl[0] and fl[1] < 2.0           # well-posed: saturates
+    # the temperature model (measured 0.009, 0.072, 0.122, 0.146 at Nz = 51..401, K = 1)
+    te = [growth("temperature", nz, **{"material.temperature_K": 1.0}) for nz in (201, 401)]
+    assert te[1] < 1.3 * te[0] and te[1] < 0.5
 
 
 @pytest.mark.slow
@@ -156,3 +159,43 @@ def test_calibration_recovers_a_known_amplitude_from_noisy_repeats():
     f = fit_fluidity(meas, MAT, H)
     assert abs(f.A - 0.6) < 3 * f.A_se and f.A_se < 0.1
     assert f.chi2 < 40 and f.chi2_local > 10 * f.chi2
+
+
+# -- the fluctuation-energy model (continuum.rheology = 'temperature') ----------------------------
+
+def _temperature(K, lam, **over):
+    return _case(continuum__rheology="temperature", material__temperature_K=K,
+                 material__temperature_inertia=lam, **over)
+
+
+def test_temperature_model_without_inertia_or_conduction_is_icidr():
+    """K = 0, lambda = 1e-5: the balance is (5.6) after a relaxation of ~5e-6 time units
+    from the steady shear's Tg; within 10 x rtol of iCIDR. With the physical inertia the
+    answer is another one (the test can fail)."""
+    ref = solve(_case())
+    sol = solve(_temperature(0.0, 1e-5))
+    tol = 10 * FIG8.continuum.rtol
+    for f in ("phi", "u", "w"):
+        assert np.abs(getattr(sol, f) - getattr(ref, f))[1:].max() < tol, f
+    far = solve(_temperature(0.0, 1.0))
+    assert np.abs(far.w - ref.w).max() > 100 * tol
+
+
+def test_temperature_model_steady_state_jacobian_mass_positivity():
+    c = _temperature(1.0, 1.0, initial__kind="steady")
+    m = model_from_case(c)
+    y = m.initial_state(InitialField.from_case(c))
+    assert np.abs(m.rhs(0.0, y)).max() < 1e-12               # homogeneous shear is steady
+    c = _temperature(1.0, 1.0)
+    m = model_from_case(c)
+    y = m.initial_state(InitialField.from_case(c))
+    J = m.jacobian(0.0, y).toarray()
+    for k in np.random.default_rng(2).choice(m.size, 20, replace=False):
+        e = np.zeros(m.size)
+        e[k] = 1e-7 * max(1.0, abs(y[k]))
+        fd = (m.rhs(0, y + e) - m.rhs(0, y - e)) / (2 * e[k])
+        assert np.allclose(J[:, k], fd, rtol=1e-5, atol=1e-6 * np.abs(J).max()), k
+    sol = solve(c)
+    mass = sol.diagnostics["mass"]
+    assert sol.status == "finished" and np.abs(mass - mass[0]).max() < 1e-13 * mass[0]
+    assert sol.diagnostics["Tg_min"].min() > 0 and sol.extra["Tg"].shape[1] == sol.z.size - 1
