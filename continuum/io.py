@@ -119,6 +119,12 @@ def write_profiles(solution: Solution, path) -> None:
             for k in ("phi", "u", "w"):
                 if k in s.last_state:
                     var(f"{k}_last", ("z",), s.last_state[k], "", f"{k} at t_end (last good state)")
+            if s.extra:       # a non-local model's extra fields at the faces (z_face)
+                f.extra_fields = ",".join(s.extra)
+                f.createDimension("z_face", len(s.z) - 1)
+                var("z_face", ("z_face",), 0.5 * (s.z[1:] + s.z[:-1]), "d", "face heights")
+                for k, v in s.extra.items():
+                    var(k, ("t", "z_face"), v, "", f"extra field {k} at the faces")
             f.data_sha256 = _file_hash(f)[1]
         finally:
             f.close()
@@ -140,7 +146,9 @@ def read_profiles(path, *, require_hash: bool = False) -> Solution:
             v = getattr(f, name, default)
             return v.decode() if isinstance(v, bytes) else v
 
-        fields = {"t", "z", "phi", "u", "w"}
+        extra_names = [k for k in attr("extra_fields").split(",") if k]
+        extra = {k: f.variables[k][:].copy() for k in extra_names}
+        fields = {"t", "z", "phi", "u", "w", "z_face", *extra_names}
         last = {k: f.variables[f"{k}_last"][:].copy() for k in ("phi", "u", "w")
                 if f"{k}_last" in f.variables}
         diags = {k: v[:].copy() for k, v in f.variables.items()
@@ -153,7 +161,7 @@ def read_profiles(path, *, require_hash: bool = False) -> Solution:
                         w=f.variables["w"][:].copy(), status=attr("status"),
                         t_end=float(attr("t_end")), diagnostics=diags, case=case,
                         message=attr("message"), last_state=last, stats=stats,
-                        integrator=attr("integrator"))
+                        integrator=attr("integrator"), extra=extra)
     finally:
         f.close()
 

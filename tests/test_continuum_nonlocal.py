@@ -199,3 +199,16 @@ def test_temperature_model_steady_state_jacobian_mass_positivity():
     mass = sol.diagnostics["mass"]
     assert sol.status == "finished" and np.abs(mass - mass[0]).max() < 1e-13 * mass[0]
     assert sol.diagnostics["Tg_min"].min() > 0 and sol.extra["Tg"].shape[1] == sol.z.size - 1
+
+
+def test_extra_field_written_and_read_back_with_the_profiles(tmp_path):
+    from continuum.io import read_profiles, write_profiles
+
+    sol = solve(_fluidity(0.7, 0.01, continuum__nz=21))
+    write_profiles(sol, tmp_path / "p.nc")
+    back = read_profiles(tmp_path / "p.nc", require_hash=True)
+    assert set(back.extra) == {"g"} and np.array_equal(back.extra["g"], sol.extra["g"])
+    assert np.array_equal(back.u, sol.u) and "g" not in back.diagnostics
+    icidr = solve(_case(continuum__nz=21))
+    write_profiles(icidr, tmp_path / "i.nc")
+    assert read_profiles(tmp_path / "i.nc").extra == {}        # iCIDR's file has none
