@@ -1,4 +1,4 @@
-"""Calibration of the statistical comparison on synthetic ensembles (compare.synthetic):
+"""Calibration of the statistical comparison on synthetic ensembles (compare.stats.synthetic):
 acceptance of the truth, p-value histogram, power curve, coverage of the inversion's 95 %
 intervals (Fisher vs jackknife errors). Prints the numbers quoted in the README; the slow
 tests (tests/test_compare_calibration.py) assert them.
@@ -32,9 +32,9 @@ def main():
 def tests_and_power(n):
     import numpy as np
 
-    from compare.consistency import INCONSISTENT, consistency_test
-    from compare.forward import PARAMS
-    from compare.synthetic import Synthetic
+    from compare.stats.consistency import INCONSISTENT, consistency_test
+    from compare.stats.forward import PARAMS
+    from compare.stats.synthetic import Synthetic
 
     s = Synthetic.build()
     J = s.model.jacobian(s.theta)
@@ -65,9 +65,9 @@ def tests_and_power(n):
 def coverage(n):
     import numpy as np
 
-    from compare.forward import PARAMS
-    from compare.invert import LinearModel, invert_data
-    from compare.synthetic import SCATTER, Synthetic
+    from compare.stats.forward import PARAMS
+    from compare.jobs.invert import LinearModel, invert_data
+    from compare.stats.synthetic import SCATTER, Synthetic
 
     rng = np.random.default_rng(22)
     s2 = Synthetic.build(scatter={k: 1e-3 * v for k, v in SCATTER.items()})

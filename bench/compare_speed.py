@@ -28,10 +28,10 @@ import numpy as np
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from compare.coarse_grain import bin_fields  # noqa: E402
-from compare.dump_reader import read_dump  # noqa: E402
-from compare.frames import Frame  # noqa: E402
-from compare.kernel import kernel_fields  # noqa: E402
+from compare.cg.coarse_grain import bin_fields  # noqa: E402
+from compare.cg.dump_reader import read_dump  # noqa: E402
+from compare.cg.frames import Frame  # noqa: E402
+from compare.cg.kernel import kernel_fields  # noqa: E402
 
 
 def best_of(fn, repeat=5):

@@ -53,8 +53,8 @@ def main():
             meta = json.loads((r.dir / "run.json").read_text())
             wall[name].append(float(meta["wall_seconds"]["transient"]))
             dump = r.dir / "transient.dump"
-            from compare.ensemble import repeat_frames
-            from compare.coarse_grain import bin_fields
+            from compare.cg.ensemble_profiles import repeat_frames
+            from compare.cg.coarse_grain import bin_fields
 
             t0 = time.perf_counter()
             fr = repeat_frames(r.dir)

@@ -21,8 +21,8 @@ import numpy as np
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from icidr.case import load_case, packaged_case  # noqa: E402
-from compare.coarse_grain import bin_fields  # noqa: E402
-from compare.dump_reader import read_dump  # noqa: E402
+from compare.cg.coarse_grain import bin_fields  # noqa: E402
+from compare.cg.dump_reader import read_dump  # noqa: E402
 from dem import outputs, run_ensemble  # noqa: E402
 from dem.ensemble import run_repeat  # noqa: E402
 from icidr.initial import InitialField  # noqa: E402

@@ -10,7 +10,7 @@ variants that must not change the rheology:
 * ``N x 4``: 3600 disks at the same H (a 4x wider cell);
 * ``dt / 2``.
 
-Each is measured by :mod:`compare.rheometry` (the same path as ``icidr fit``) and compared
+Each is measured by :mod:`compare.stats.rheometry` (the same path as ``icidr fit``) and compared
 with the default: the difference of mu and of I in units of their combined standard error.
 The default runs are taken from ``--reference`` (an ``icidr fit`` directory with
 ``phi0_<phi0>/``) when given, otherwise run here. Resumable (finished repeats are reused).
@@ -27,7 +27,7 @@ import numpy as np
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from compare import rheometry  # noqa: E402
+from compare.stats import rheometry  # noqa: E402
 from dem import run_ensemble  # noqa: E402
 from icidr.case import load_case, packaged_case  # noqa: E402
 from icidr.provenance import write_text_atomic  # noqa: E402

@@ -18,10 +18,10 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from compare.fit import SteadyPoint  # noqa: E402
-from compare.fluidity import (local_ratio_table, temperature_law,  # noqa: E402
+from compare.stats.fit import SteadyPoint  # noqa: E402
+from compare.stats.fluidity import (local_ratio_table, temperature_law,  # noqa: E402
                               temperature_law_markdown, transient_test)
-from compare.integrity import checked_ensemble  # noqa: E402
+from compare.cg.integrity import checked_ensemble  # noqa: E402
 from continuum.rheology import Material  # noqa: E402
 from dem.ensemble import RepeatResult  # noqa: E402
 from icidr.case import load_case  # noqa: E402

@@ -1,7 +1,7 @@
 """Coverage of ``icidr invert``'s intervals with the *real* iCIDR forward model (issue 16,
 item 5): the default jackknife is linearised about the best fit (its Jacobian held fixed);
 bench/calibration.py measured its coverage only on a linear model. Here each synthetic
-ensemble (compare.synthetic: iCIDR nz = 31, t = 0.5-5, 225 values, R = 10, the Figure 8
+ensemble (compare.stats.synthetic: iCIDR nz = 31, t = 0.5-5, 225 values, R = 10, the Figure 8
 noise at ``--noise`` times its scatter) is inverted by Gauss-Newton through iCIDR itself, in
 the curved mu_d-I0 valley, and the 95 % jackknife intervals are checked against the truth
 (Table 1). Parameters "not constrained" count as covering (their interval is the bounds).
@@ -24,9 +24,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 def main():
     import numpy as np
 
-    from compare.forward import PARAMS
-    from compare.invert import invert_data
-    from compare.synthetic import SCATTER, Synthetic
+    from compare.stats.forward import PARAMS
+    from compare.jobs.invert import invert_data
+    from compare.stats.synthetic import SCATTER, Synthetic
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=40)

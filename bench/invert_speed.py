@@ -23,8 +23,8 @@ def main():
     ap.add_argument("--out", default="runs/fig8", help="validate output with dem/ repeats")
     ap.add_argument("--bootstrap", type=int, default=50)
     a = ap.parse_args()
-    from compare.invert import run_invert, transient_data
-    from compare.forward import ForwardModel
+    from compare.jobs.invert import run_invert, transient_data
+    from compare.stats.forward import ForwardModel
     from icidr.case import load_case, packaged_case
 
     case = load_case(packaged_case("fig8_validate"))

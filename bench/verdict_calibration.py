@@ -1,12 +1,12 @@
 """Calibration of the verdict's own error bars and assumptions (issue 16), on the synthetic
-Figure 8 noise (compare.synthetic.noise_covariance: 315 values, lambda ~ 0.85):
+Figure 8 noise (compare.stats.synthetic.noise_covariance: 315 values, lambda ~ 0.85):
 
 1. the quoted SD of T (flip-corrected jackknife) and of the paired Delta T (jackknife)
    against the SD over independent ensembles, R = 10 and 40, under the null and away;
-2. the size of the sign-flip test under skewed noise (compare.synthetic.skewed, per-value
+2. the size of the sign-flip test under skewed noise (compare.stats.synthetic.skewed, per-value
    skewness gamma, time correlation 0.9), at alpha = 0.05 and 0.01, with the pooled G1 the
    data show at each gamma, and the tolerated |G1| (size <= 1.5 alpha, linear interpolation),
-   the numbers behind compare.consistency.SKEWNESS_TOLERATED.
+   the numbers behind compare.stats.consistency.SKEWNESS_TOLERATED.
 
     python bench/verdict_calibration.py [--ensembles 400] [--null-runs 2000] [--part sd|size]
 
@@ -26,7 +26,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 def sd_part(n):
     import numpy as np
 
-    from compare.synthetic import figure8_noise, spread_calibration
+    from compare.stats.synthetic import figure8_noise, spread_calibration
 
     print("| R | values | offset | mean T | RMS quoted SD(T) / SD over ensembles | "
           "same for Delta T |\n|---|---|---|---|---|---|")
@@ -43,8 +43,8 @@ def sd_part(n):
 def size_part(n, gammas):
     import numpy as np
 
-    from compare.consistency import consistency_test
-    from compare.synthetic import noise_covariance, skewed
+    from compare.stats.consistency import consistency_test
+    from compare.stats.synthetic import noise_covariance, skewed
 
     C = noise_covariance(7, 15, corr_time=0.9)
     d = np.sqrt(np.diag(C))

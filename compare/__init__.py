@@ -1,25 +1,30 @@
-"""Comparison layer: coarse-graining of DEM frames, DEM vs continuum errors, mu(I)/Phi(I) fit.
+"""Comparison layer: DEM against the continuum, a library and the jobs built on it.
 
-Modules: :mod:`compare.frames` (particle arrays), :mod:`compare.coarse_grain` (slab fields,
-app. C and (C 1)), :mod:`compare.kernel` (Gaussian/Lucy kernels), :mod:`compare.dump_reader`
-(LAMMPS dumps via MDAnalysis), :mod:`compare.ensemble` (per-repeat profiles, mean/std),
-:mod:`compare.errors` (the error metric), :mod:`compare.fit` ((2.10), (2.11) fits),
-:mod:`compare.table1` (``icidr fit``), :mod:`compare.validate` (``icidr validate``),
-:mod:`compare.paper` (``icidr paper``), :mod:`compare.smoke` (``icidr smoke``, ``check_chain``).
+:mod:`compare.cg` (library) reads LAMMPS dumps and coarse-grains them (app. C, (C 1)): the
+profiles of each repeat and of the ensemble, the damaged-repeat checks.
+:mod:`compare.stats` (library) holds the statistics: steady rheometry and the (2.10), (2.11)
+fits, the relative-error metric, the forward model, the sign-flip test and verdict.
+:mod:`compare.jobs` holds the jobs (``icidr validate``, ``fit``, ``invert``, ``loop``,
+``map``, ``beyond``, ``kolmogorov``, ``paper``, ``smoke``, ``movie``) and their shared path
+(:mod:`compare.jobs.job`); :mod:`compare.cli` their commands. The libraries never import
+the jobs.
 
 Public Python API (README, "Python API"; changed only with a deprecation):
-``compare.validate.validate`` (the whole ``icidr validate`` job), :func:`checked_ensemble` (the intact
-repeats of an ensemble coarse-grained, damaged ones reported), :func:`check_repeat`,
-:func:`repeat_profiles`, :class:`EnsembleProfiles`, :func:`compare_to` (the error table of
-an ensemble against a continuum solution), :func:`make_movie`. They are imported on first
-use, so ``import compare`` stays light.
+:func:`validate` (the whole ``icidr validate`` job, :func:`compare.jobs.validate.validate`),
+:func:`run_fit` (``icidr fit``), :func:`checked_ensemble` (the intact repeats of an ensemble
+coarse-grained, damaged ones reported), :func:`check_repeat`, :func:`repeat_profiles`,
+:class:`EnsembleProfiles`, :func:`compare_to` (the error table of an ensemble against a
+continuum solution), :func:`make_movie`, :class:`Progress` (the jobs' progress lines).
+They are imported on first use, so ``import compare`` stays light.
 """
 
 _PUBLIC = {
-    "compare_to": "compare.validate",
-    "checked_ensemble": "compare.integrity", "check_repeat": "compare.integrity",
-    "repeat_profiles": "compare.ensemble", "EnsembleProfiles": "compare.ensemble",
-    "make_movie": "compare.movie",
+    "validate": "compare.jobs.validate", "run_fit": "compare.jobs.table1",
+    "compare_to": "compare.jobs.validate",
+    "checked_ensemble": "compare.cg.integrity", "check_repeat": "compare.cg.integrity",
+    "repeat_profiles": "compare.cg.ensemble_profiles",
+    "EnsembleProfiles": "compare.cg.ensemble_profiles",
+    "make_movie": "compare.jobs.movie", "Progress": "compare.jobs.job",
 }
 __all__ = list(_PUBLIC)
 

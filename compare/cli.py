@@ -26,7 +26,7 @@ def job_exit(prog: str, s: dict, rc: int, *, others: str = "the result is on the
     """The exit rule of every job: a failed or damaged repeat (``s["repeats_failed"]``,
     ``s["failures"]``) is exit 3 with one line naming how many, which, and the first
     problem; else ``rc`` (0 done or agrees, 1 disagrees)."""
-    from compare.integrity import first_failure
+    from compare.cg.integrity import first_failure
 
     bad = s.get("repeats_failed") or []
     if not bad:
@@ -37,7 +37,7 @@ def job_exit(prog: str, s: dict, rc: int, *, others: str = "the result is on the
 
 
 def _validate(args) -> int:
-    from compare.validate import validate
+    from compare.jobs.validate import validate
 
     case = case_from_args(args)
     out = writable_dir(args.out or "icidr_validate")
@@ -58,8 +58,8 @@ def _validate(args) -> int:
 
 
 def _fit(args) -> int:
-    from compare.integrity import unfinished_fit_repeats
-    from compare.table1 import phi0_case, run_fit
+    from compare.cg.integrity import unfinished_fit_repeats
+    from compare.jobs.table1 import phi0_case, run_fit
     from dem.ensemble import preflight
 
     case = case_from_args(args)
@@ -91,7 +91,7 @@ def _fit(args) -> int:
 
 
 def _kolmogorov(args) -> int:
-    from compare.kolmogorov import run_kolmogorov
+    from compare.jobs.kolmogorov import run_kolmogorov
 
     case = case_from_args(args)
     if args.fit is not None and not (Path(args.fit) / "material.toml").is_file():
@@ -115,7 +115,7 @@ def _kolmogorov(args) -> int:
 
 
 def _invert(args) -> int:
-    from compare.invert import run_invert
+    from compare.jobs.invert import run_invert
 
     case = case_from_args(args)
     out = writable_dir(args.out or "icidr_validate")
@@ -130,8 +130,8 @@ def _invert(args) -> int:
 
 
 def _loop(args) -> int:
-    from compare import verdict as vd
-    from compare.loop import run_loop
+    from compare.stats import verdict as vd
+    from compare.jobs.loop import run_loop
 
     case = case_from_args(args)
     out = writable_dir(args.out or "icidr_loop")
@@ -146,7 +146,7 @@ def _loop(args) -> int:
 
 
 def _paper(args) -> int:
-    from compare.paper import make_paper
+    from compare.jobs.paper import make_paper
 
     out = writable_dir(args.out or "icidr_paper")
     s = make_paper(out, quick=args.quick, progress=not args.quiet, workers=args.workers)
@@ -160,7 +160,7 @@ def _paper(args) -> int:
 
 
 def _movie(args) -> int:
-    from compare.movie import make_movie
+    from compare.jobs.movie import make_movie
 
     say = None if args.quiet else (lambda m: print(f"movie: {m}", file=sys.stderr))
     n, bad = make_movie(args.run_dir, args.out, fps=args.fps, repeat=args.repeat,
@@ -171,7 +171,7 @@ def _movie(args) -> int:
 
 
 def _beyond(args) -> int:
-    from compare.beyond import PARTS, run_beyond
+    from compare.jobs.beyond import PARTS, run_beyond
 
     parts = [x.strip() for x in args.parts.split(",") if x.strip()]
     bad = [x for x in parts if x not in PARTS]
@@ -186,7 +186,7 @@ def _beyond(args) -> int:
 
 
 def _map(args) -> int:
-    from compare.validation_map import run_map, states
+    from compare.jobs.validation_map import run_map, states
 
     case = case_from_args(args)
     names = list(states(case))
@@ -210,7 +210,7 @@ def _map(args) -> int:
 
 
 def _smoke(args) -> int:
-    from compare.smoke import run_smoke
+    from compare.jobs.chain_check import run_smoke
 
     return run_smoke(args.out)
 

@@ -149,7 +149,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "steady_time": Key(70.0, FLOAT, "simulated time of steady shear from u = z/H before "
                            "the transient (mu settles within a strain of about 1, t ~ 30; "
                            "at least 2 steady_window + 20 so that the window can be tested "
-                           "against the one before it; see compare/rheometry.py)", "sec. 6",
+                           "against the one before it; see compare/stats/rheometry.py)", "sec. 6",
                            check=_pos, allowed="> 0"),
         "keep_fluctuations": Key(True, bool, "keep each particle's velocity fluctuation about "
                                  "the mean when the [initial] field is imposed", "sec. 6"),
@@ -226,7 +226,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
 DEPRECATED = {  # old keys: a clear error instead of silently ignoring them
     "compare.fit_blocks": "compare.fit_blocks is no longer used: the steady errors come from "
                           "the integrated autocorrelation time of LAMMPS's time-averaged "
-                          "series and the scatter of the repeats (compare/rheometry.py); "
+                          "series and the scatter of the repeats (compare/stats/rheometry.py); "
                           "remove the key",
 }
 

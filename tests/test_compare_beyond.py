@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from compare.beyond import phi_control_variate, run_beyond
-from compare.coarse_grain import Profiles
+from compare.jobs.beyond import phi_control_variate, run_beyond
+from compare.cg.coarse_grain import Profiles
 from icidr.case import load_case
 
 TINY = {"dem.n_particles": 250, "cell.H": 10.0, "dem.steady_time": 10.0,
@@ -72,8 +72,8 @@ def test_beyond_chain_on_a_tiny_case(tmp_path):
 
 @pytest.mark.slow
 def test_validation_map_on_a_tiny_case_reuses_steady_states(tmp_path):
-    from compare.table1 import measure
-    from compare.validation_map import run_map
+    from compare.jobs.table1 import measure
+    from compare.jobs.validation_map import run_map
 
     base = load_case(None, TINY | {"compare.fit_phi0": [0.78, 0.8]})
     measure(base, tmp_path / "fit", progress=False, workers=2)  # the steady runs of a fit
@@ -96,7 +96,7 @@ def test_validation_map_on_a_tiny_case_reuses_steady_states(tmp_path):
 
 
 def test_residual_modes_recover_a_known_coherent_departure():
-    from compare.beyond import residual_modes
+    from compare.jobs.beyond import residual_modes
 
     rng = np.random.default_rng(2)
     H, nb, R = 30.0, 15, 10

@@ -1,6 +1,6 @@
 """Calibration of the statistical comparison on synthetic ensembles with a known answer
 (issue 8, "What must hold"): 10 repeats drawn from an iCIDR solution (nz = 31, output times
-0.5-5) plus Gaussian noise with a known correlated covariance (compare.synthetic).
+0.5-5) plus Gaussian noise with a known correlated covariance (compare.stats.synthetic).
 
 * the truth is accepted in 1 - alpha of 200 ensembles within 3 binomial SE, and the null
   p-values are flat;
@@ -10,7 +10,7 @@
   noncentrality of ~150 for 90 % power);
 * the inversion's 95 % intervals (jackknife, t_9) cover the truth in 95 % +- 3 binomial SE
   of 200 ensembles -- with the *linearised* forward model mu0 + J (theta - theta_true)
-  (compare.invert.LinearModel) and the noise scaled by 1e-3 so that no interval reaches a
+  (compare.jobs.invert.LinearModel) and the noise scaled by 1e-3 so that no interval reaches a
   bound (in the linear model coverage does not depend on the scale otherwise).
 """
 
@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from compare.consistency import INCONSISTENT, consistency_test
-from compare.forward import PARAMS
-from compare.invert import LinearModel, invert_data
-from compare.synthetic import SCATTER, Synthetic, figure8_noise, spread_calibration
+from compare.stats.consistency import INCONSISTENT, consistency_test
+from compare.stats.forward import PARAMS
+from compare.jobs.invert import LinearModel, invert_data
+from compare.stats.synthetic import SCATTER, Synthetic, figure8_noise, spread_calibration
 
 pytestmark = pytest.mark.slow
 N = 200
@@ -128,7 +128,7 @@ def test_quoted_sd_is_calibrated_on_icidr_based_ensembles(synth):
 
 def _null_size(R, skew, alpha, n, rng, nt=3, nb=15, corr=0.9):
     """Rejection rate at alpha of n null ensembles of skewed correlated noise."""
-    from compare.synthetic import noise_covariance, skewed
+    from compare.stats.synthetic import noise_covariance, skewed
 
     C = noise_covariance(nt, nb, corr_time=corr)
     d = np.sqrt(np.diag(C))
@@ -160,7 +160,7 @@ def test_pooled_skewness_is_measured():
     bias of G1) is measured as skewed (G1 > 0.3 and > 3 of its jackknife SEs) and flagged as
     outside the range the sign-flip test tolerates at alpha = 0.01 (|G1| <= 0.15); symmetric
     noise is within it."""
-    from compare.synthetic import skewed
+    from compare.stats.synthetic import skewed
 
     rng = np.random.default_rng(41)
     L, a, _ = figure8_noise()

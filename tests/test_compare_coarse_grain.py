@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from compare.coarse_grain import bin_fields, fluidity, n_bins, shear_rate
-from compare.frames import Frame, stack
-from compare.kernel import kernel_fields
+from compare.cg.coarse_grain import bin_fields, fluidity, n_bins, shear_rate
+from compare.cg.frames import Frame, stack
+from compare.cg.kernel import kernel_fields
 
 
 def frame(y, r, vx=None, vy=None, stress=None, lx=10.0, ly=10.0, bias="none", V0=1.0):
@@ -155,7 +155,7 @@ def test_indexing_a_stack_gives_its_frames():
 
 
 def test_wrap_applies_the_lees_edwards_shift():
-    from compare.coarse_grain import _wrap
+    from compare.cg.coarse_grain import _wrap
 
     y, vx = _wrap(frame([31.0, -1.0, 5.0], 0.5, vx=[1.5, -0.5, 0.2], ly=30.0).stacked())
     np.testing.assert_allclose(y, [[1.0, 29.0, 5.0]])

@@ -1,15 +1,15 @@
-"""The statistical comparison (compare.consistency, compare.invert): known answers on
+"""The statistical comparison (compare.stats.consistency, compare.jobs.invert): known answers on
 synthetic data without iCIDR or LAMMPS (fast); the calibration on iCIDR-based synthetic
 ensembles is in test_compare_calibration.py (slow)."""
 
 import numpy as np
 import pytest
 
-from compare.consistency import (CONSISTENT, INCONSISTENT, TOO_FEW, consistency_test,
+from compare.stats.consistency import (CONSISTENT, INCONSISTENT, TOO_FEW, consistency_test,
                                  hotelling_shrunk, naive_chi2,
                                  shrinkage_lambda, whitener)
-from compare.invert import LinearModel, gauss_newton, invert_data
-from compare.forward import TransientData
+from compare.jobs.invert import LinearModel, gauss_newton, invert_data
+from compare.stats.forward import TransientData
 from icidr.case import CaseError, load_case
 
 
@@ -94,7 +94,7 @@ def test_quoted_sd_of_T_and_delta_T_match_the_spread_over_ensembles():
     25 % of their SD over ensembles (measured 0.99, 1.06). The fixed-covariance bootstrap
     this replaced quoted a 5-10x too small SD. (Few strongly correlated values, e.g. 40
     AR(1) values with rho = 0.8, are harder: there the quoted SD is 1.25x too large.)"""
-    from compare.synthetic import figure8_noise, spread_calibration
+    from compare.stats.synthetic import figure8_noise, spread_calibration
 
     L, a, b = figure8_noise(3)
     rng = np.random.default_rng(5)
@@ -152,7 +152,7 @@ def test_jackknife_over_as_few_repeats_as_parameters_says_not_constrained():
 def test_an_invalid_trial_material_is_an_infeasible_point_not_an_error():
     """A Gauss-Newton trial or a Jacobian step with mu_s > mu_d (not a valid case) counts
     as a blown-up point (BlowUp), and the Jacobian falls back to a one-sided difference."""
-    from compare.forward import BlowUp, ForwardModel
+    from compare.stats.forward import BlowUp, ForwardModel
 
     class Linear(ForwardModel):
         def __init__(self):
@@ -171,7 +171,7 @@ def test_an_invalid_trial_material_is_an_infeasible_point_not_an_error():
 
 
 def test_invert_refuses_fewer_repeats_than_compare_min_repeats(tmp_path):
-    from compare.invert import run_invert
+    from compare.jobs.invert import run_invert
 
     case = load_case(None, ["compare.min_repeats=8", "dem.repeats=3"])
     with pytest.raises(CaseError, match="dem.repeats = 3.*compare.min_repeats = 8"):
@@ -193,10 +193,10 @@ def test_a_parameter_the_data_do_not_see_is_not_constrained():
     (True, False, CONSISTENT, 0), (False, False, CONSISTENT, 1), (True, True, TOO_FEW, 1)])
 def test_strict_exit_code_follows_the_statistical_verdict(monkeypatch, tmp_path, strict, agrees,
                                                           verdict, code):
-    import compare.validate
+    import compare.jobs.validate
     from icidr.cli import main
 
-    monkeypatch.setattr(compare.validate, "validate", lambda *a, **k: {
+    monkeypatch.setattr(compare.jobs.validate, "validate", lambda *a, **k: {
         "verdict": "x", "agrees": agrees, "statistical_verdict": verdict, "statistic": 1.0,
         "p_value": 0.5, "alpha": 0.01, "repeats_failed": [], "repeats_ok": 10,
         "repeats_damaged": []})
@@ -205,7 +205,7 @@ def test_strict_exit_code_follows_the_statistical_verdict(monkeypatch, tmp_path,
 
 
 def test_per_field_diagnostic_finds_the_field_that_departs():
-    from compare.verdict import compare_materials
+    from compare.stats.verdict import compare_materials
 
     rng = np.random.default_rng(9)
     R, nt, nb = 10, 3, 8
@@ -221,12 +221,12 @@ def test_per_field_diagnostic_finds_the_field_that_departs():
 
 
 def test_fisher_errors_match_the_known_answer_for_independent_noise():
-    """compare.sensitivity on a linear model with known i.i.d. noise: the marginal SDs equal
+    """compare.stats.sensitivity on a linear model with known i.i.d. noise: the marginal SDs equal
     sigma/sqrt(R) sqrt(diag((J^T J)^-1)) within 15 %, the conditional ones (the others
     known) sigma/(sqrt(R) |J_k|), both from the noise model, not from the Fisher matrix."""
     from types import SimpleNamespace
 
-    from compare.sensitivity import sensitivity
+    from compare.stats.sensitivity import sensitivity
 
     rng = np.random.default_rng(11)
     R, m, sigma = 200, 60, 0.01

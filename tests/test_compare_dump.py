@@ -6,8 +6,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from compare.coarse_grain import bin_fields
-from compare.dump_reader import dump_columns, read_dump
+from compare.cg.coarse_grain import bin_fields
+from compare.cg.dump_reader import dump_columns, read_dump
 
 from dem.lammps_env import launcher
 

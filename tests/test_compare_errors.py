@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from compare.errors import bin_average, match_times, relative_errors
+from compare.cg.coarse_grain import match_times
+from compare.stats.relative_error import bin_average, relative_errors
 
 H, PHI0 = 30.0, 0.78
 

@@ -1,13 +1,13 @@
-"""Steady rheometry (compare.rheometry) and the fits of (2.10), (2.11) (compare.fit), on
+"""Steady rheometry (compare.stats.rheometry) and the fits of (2.10), (2.11) (compare.stats.fit), on
 synthetic data with known answers."""
 
 import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from compare.fit import (PAPER_TABLE_1, SteadyPoint, fit_mu, fit_phi, fit_points, linear_range,
+from compare.stats.fit import (PAPER_TABLE_1, SteadyPoint, fit_mu, fit_phi, fit_points, linear_range,
                          mu_of_I, table_1_markdown)
-from compare.rheometry import RepeatSeries, measure
+from compare.stats.rheometry import RepeatSeries, measure
 from continuum.rheology import Material
 from icidr.case import load_case
 
@@ -164,7 +164,7 @@ def test_steady_granular_temperature_is_the_frame_mean_with_an_honest_error():
     assert np.isnan(measure(0.78, [synthetic_repeat(rng) for _ in range(3)], CASE).Tg)  # no dump
     assert abs(Tg.std(ddof=1) / np.sqrt(np.mean(sTg ** 2)) - 1) < 0.25
     # points.csv: the public columns keep their order, Tg and sTg come last
-    from compare.fit import POINT_COLUMNS, SteadyPoint, points_csv
+    from compare.stats.fit import POINT_COLUMNS, SteadyPoint, points_csv
 
     head = points_csv([SteadyPoint.from_measurement(m)]).splitlines()[0].split(",")
     assert head[:10] == ["phi0", "I", "sI", "mu", "smu", "phi", "sphi", "p", "gamma_dot",

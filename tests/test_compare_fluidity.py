@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from compare.ensemble import EnsembleProfiles
-from compare.fluidity import kinematic_ratio, steady_points, transient_test
+from compare.cg.ensemble_profiles import EnsembleProfiles
+from compare.stats.fluidity import kinematic_ratio, steady_points, transient_test
 from icidr.case import load_case
 
 CASE = load_case(None)
@@ -55,7 +55,7 @@ def test_transient_fit_finds_an_I_dependence_only_where_there_is_one(c2):
 
 
 def test_steady_points_fluidity_and_its_error():
-    from compare.fit import SteadyPoint
+    from compare.stats.fit import SteadyPoint
 
     p = SteadyPoint(0.78, 0.125, 0.4, 0.78, 0.1, 1 / 30, 0.002, 0.004, 0.0, 10,
                     gamma_dot_nominal=1 / 30, Tg=2e-4, sTg=4e-6)
@@ -66,8 +66,8 @@ def test_steady_points_fluidity_and_its_error():
 
 
 def test_temperature_law_recovers_a_power_law_with_honest_errors():
-    from compare.fit import SteadyPoint
-    from compare.fluidity import temperature_law
+    from compare.stats.fit import SteadyPoint
+    from compare.stats.fluidity import temperature_law
 
     rng = np.random.default_rng(9)
     I = np.array([0.04, 0.07, 0.1, 0.13, 0.17, 0.22])
@@ -87,8 +87,8 @@ def test_temperature_law_recovers_a_power_law_with_honest_errors():
 
 
 def test_fluidity_of_the_mean_components_is_unbiased_and_its_jackknife_error_honest():
-    from compare.coarse_grain import fluidity
-    from compare.ensemble import fluidity_jackknife
+    from compare.cg.coarse_grain import fluidity
+    from compare.cg.ensemble_profiles import fluidity_jackknife
 
     rng = np.random.default_rng(3)
     uz, p, tau = 1 / 30, 0.07, 0.028  # true g = uz p/tau = 0.0833

@@ -1,9 +1,9 @@
-"""Profile-likelihood fits (compare.profile): known answers on synthetic data."""
+"""Profile-likelihood fits (compare.stats.profile): known answers on synthetic data."""
 
 import numpy as np
 import pytest
 
-from compare.profile import fit
+from compare.stats.profile import fit
 
 
 def _line(seed=0, n=20, sigma=0.1):

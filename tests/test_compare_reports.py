@@ -6,10 +6,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from compare.ensemble import EnsembleProfiles
-from compare.fit import SteadyPoint, mu_of_I, PAPER_TABLE_1
-from compare.table1 import write_fit
-from compare.validate import compare_to, figure_8, report_markdown, verdict
+from compare.cg.ensemble_profiles import EnsembleProfiles
+from compare.stats.fit import SteadyPoint, mu_of_I, PAPER_TABLE_1
+from compare.jobs.table1 import write_fit
+from compare.jobs.validate import compare_to, figure_8, report_markdown, verdict
 from icidr.case import load_case
 
 TINY = {"dem.n_particles": 250, "cell.H": 10.0, "dem.steady_time": 10.0,
@@ -73,8 +73,8 @@ def test_fit_outputs_and_material_block_is_includable(tmp_path):
 
 @pytest.mark.slow
 def test_validate_end_to_end_on_a_tiny_case_writes_every_report_file(tmp_path):
-    from compare.smoke import check_chain
-    from compare.validate import validate
+    from compare.jobs.chain_check import check_chain
+    from compare.jobs.validate import validate
 
     # check_chain asserts a linear steady u profile within its block errors: that needs the
     # smoke's steady window (40 time units, frames every 0.5; dem/smoke.py), not TINY's 5
@@ -110,7 +110,7 @@ def test_validate_end_to_end_on_a_tiny_case_writes_every_report_file(tmp_path):
 
 @pytest.mark.slow
 def test_fit_end_to_end_on_a_tiny_case(tmp_path):
-    from compare.table1 import run_fit
+    from compare.jobs.table1 import run_fit
 
     case = load_case(None, TINY | {"compare.fit_phi0": [0.76, 0.78, 0.80]})
     s = run_fit(case, tmp_path, progress=False, workers=1)
@@ -136,10 +136,10 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     import sys
     import types
 
-    import compare.integrity
-    import compare.table1
-    import compare.validate
-    from compare.paper import make_paper
+    import compare.cg.integrity
+    import compare.jobs.table1
+    import compare.jobs.validate
+    from compare.jobs.paper import make_paper
 
     def fake_fit(case, out, **kw):
         out.mkdir(parents=True, exist_ok=True)
@@ -167,9 +167,9 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
         "fig7_status": ("finished", "finished"), "fig7_w_max_local_max_t": [2.8],
         "fig7_w_max_end": 3e-4}
     monkeypatch.setitem(sys.modules, "continuum.figures", fig)
-    monkeypatch.setattr(compare.table1, "run_fit", fake_fit)
-    monkeypatch.setattr(compare.validate, "validate", fake_validate)
-    monkeypatch.setattr(compare.integrity, "unfinished_fit_repeats", lambda *a: [])
+    monkeypatch.setattr(compare.jobs.table1, "run_fit", fake_fit)
+    monkeypatch.setattr(compare.jobs.validate, "validate", fake_validate)
+    monkeypatch.setattr(compare.cg.integrity, "unfinished_fit_repeats", lambda *a: [])
     make_paper(tmp_path, progress=False)
     md = (tmp_path / "report.md").read_text()
     for row in (
@@ -197,7 +197,7 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     for repr_like in ("[14.4", "{'", "('", "0.01488239702626447", "None"):
         assert repr_like not in md, repr_like
     assert json.loads((tmp_path / "summary.json").read_text())["rows"][0]["verdict"] == "agrees"
-    monkeypatch.setattr(compare.validate, "validate", lambda *a, **k: 1 / 0)
+    monkeypatch.setattr(compare.jobs.validate, "validate", lambda *a, **k: 1 / 0)
     make_paper(tmp_path, progress=False)
     md = (tmp_path / "report.md").read_text()
     assert "Not produced: ZeroDivisionError" in md and "0.302 ± 0.021" in md
@@ -208,7 +208,7 @@ def test_loop_puts_table_1_and_the_fitted_material_side_by_side(tmp_path):
     """The closed loop on the tiny case with a given steady fit (the fit itself is
     test_fit_end_to_end_on_a_tiny_case): both materials compared with the same repeats; a
     fitted material iCIDR cannot run is a row saying so."""
-    from compare.loop import run_loop
+    from compare.jobs.loop import run_loop
 
     case = load_case(None, TINY | {"initial.kind": "sine"})
     fitted = dict(PAPER_TABLE_1, a=0.25, mu_s=0.3)
@@ -228,7 +228,7 @@ def test_loop_puts_table_1_and_the_fitted_material_side_by_side(tmp_path):
 
 def test_errors_relative_to_the_perturbation_amplitudes():
     """An offset of 0.008 in u is 5 % of a-hat = 0.16; w and phi agree exactly."""
-    from compare.validate import perturbation_errors
+    from compare.jobs.validate import perturbation_errors
 
     ens, sol = synthetic_ensemble_and_solution(offset_u=0.008)
     case = load_case(None, {"cell.H": 10.0, "continuum.output_times": [0.0, 0.5, 1.0],
@@ -240,7 +240,7 @@ def test_errors_relative_to_the_perturbation_amplitudes():
 
 
 def test_statistical_data_leave_out_t0_and_match_the_dem_times():
-    from compare.forward import TransientData
+    from compare.stats.forward import TransientData
 
     ens, sol = synthetic_ensemble_and_solution()
     rng = np.random.default_rng(0)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from compare.slow_mode import amplitudes, fit_rate, mode_shape
+from compare.stats.slow_mode import amplitudes, fit_rate, mode_shape
 
 
 def synthetic(rng, lam=-0.027, A=0.02, R=10, noise=0.003):

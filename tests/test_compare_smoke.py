@@ -5,9 +5,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from compare.coarse_grain import bin_fields
-from compare.frames import Frame, stack
-from compare.smoke import (check_chain, first_frame_mismatch, frame_problems, linearity,
+from compare.cg.coarse_grain import bin_fields
+from compare.cg.frames import Frame, stack
+from compare.jobs.chain_check import (check_chain, first_frame_mismatch, frame_problems, linearity,
                            profile_problems, steady_profile)
 from dem.smoke import smoke_case
 from icidr.initial import InitialField

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from compare.timeseries import (drift_p_value, ensemble_covariance, ensemble_mean,
+from compare.stats.timeseries import (drift_p_value, ensemble_covariance, ensemble_mean,
                                 integrated_time, standard_error)
 
 RHO = 0.9

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from compare.integrity import check_repeat
+from compare.cg.integrity import check_repeat
 from icidr.case import load_case, packaged_case
 from icidr.provenance import is_complete
 
@@ -112,7 +112,7 @@ def test_wrong_times_missing_file_and_non_finite_values(base, tmp_path):
 def test_steady_inputs_of_the_fit_damaged_each_way_are_named(base, tmp_path):
     """icidr fit's inputs (series.csv, slabs_steady.dat) of a real finished repeat: intact,
     no damage; each way of damaging them gives one line naming the file (and the line)."""
-    from compare.integrity import steady_series_damage
+    from compare.cg.integrity import steady_series_damage
 
     src = base / "dem" / "repeat_000"
     assert steady_series_damage(src, CASE) == []

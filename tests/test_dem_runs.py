@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from compare.coarse_grain import _wrap, bin_fields
-from compare.dump_reader import open_dump, read_dump
-from compare.frames import Frame
-from compare.smoke import check_chain, first_frame_mismatch
+from compare.cg.coarse_grain import _wrap, bin_fields
+from compare.cg.dump_reader import open_dump, read_dump
+from compare.cg.frames import Frame
+from compare.jobs.chain_check import check_chain, first_frame_mismatch
 from dem import outputs, run_ensemble
 from dem.deck import schedule
 from dem.ensemble import run_repeat

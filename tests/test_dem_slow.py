@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from compare.coarse_grain import bin_fields
-from compare.ensemble import repeat_frames
-from compare.smoke import check_chain
+from compare.cg.coarse_grain import bin_fields
+from compare.cg.ensemble_profiles import repeat_frames
+from compare.jobs.chain_check import check_chain
 from dem import outputs, run_ensemble
 from dem.smoke import series_problems
 from icidr.case import load_case, packaged_case

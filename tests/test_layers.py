@@ -1,8 +1,10 @@
 """The import graph of the layers (docs/ARCHITECTURE.md): icidr/ imports no part (the parts'
 commands come through the ``icidr.commands`` entry points), continuum/ and dem/ never import
 each other or compare/, and compare/ (which uses both) imports neither the dispatcher nor
-anything by a dynamic name. Every import statement counts, at module level or inside a function
-(run time), and so does ``importlib.import_module("...")``."""
+anything by a dynamic name. Inside compare/ the libraries never import the jobs: compare.cg
+(reading, coarse-graining) imports neither compare.stats nor compare.jobs, compare.stats not
+compare.jobs, and neither the commands (compare.cli). Every import statement counts, at module
+level or inside a function (run time), and so does ``importlib.import_module("...")``."""
 
 import ast
 import subprocess
@@ -21,11 +23,15 @@ PARTS = ("continuum", "dem", "compare")
 # icidr.cli and no dynamic import that this scan cannot follow
 FORBIDDEN = {"icidr": set(PARTS), "continuum": {"dem", "compare"},
              "dem": {"continuum", "compare"}, "compare": set()}
+# inside compare/: a library subpackage never imports the jobs or the commands
+INNER = {"compare/cg": ("compare.stats", "compare.jobs", "compare.cli"),
+         "compare/stats": ("compare.jobs", "compare.cli")}
 
 
-def imports(path: Path) -> list[tuple[int, str | None]]:
+def imports(path: Path, names: bool = False) -> list[tuple[int, str | None]]:
     """(line, module) of every import in ``path``; module None for an import_module or
-    __import__ call whose name is not a string constant (a dynamic import)."""
+    __import__ call whose name is not a string constant (a dynamic import); ``names``:
+    also ``module.name`` of each name a ``from module import name`` imports."""
     found = []
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
@@ -33,6 +39,7 @@ def imports(path: Path) -> list[tuple[int, str | None]]:
         elif isinstance(node, ast.ImportFrom):
             assert node.level == 0, f"{path}:{node.lineno}: relative import"
             found.append((node.lineno, node.module))
+            found += [(node.lineno, f"{node.module}.{a.name}") for a in node.names] * names
         elif isinstance(node, ast.Call) and (
                 getattr(node.func, "attr", None) == "import_module"
                 or getattr(node.func, "id", None) in ("import_module", "__import__")):
@@ -51,9 +58,34 @@ def lazy_targets(path: Path) -> list[str]:
     return []
 
 
+def _lazy_public(package: str) -> dict:
+    """``{name: module}`` of a package's lazy loader (``from compare import validate`` is
+    an import of compare.jobs.validate)."""
+    init = ROOT / package / "__init__.py"
+    for node in ast.parse(init.read_text()).body if init.is_file() else []:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "_PUBLIC"
+                                                for t in node.targets):
+            return ast.literal_eval(node.value)
+    return {}
+
+
+def inner_violations(root: Path | None = None) -> list[str]:
+    """Imports of compare.jobs or compare.cli by compare's libraries (:data:`INNER`)."""
+    root = root or ROOT
+    public = _lazy_public("compare")
+    bad = []
+    for sub, banned in INNER.items():
+        for f in sorted((root / sub).rglob("*.py")):
+            for line, mod in imports(f, names=True):
+                mod = public.get(mod.removeprefix("compare."), mod) if mod else mod
+                if mod and any(mod == b or mod.startswith(b + ".") for b in banned):
+                    bad.append(f"{f.relative_to(root)}:{line}: {mod}")
+    return bad
+
+
 def violations(layer: str) -> list[str]:
     bad = []
-    for f in sorted((ROOT / layer).glob("*.py")):
+    for f in sorted((ROOT / layer).rglob("*.py")):
         lazy = lazy_targets(f) if f.name == "__init__.py" else []
         bad += [f"{f.relative_to(ROOT)}: lazy target {m}" for m in lazy
                 if m.split(".")[0] != layer]
@@ -71,6 +103,26 @@ def violations(layer: str) -> list[str]:
 @pytest.mark.parametrize("layer", list(FORBIDDEN))
 def test_layer_imports_no_forbidden_layer(layer):
     assert violations(layer) == []
+
+
+def test_compare_libraries_import_no_job():
+    assert inner_violations() == []
+
+
+def test_the_inner_rule_can_fail(tmp_path):
+    """A library module importing a job, directly or through compare's lazy loader, is
+    reported."""
+    for sub in ("compare/cg", "compare/stats"):
+        (tmp_path / sub).mkdir(parents=True)
+    (tmp_path / "compare/stats/bad.py").write_text(
+        "def f():\n    from compare.jobs.validate import validate\n"
+        "    from compare import validate as v\n")
+    (tmp_path / "compare/cg/bad.py").write_text("from compare.stats import fit\n")
+    assert inner_violations(tmp_path) == [
+        "compare/cg/bad.py:1: compare.stats", "compare/cg/bad.py:1: compare.stats.fit",
+        "compare/stats/bad.py:2: compare.jobs.validate",
+        "compare/stats/bad.py:2: compare.jobs.validate.validate",
+        "compare/stats/bad.py:3: compare.jobs.validate"]
 
 
 def test_the_import_scan_sees_imports_in_functions_and_import_module(tmp_path, monkeypatch):

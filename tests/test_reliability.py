@@ -111,8 +111,8 @@ def _nobody_can_reach(path: Path) -> bool:
 
 
 def test_unwritable_out_is_one_line(capsys):
-    import compare.integrity  # noqa: F401  (imported before the permissions drop: nobody
-    import compare.table1  # noqa: F401  may not reach the interpreter's stdlib)
+    import compare.cg.integrity  # noqa: F401  (imported before the permissions drop: nobody
+    import compare.jobs.table1  # noqa: F401  may not reach the interpreter's stdlib)
     import icidr
     from icidr.case import packaged_case
 
@@ -157,9 +157,9 @@ def test_paper_exits_3_when_a_section_failed_and_is_then_incomplete(tmp_path, mo
                                                                      capsys):
     import types
 
-    import compare.integrity
-    import compare.table1
-    import compare.validate
+    import compare.cg.integrity
+    import compare.jobs.table1
+    import compare.jobs.validate
 
     fig = types.ModuleType("continuum.figures")
     fig.make_figures = lambda out, quick=False: {"fig4a_t_star": 0.0105}
@@ -173,13 +173,13 @@ def test_paper_exits_3_when_a_section_failed_and_is_then_incomplete(tmp_path, mo
         return {"verdict": "DOES NOT AGREE: largest relative error 9.00 %",
                 "worst_relative_error": 0.09, "worst_field": "u", "worst_time": 3.0}
 
-    monkeypatch.setattr(compare.table1, "run_fit", fake_fit)
-    monkeypatch.setattr(compare.validate, "validate", disagrees)
-    monkeypatch.setattr(compare.integrity, "unfinished_fit_repeats", lambda *a: [])
+    monkeypatch.setattr(compare.jobs.table1, "run_fit", fake_fit)
+    monkeypatch.setattr(compare.jobs.validate, "validate", disagrees)
+    monkeypatch.setattr(compare.cg.integrity, "unfinished_fit_repeats", lambda *a: [])
     out = tmp_path / "paper"
     assert icidr_main(["paper", "--out", str(out), "--quiet"]) == 0
     assert is_complete(out) and is_complete(out / "fit")
-    monkeypatch.setattr(compare.validate, "validate", lambda *a, **k: 1 / 0)
+    monkeypatch.setattr(compare.jobs.validate, "validate", lambda *a, **k: 1 / 0)
     capsys.readouterr()
     assert icidr_main(["paper", "--out", str(out), "--quiet"]) == 3
     err = capsys.readouterr().err
@@ -244,7 +244,7 @@ def test_repeat_reuse_follows_the_deck_protocol_not_the_package_version(tmp_path
 def test_unfinished_fit_repeats_are_named(tmp_path):
     import json
 
-    from compare.integrity import unfinished_fit_repeats
+    from compare.cg.integrity import unfinished_fit_repeats
 
     case = load_case(None, {"compare.fit_phi0": [0.76, 0.78], "dem.repeats": 2})
     for phi0 in (0.76, 0.78):

@@ -299,13 +299,13 @@ def test_loop_exits_3_for_a_damaged_transient_or_fit_repeat(base, tmp_path, caps
                                                           monkeypatch):
     """Item 4: before, `icidr loop` exited 0 with a truncated transient dump and with a
     damaged series.csv under loop/fit. The fit is given (its own test is elsewhere)."""
-    import compare.integrity
-    import compare.table1
-    from compare.table1 import PAPER_TABLE_1
+    import compare.cg.integrity
+    import compare.jobs.table1
+    from compare.jobs.table1 import PAPER_TABLE_1
 
     fit = {"material": dict(PAPER_TABLE_1), "params": dict(PAPER_TABLE_1)}
-    monkeypatch.setattr(compare.table1, "run_fit", lambda *a, **k: dict(fit))
-    monkeypatch.setattr(compare.integrity, "unfinished_fit_repeats", lambda *a: [])
+    monkeypatch.setattr(compare.jobs.table1, "run_fit", lambda *a, **k: dict(fit))
+    monkeypatch.setattr(compare.cg.integrity, "unfinished_fit_repeats", lambda *a: [])
     d = copy_run(base, tmp_path)
     assert _small("loop", "fig8_validate", "--out", str(d)) == 0  # intact: a result
     fit["damaged_repeats"] = ["phi0_0.7800/repeat_001/series.csv: line 70: 10 of 13 columns"]
@@ -325,7 +325,7 @@ def test_beyonds_dem_path_runs_the_damage_check(base, tmp_path):
     """Item 4: before, a truncated dump ended `icidr beyond` with "internal error:
     ValueError: all input arrays must have the same shape"; now it is named and left out,
     and the exit rule gives 3."""
-    from compare.beyond import run_beyond
+    from compare.jobs.beyond import run_beyond
     from compare.cli import job_exit
 
     shutil.copytree(base / "dem", tmp_path / "slow" / "dem")
@@ -342,13 +342,13 @@ def test_invert_exits_3_naming_the_first_damage(base, tmp_path, capsys, monkeypa
     """Item 4: before, `icidr invert` exited 0 with a truncated transient dump (one stderr
     line, invert.json "failed": {}). Four repeats, the jackknife on the three intact ones
     (compare.min_repeats is lifted for this tiny test)."""
-    import compare.invert
+    import compare.jobs.invert
 
     d = copy_run(base, tmp_path)
     assert _small("validate", "fig8_validate", "--out", str(d), "--set",
                   "dem.repeats=4") in (0, 1)  # two more repeats, the two stored reused
     _truncate(d / "dem/repeat_001")
-    monkeypatch.setattr(compare.invert, "_require_repeats", lambda *a, **k: None)
+    monkeypatch.setattr(compare.jobs.invert, "_require_repeats", lambda *a, **k: None)
     capsys.readouterr()
     assert _small("invert", "fig8_validate", "--out", str(d), "--set", "dem.repeats=4") == 3
     err = capsys.readouterr().err
@@ -363,9 +363,9 @@ def test_invert_exits_3_naming_the_first_damage(base, tmp_path, capsys, monkeypa
 def test_movie_checks_out_and_fps_before_any_work(base, tmp_path, capsys, monkeypatch):
     """Item 9: --out where it cannot be written, a wrong extension, --fps -3: exit 2 in one
     line before the coarse-graining (which would fail here if it ran)."""
-    import compare.integrity
+    import compare.cg.integrity
 
-    monkeypatch.setattr(compare.integrity, "intact_profiles", lambda *a, **k: 1 / 0)
+    monkeypatch.setattr(compare.cg.integrity, "intact_profiles", lambda *a, **k: 1 / 0)
     (tmp_path / "file").write_text("x")
     for out, words in ((tmp_path / "file" / "m.gif", "cannot write there"),
                        (tmp_path / "m.avi", "allowed are .gif or .mp4")):
@@ -445,7 +445,7 @@ def test_map_steady_from_that_cannot_be_used_is_exit_2(tmp_path, capsys):
 ])
 def test_values_that_are_numbers_but_impossible_are_damage(base, tmp_path, col, value, words):
     """What to build: positions, radii, masses, velocities out of their possible range."""
-    from compare.integrity import check_repeat
+    from compare.cg.integrity import check_repeat
 
     rdir = tmp_path / "repeat_000"
     shutil.copytree(base / "dem/repeat_000", rdir)

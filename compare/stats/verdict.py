@@ -1,7 +1,7 @@
 """The statistical verdict of a transient comparison, for one or several iCIDR materials.
 
 Shared by ``icidr validate``, ``icidr invert`` and ``icidr loop``: for each prediction the
-test of :mod:`compare.consistency` (statistic T with its calibrated SD, sign-flip
+test of :mod:`compare.stats.consistency` (statistic T with its calibrated SD, sign-flip
 p-value, verdict at ``compare.alpha``, "too few repeats" below ``compare.min_repeats``), the
 paired difference T - T(first) with its jackknife SD, and the residuals DEM mean - iCIDR
 in units of their standard error (std/sqrt(R)) per field and time.
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from compare.consistency import consistency_test, delta_statistic_sd
+from compare.stats.consistency import consistency_test, delta_statistic_sd
 
 
 def residual_table(data, mu) -> dict:
@@ -62,7 +62,7 @@ def p_text(p: float, fmt: str = ".4f") -> str:
 
 
 def statistic_text(r: dict) -> str:
-    """'T ± SD' of a result (its SD: :func:`compare.consistency.statistic_variance`)."""
+    """'T ± SD' of a result (its SD: :func:`compare.stats.consistency.statistic_variance`)."""
     if not np.isfinite(r["statistic"]):
         return "too few repeats"
     return f"{r['statistic']:.1f} ± {_number(r['statistic_sd'], '.1f')}"

@@ -2,7 +2,7 @@
 
 For each phi0 of ``compare.fit_phi0`` the case's DEM ensemble is run (or reused) with
 ``stages=("prepare", "steady")`` in ``out_dir/phi0_<phi0>/``; every repeat's time-averaged
-series are measured by :mod:`compare.rheometry` and fitted by :mod:`compare.fit`.
+series are measured by :mod:`compare.stats.rheometry` and fitted by :mod:`compare.stats.fit`.
 
 Files written atomically into ``out_dir``: ``table1.md``, ``table1.csv``, ``points.csv``,
 ``repeat_points.csv``, ``fig1.png``, ``material.toml`` (``include = "material.toml"`` in a
@@ -17,10 +17,10 @@ import sys
 import time
 from pathlib import Path
 
-from compare import rheometry
-from compare.fit import (MU_NAMES, PAPER_TABLE_1, SteadyPoint, figure_1, fit_points,
+from compare.stats import rheometry
+from compare.stats.fit import (MU_NAMES, PAPER_TABLE_1, SteadyPoint, figure_1, fit_points,
                          points_csv, repeat_points_csv, table_1_csv, table_1_markdown)
-from compare.fluidity import (steady_markdown, steady_points, temperature_law,
+from compare.stats.fluidity import (steady_markdown, steady_points, temperature_law,
                               temperature_law_markdown)
 from icidr.case import CaseError, to_toml
 from icidr.provenance import versions, write_text_atomic
@@ -41,8 +41,8 @@ def phi0_case(case, phi0: float):
 def measure(case, out_dir, *, progress=True, workers=None, repeats=None, run=True):
     """Steady points (one per phi0) from the (run or reused) DEM ensembles, the timings,
     and the finished repeats left out because their steady inputs are damaged
-    (:func:`compare.integrity.steady_series_damage`, one line each)."""
-    from compare.integrity import steady_series_damage
+    (:func:`compare.cg.integrity.steady_series_damage`, one line each)."""
+    from compare.cg.integrity import steady_series_damage
     from dem import run_ensemble
 
     out = Path(out_dir)
@@ -116,7 +116,7 @@ def report_markdown(fit, table: str, points, steady_rows, timings) -> str:
               "measured slope of the slab velocities (shear-banding check; nominal V0/H):", "",
               "```", points_csv(points).strip(), "```", "",
               "Each repeat as its own point: `repeat_points.csv`. Tg: granular temperature "
-              "per unit mass, <kinetic_energy>/sum m (series.csv; compare/rheometry.py).", "",
+              "per unit mass, <kinetic_energy>/sum m (series.csv; compare/stats/rheometry.py).", "",
               *steady_markdown(steady_points(points)),
               *temperature_law_markdown(temperature_law(points))]
     if fit.mu.dof <= 0:

@@ -19,13 +19,13 @@ measured momentum change, d/dz (s_xz - rho u w) = d(rho u)/dt - rho* phi (F sin 
 momentum balance; the report gives both.
 
 Measured profiles (:func:`measure`): the ``steady.dump`` frames of the last
-``dem.steady_window`` of every repeat, coarse-grained into bins (:mod:`compare.coarse_grain`:
+``dem.steady_window`` of every repeat, coarse-grained into bins (:mod:`compare.cg.coarse_grain`:
 phi, u, Tg, the stress with its kinetic part about each bin's own mean flow -- not the slab
 files', whose kinetic part is about V0 z/H, wrong here -- and the shear rate u_z by centred
 differences); per bin a time and ensemble average with the standard error of
-:func:`compare.timeseries.ensemble_mean` (the larger of the autocorrelation and the
+:func:`compare.stats.timeseries.ensemble_mean` (the larger of the autocorrelation and the
 repeat-scatter errors, as in ``icidr fit``). Steadiness: the drift tests of ``icidr fit``
-(:func:`compare.rheometry.drift_tests`) on the cell's p, mu and kinetic energy.
+(:func:`compare.stats.rheometry.drift_tests`) on the cell's p, mu and kinetic energy.
 
 The local prediction (:func:`local_prediction`, no free parameter): mu(I), Phi(I) of the
 material (the case's, or an ``icidr fit`` output's ``material.toml``); at each z
@@ -158,10 +158,10 @@ def _repeat_series(prof) -> dict:
 
 def measure(case, repeat_dirs) -> Measured:
     """Time and ensemble averages of the steady frames (module doc)."""
-    from compare import rheometry
-    from compare.coarse_grain import bin_fields
-    from compare.ensemble import repeat_frames
-    from compare.timeseries import ensemble_mean
+    from compare.stats import rheometry
+    from compare.cg.coarse_grain import bin_fields
+    from compare.cg.ensemble_profiles import repeat_frames
+    from compare.stats.timeseries import ensemble_mean
 
     series, reps, acc = [], [], []
     for d in repeat_dirs:
@@ -439,7 +439,7 @@ def report(case, m: Measured, loc: Local, bal: BalanceTest, cr: dict, mat, sourc
     else:
         lines.append(f"No bin has |tau|/p < mu_s = {mat.mu_s:.4g}: no sub-yield zone in this "
                      "state (min |tau|/p = " f"{np.min(ratio):.3f}).")
-    lines += ["", "Stresses: dump frames binned (compare/coarse_grain.py), the contact virial "
+    lines += ["", "Stresses: dump frames binned (compare/cg/coarse_grain.py), the contact virial "
               "per atom plus the kinetic part about each bin's own mean flow; tau in the "
               "force balance is s_xz - rho u w (the mean-flow momentum flux).", "",
               "Time: " + ", ".join(f"{k_} {v:.1f} s" for k_, v in timings.items()), ""]
@@ -450,7 +450,7 @@ def run_kolmogorov(case, out_dir, *, fit_dir=None, progress=True, workers=None,
                    repeats=None, dask=None) -> dict:
     """Ensemble (prepare, steady with the forcing), profiles, force balance, local
     prediction; profiles.csv, profiles.png, report.md, summary.json, COMPLETE."""
-    from compare.integrity import steady_series_damage
+    from compare.cg.integrity import steady_series_damage
     from dem import run_ensemble
 
     if case.forcing.amplitude <= 0:

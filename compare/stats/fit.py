@@ -1,8 +1,8 @@
 """Fit of mu(I) (2.10) and Phi(I) (2.11) to steady DEM points: Table 1 and Figure 1.
 
-The points (:class:`SteadyPoint`, one per phi0) come from :mod:`compare.rheometry`. Every
+The points (:class:`SteadyPoint`, one per phi0) come from :mod:`compare.stats.rheometry`. Every
 fit is a bounded weighted least-squares fit with profile-likelihood intervals
-(:func:`compare.profile.fit`); a parameter whose profile interval does not close inside its
+(:func:`compare.stats.profile.fit`); a parameter whose profile interval does not close inside its
 bounds, or that ends on a bound, is *not constrained* and is reported as such.
 
 * (2.10) ``mu = mu_s + (mu_d - mu_s)/(I0/I + 1)`` against I with the effective variance
@@ -26,7 +26,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 from scipy import stats
 
-from compare import profile
+from compare.stats import profile
 from continuum.rheology import Material
 
 TABLE_1 = Material()
@@ -52,7 +52,7 @@ def phi_of_I(I, phi_c, a):
 
 @dataclass
 class SteadyPoint:
-    """One steady run: means, standard errors and checks (see compare.rheometry)."""
+    """One steady run: means, standard errors and checks (see compare.stats.rheometry)."""
 
     phi0: float
     I: float
@@ -75,7 +75,7 @@ class SteadyPoint:
     se_from: str = ""
     drift_p: dict = field(default_factory=dict, repr=False)
     repeats: list = field(default_factory=list, repr=False)
-    Tg: float = float("nan")  # granular temperature per unit mass (compare.rheometry)
+    Tg: float = float("nan")  # granular temperature per unit mass (compare.stats.rheometry)
     sTg: float = float("nan")
 
     @classmethod

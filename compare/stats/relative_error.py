@@ -22,11 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-def bin_edges(centres, bin_height: float) -> np.ndarray:
-    """Edges of bins of height ``bin_height`` centred at ``centres`` (nb + 1)."""
-    c = np.asarray(centres, float)
-    return np.concatenate([c - bin_height / 2, [c[-1] + bin_height / 2]])
-
+from compare.cg.coarse_grain import bin_edges, match_times
 
 def bin_average(z, f, edges) -> np.ndarray:
     """Average over each bin [edges[k], edges[k+1]] of the piecewise linear f(z).
@@ -97,19 +93,6 @@ class ErrorTable:
         keys = list(rows[0]) if rows else ["t"]
         return "\n".join([",".join(keys)] + [",".join(f"{r[k]:.6g}" for k in keys)
                                              for r in rows]) + "\n"
-
-
-def match_times(t_dem, t_cont, tol: float = 1e-9):
-    """Index pairs (i_dem, i_cont) of times equal within ``tol`` (absolute), and the DEM
-    times with no partner."""
-    pairs, missing = [], []
-    for i, t in enumerate(t_dem):
-        j = int(np.argmin(np.abs(np.asarray(t_cont) - t))) if len(t_cont) else -1
-        if j >= 0 and abs(t_cont[j] - t) <= tol:
-            pairs.append((i, j))
-        else:
-            missing.append(float(t))
-    return pairs, missing
 
 
 def relative_errors(dem_z, dem_t, dem_fields: dict, cont_z, cont_t, cont_fields: dict, *,

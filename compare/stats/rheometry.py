@@ -10,7 +10,7 @@ steady window (the last ``dem.steady_window`` of the stage):
 * I = gamma_dot d / sqrt(p/rho_*) (1.1) with gamma_dot = V0/H, the rate Lees–Edwards
   imposes; the slope of the time-averaged slab velocities is reported beside it as a
   shear-banding check (``gamma_dot``, the column's meaning since protocol 1);
-* the granular temperature per unit mass Tg: the estimator of :mod:`compare.coarse_grain`
+* the granular temperature per unit mass Tg: the estimator of :mod:`compare.cg.coarse_grain`
   (about each bin's own mean flow, within-bin shear removed, degrees of freedom restored)
   on the ``steady.dump`` frames of the window, its mass-weighted mean over the bins per
   frame, averaged over frames and repeats with its error like mu's -- the same Tg as the
@@ -22,12 +22,12 @@ steady window (the last ``dem.steady_window`` of the stage):
   correlated series each per repeat (g_t = (n.tau_t - mu p_t)/p, h_t = -I (p_t - p)/(2p));
   their joint covariance (SE(mu), SE(I), cov(I, mu)) is one estimate, either the
   within-repeat long-run covariance (one Sokal window) or the between-repeat covariance of
-  the repeat means, whichever is the larger (:func:`compare.timeseries.ensemble_covariance`),
+  the repeat means, whichever is the larger (:func:`compare.stats.timeseries.ensemble_covariance`),
   so |corr(I, mu)| <= 1 always.
 
 Steadiness (:func:`drift_tests`): for p, mu and the kinetic energy, the window's first half
 against its second half, and the window against the one before it (so the stage must be at
-least twice the window), each a t-test over the repeats (:func:`compare.timeseries.
+least twice the window), each a t-test over the repeats (:func:`compare.stats.timeseries.
 drift_p_value`); ``icidr fit`` applies them at ``compare.drift_alpha`` divided by the number
 of tests (Bonferroni over quantities, the two tests and the phi0 values).
 """
@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.timeseries import (drift_p_value, ensemble_covariance, ensemble_mean,
+from compare.stats.timeseries import (drift_p_value, ensemble_covariance, ensemble_mean,
                                 integrated_time, standard_error)
 from dem.lees_edwards import cell_length, shear_rate
 from dem.outputs import read_series_csv, read_slabs
@@ -85,9 +85,9 @@ def read_repeat(rdir, case) -> RepeatSeries:
 
 def steady_temperature(rdir, case) -> np.ndarray | None:
     """Per frame of ``steady.dump``: the mass-weighted bin mean of the granular temperature
-    (:mod:`compare.coarse_grain`, the case's bins); None without the dump."""
-    from compare.coarse_grain import bin_fields
-    from compare.ensemble import repeat_frames
+    (:mod:`compare.cg.coarse_grain`, the case's bins); None without the dump."""
+    from compare.cg.coarse_grain import bin_fields
+    from compare.cg.ensemble_profiles import repeat_frames
 
     if not (Path(rdir) / "steady.dump").is_file():
         return None

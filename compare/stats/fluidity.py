@@ -3,7 +3,7 @@
 Kamrin & Koval's (2012) fluidity is g = gamma_dot/mu. Zhang & Kamrin found it to be a
 kinematic field: g d/dv = F(phi), a function of the solids fraction alone, with dv the
 velocity fluctuation. Here dv = sqrt(2 Tg) = sqrt(<|v'|^2>) with Tg the granular
-temperature per unit mass of :mod:`compare.coarse_grain` (2-D, translational) and d the mean
+temperature per unit mass of :mod:`compare.cg.coarse_grain` (2-D, translational) and d the mean
 diameter, so
 
     F = g d / sqrt(2 Tg).
@@ -16,7 +16,7 @@ log F; only values whose local shear rate is known to 10 %: its noise enters g a
 and would bias c2 upward) (I the local inertial number
 gamma_dot d/sqrt(p/rho_*) of the same bin and time) and asks whether c2 = 0: Zhang & Kamrin
 predict it. Each (t, z) value is computed from the ensemble means over repeats of the
-components (u_z, w_z, the stresses, Tg, phi of :class:`compare.ensemble.EnsembleProfiles`:
+components (u_z, w_z, the stresses, Tg, phi of :class:`compare.cg.ensemble_profiles.EnsembleProfiles`:
 means first, ratios after), and the errors of c0, c1, c2 and of
 the residual scatter are jackknife errors over the repeats, which carry every correlation
 between bins and times of one repeat. :func:`steady_points` gives F per steady point of
@@ -92,9 +92,9 @@ def _lsq(phi, I, F, phi0, I_ref, keep, wgt):
 
 def _cells(samples: dict, idx, d: float, rho: float):
     """phi, I, F from the means over the repeats ``idx`` (flattened (t, z)): g from the mean
-    components (:func:`compare.coarse_grain.fluidity`), I = gamma_dot d/sqrt(p/rho*)."""
-    from compare.coarse_grain import fluidity
-    from compare.ensemble import G_COMPONENTS
+    components (:func:`compare.cg.coarse_grain.fluidity`), I = gamma_dot d/sqrt(p/rho*)."""
+    from compare.cg.coarse_grain import fluidity
+    from compare.cg.ensemble_profiles import G_COMPONENTS
 
     m = {k: np.nanmean(np.asarray(samples[k])[idx], axis=0) for k in NEED}
     g = fluidity(*(m[k] for k in G_COMPONENTS))
@@ -211,8 +211,8 @@ def local_ratios(samples: dict, t, case, material, law, idx=None) -> dict:
     DEM itself, Tg_loc = (p/rho*) c I^alpha (``law``: :func:`temperature_law`), g_loc =
     gamma_dot/mu(I) (the material's (2.10)). -> {'Tg': (nt,), 'g': (nt,)}: the mean over
     bins of log(DEM/local), so exp(.) - 1 is the typical relative excess."""
-    from compare.coarse_grain import fluidity
-    from compare.ensemble import G_COMPONENTS
+    from compare.cg.coarse_grain import fluidity
+    from compare.cg.ensemble_profiles import G_COMPONENTS
 
     n = len(samples["p"])
     idx = list(range(n)) if idx is None else list(idx)

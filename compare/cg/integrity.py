@@ -34,9 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.coarse_grain import bin_fields
-from compare.dump_reader import iter_dump
-from compare.frames import stack
+from compare.cg.coarse_grain import bin_fields
+from compare.cg.dump_reader import iter_dump
+from compare.cg.frames import stack
 
 
 @dataclass(frozen=True)
@@ -329,7 +329,7 @@ def checked_ensemble(case, repeats, *, stage: str = "transient", rerun=None, say
     """
     from dataclasses import replace
 
-    from compare.ensemble import EnsembleProfiles
+    from compare.cg.ensemble_profiles import EnsembleProfiles
     from dem.ensemble import discard_stage
     from icidr.errors import RunFailed
 

@@ -11,7 +11,7 @@ reused):
   direct test of the dilatancy (w_z) dependence; uniformity in x (four strips).
 * **slow** (case ``fig8_slow``: the fig. 8 transient to t = 150): the phi perturbation
   projected on iCIDR's late-time shape against time, the fitted DEM and iCIDR decay rates
-  (:mod:`compare.slow_mode`) and the quasi-static rate of the linear analysis
+  (:mod:`compare.stats.slow_mode`) and the quasi-static rate of the linear analysis
   (:func:`continuum.stability.quasi_static_rate`).
 * **residual** (:func:`residual`): the coherent part of the departure against the cell
   width, the perturbation amplitude and the material.
@@ -26,10 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from compare import slow_mode
-from compare.coarse_grain import Profiles, bin_fields
-from compare.ensemble import repeat_frames, repeat_profiles
-from compare.errors import bin_average, bin_edges
+from compare.stats import slow_mode
+from compare.cg.coarse_grain import Profiles, bin_fields
+from compare.cg.ensemble_profiles import repeat_frames, repeat_profiles
+from compare.cg.coarse_grain import bin_edges
+from compare.stats.relative_error import bin_average
 from icidr.provenance import atomic_path, versions, write_text_atomic
 
 
@@ -145,8 +146,8 @@ def strip_uniformity(rdirs, case, n_strips: int = 4) -> dict:
 
 def _dem(case, out: Path, progress, workers, bad: dict):
     """The ensemble's intact repeats and their profiles; the failed and damaged ones are
-    left out and named in ``bad`` (:func:`compare.integrity.failures`: exit code 3)."""
-    from compare.integrity import checked_ensemble, failures
+    left out and named in ``bad`` (:func:`compare.cg.integrity.failures`: exit code 3)."""
+    from compare.cg.integrity import checked_ensemble, failures
     from dem import run_ensemble
 
     res = run_ensemble(case, out / "dem", workers=workers, progress=progress)
@@ -158,7 +159,7 @@ def _dem(case, out: Path, progress, workers, bad: dict):
 
 
 def _icidr(case, out: Path, progress):
-    from compare.validate import run_continuum
+    from compare.jobs.validate import run_continuum
 
     return run_continuum(case, out, case.compare.validate_nz[-1], progress=progress)
 

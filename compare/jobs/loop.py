@@ -1,10 +1,10 @@
 """``icidr loop``: the closed loop in one command (item 5 of issue 8).
 
-steady DEM at ``compare.fit_phi0`` -> fitted [material] (:func:`compare.table1.run_fit`, in
+steady DEM at ``compare.fit_phi0`` -> fitted [material] (:func:`compare.jobs.table1.run_fit`, in
 ``DIR/fit``) -> iCIDR on the DEM's own rheology -> the transient comparison against the
 same DEM repeats as Table 1's (``DIR/dem``, run or reused as by ``icidr validate``), with
 Table 1 and the fitted material side by side: the paper's criterion (largest relative
-error), the statistical verdict (:mod:`compare.verdict`) and errors relative to the
+error), the statistical verdict (:mod:`compare.stats.verdict`) and errors relative to the
 perturbation amplitudes for each. ``DIR/report.md`` etc. are ``icidr validate``'s for the
 case's own material; the loop writes ``loop.md``, ``loop.json``, ``fitted/icidr_nz<N>.nc``.
 """
@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from compare.forward import PARAMS
+from compare.stats.forward import PARAMS
 
 
 def _say(msg, progress):
@@ -28,7 +28,7 @@ def icidr_rows(case, out: Path, fitted: dict, nz: int) -> dict:
     """{label: {"case", "sol"}}: iCIDR at ``nz`` for the case's material (``out``) and for
     the fitted one (``out/fitted``); a fitted material iCIDR cannot run is a row with its
     "error" (e.g. a fitted phi_c below the cell's phi0), not a crash."""
-    from compare.validate import run_continuum
+    from compare.jobs.validate import run_continuum
 
     rows = {"Table 1 (case)": {"case": case, "sol": run_continuum(case, out, nz,
                                                                   progress=False)}}
@@ -48,7 +48,7 @@ def evaluate_rows(rows: dict, ens, data, tolerance: float) -> dict:
     the paper's criterion ("paper", "worst") and the errors relative to the perturbation
     amplitudes ("pert"), or the "error" of an iCIDR run that stopped before the DEM's last
     time."""
-    from compare.validate import compare_to, perturbation_errors, verdict
+    from compare.jobs.validate import compare_to, perturbation_errors, verdict
 
     preds = {}
     for lab, r in rows.items():
@@ -80,8 +80,7 @@ def _table_row(title: str, rows: dict, stats: dict, fn) -> str:
 def loop_markdown(case, out: Path, rows: dict, mats: dict, stats: dict) -> str:
     """loop.md: the materials side by side, the paper's criterion, the errors relative to
     the perturbations and the statistical verdict of each."""
-    from compare import verdict as vd
-
+    from compare.stats import verdict as vd
     labels = list(rows)
     lines = ["# icidr loop: steady DEM -> fitted material -> iCIDR -> transient DEM", "",
              f"Fit: `{out / 'fit' / 'table1.md'}`; Table 1's full comparison: `report.md`.", "",
@@ -123,10 +122,10 @@ def run_loop(case, out_dir, *, progress=True, workers=None, repeats=None,
              fit_summary=None) -> dict:
     """``icidr loop`` (module doc): loop.md, loop.json, fitted/; -> the summary.
     ``fit_summary``: an ``icidr fit`` summary to use instead of running the fit."""
-    from compare import verdict as vd
-    from compare.forward import TransientData
-    from compare.table1 import run_fit
-    from compare.validate import dem_ensemble_profiles, validate
+    from compare.stats import verdict as vd
+    from compare.stats.forward import TransientData
+    from compare.jobs.table1 import run_fit
+    from compare.jobs.validate import dem_ensemble_profiles, validate
     from dem import run_ensemble
     from icidr.provenance import versions, write_text_atomic
 
@@ -135,7 +134,7 @@ def run_loop(case, out_dir, *, progress=True, workers=None, repeats=None,
     t0 = time.perf_counter()
     unfinished = []
     if fit_summary is None:
-        from compare.integrity import unfinished_fit_repeats
+        from compare.cg.integrity import unfinished_fit_repeats
 
         _say("steady DEM fit (icidr fit) in " + str(out / "fit"), progress)
         fit_summary = run_fit(case, out / "fit", progress=progress, workers=workers,

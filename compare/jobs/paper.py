@@ -1,9 +1,9 @@
 """``icidr paper --out DIR``: every figure and table the suite covers, in one Markdown report.
 
 Figures 2, 3, 4a, 4b, 6, 7 come from ``continuum.figures.make_figures`` (with the numbers
-it measured); Table 1 and Figure 1 from :mod:`compare.table1` (steady DEM fit); Figure 8
-and its errors from :mod:`compare.validate`. Each item is a row of a table
-(:mod:`compare.report_rows`): the quantity in words, our value rounded to its precision
+it measured); Table 1 and Figure 1 from :mod:`compare.jobs.table1` (steady DEM fit); Figure 8
+and its errors from :mod:`compare.jobs.validate`. Each item is a row of a table
+(:mod:`compare.jobs.report_rows`): the quantity in words, our value rounded to its precision
 with its error or tolerance, the paper's value, agrees / disagrees. A section that fails is
 reported and the others go on; ``icidr paper`` then exits 3 and writes no ``COMPLETE``.
 ``quick``: the continuum's quick figures and DEM ensembles of 2 repeats (numbers then only
@@ -18,7 +18,7 @@ import time
 import traceback
 from pathlib import Path
 
-from compare import report_rows as rows
+from compare.jobs import report_rows as rows
 from icidr import errors
 from icidr.case import load_case, packaged_case
 from icidr.provenance import begin_results, finish_results, versions, write_text_atomic
@@ -42,8 +42,8 @@ def _continuum_section(out: Path, quick: bool, case, progress, workers):
 
 
 def _fit_section(out: Path, quick: bool, case, progress, workers):
-    from compare.integrity import unfinished_fit_repeats
-    from compare.table1 import run_fit
+    from compare.cg.integrity import unfinished_fit_repeats
+    from compare.jobs.table1 import run_fit
 
     # the DEM of Figure 8's case (the steady stage does not depend on [initial])
     fit_dir = begin_results(out / "fit")
@@ -62,14 +62,14 @@ def _fit_section(out: Path, quick: bool, case, progress, workers):
 
 
 def _validate_section(out: Path, quick: bool, case, progress, workers):
-    from compare.validate import validate
+    from compare.jobs.validate import validate
 
     s = validate(case, out / "validate", progress=progress, workers=workers)
     keys = ("verdict", "worst_relative_error", "worst_field", "worst_time",
             "statistical_verdict", "statistic", "p_value", "alpha")
     keep = {k: s[k] for k in keys if k in s}
     if s.get("repeats_failed"):  # the verdict stands on the others; the run is incomplete
-        from compare.integrity import first_failure
+        from compare.cg.integrity import first_failure
 
         keep["failed"] = (f"{len(s['repeats_failed'])} DEM repeat(s) failed or damaged: "
                           f"{', '.join(s['repeats_failed'])}; first: {first_failure(s)}")

@@ -52,7 +52,7 @@ Conventions, stated once:
 * Fluidity (:func:`fluidity`): g = gamma_dot/mu from averaged components, with
   :attr:`Profiles.u_z`, :attr:`Profiles.w_z` (centred differences of the bin means).
 
-:func:`compare.kernel.kernel_fields` computes the same fields with a Gaussian or Lucy
+:func:`compare.cg.kernel.kernel_fields` computes the same fields with a Gaussian or Lucy
 kernel; both share one accumulation core (:func:`_accumulate`, :func:`_fields`), so each
 formula exists once.
 Everything is vectorised over particles and frames: pass a stacked :class:`Frame`.
@@ -65,7 +65,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import csc_matrix
 
-from compare.frames import Frame, contact_stress
+from compare.cg.frames import Frame, contact_stress
 
 PHI_METHODS = ("area", "centre")
 
@@ -135,11 +135,30 @@ class Profiles:
         return getattr(self, name)
 
 
+def bin_edges(centres, bin_height: float) -> np.ndarray:
+    """Edges of bins of height ``bin_height`` centred at ``centres`` (nb + 1)."""
+    c = np.asarray(centres, float)
+    return np.concatenate([c - bin_height / 2, [c[-1] + bin_height / 2]])
+
+
+def match_times(t_dem, t_cont, tol: float = 1e-9):
+    """Index pairs (i_dem, i_cont) of times equal within ``tol`` (absolute), and the DEM
+    times with no partner."""
+    pairs, missing = [], []
+    for i, t in enumerate(t_dem):
+        j = int(np.argmin(np.abs(np.asarray(t_cont) - t))) if len(t_cont) else -1
+        if j >= 0 and abs(t_cont[j] - t) <= tol:
+            pairs.append((i, j))
+        else:
+            missing.append(float(t))
+    return pairs, missing
+
+
 def fluidity(u_z, w_z, normal_difference, shear_stress, p):
     """Fluidity g = gamma_dot/mu (Kamrin & Koval 2012) from (averaged) components:
     gamma_dot = 2||S|| = sqrt(u_z^2 + w_z^2) (ERRATA 1), mu = ||tau||/p with ||tau|| =
     sqrt(((sxx - szz)/2)^2 + sxz^2). Pass means (over repeats, frames): components first,
-    the ratio after, as for mu in compare.rheometry -- the norms of single noisy bins and
+    the ratio after, as for mu in compare.stats.rheometry -- the norms of single noisy bins and
     frames are biased upward (mu of one bin and frame of the steady Figure 8 state averages
     0.55 against the cell's 0.41)."""
     with np.errstate(invalid="ignore", divide="ignore"):

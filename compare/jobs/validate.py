@@ -4,14 +4,14 @@ Steps: (1) the DEM ensemble with the case's [initial] field (``dem.run_ensemble`
 stages; finished repeats are reused, unfinished ones resume); (2) iCIDR at each grid size
 of ``compare.validate_nz`` (``continuum.solve``; profiles at the case's output times plus
 a dense set for the |w|max curve; a finished file of the same case is reused); (3) every
-repeat's ``transient.dump`` coarse-grained into slabs (:mod:`compare.coarse_grain`) at
-the same output times, mean and std over repeats (:mod:`compare.ensemble`); (4) errors
-(:mod:`compare.errors`) of the DEM mean against the finest iCIDR run; (5) the report.
+repeat's ``transient.dump`` coarse-grained into slabs (:mod:`compare.cg.coarse_grain`) at
+the same output times, mean and std over repeats (:mod:`compare.cg.ensemble_profiles`); (4) errors
+(:mod:`compare.stats.relative_error`) of the DEM mean against the finest iCIDR run; (5) the report.
 
-Beside the paper's criterion, (6) the statistical verdict (:mod:`compare.verdict`,
-:mod:`compare.consistency`): residuals in standard-error units, the sign-flip test of the
+Beside the paper's criterion, (6) the statistical verdict (:mod:`compare.stats.verdict`,
+:mod:`compare.stats.consistency`): residuals in standard-error units, the sign-flip test of the
 DEM mean = iCIDR at ``compare.alpha``, and (7) what the ensemble constrains
-(:mod:`compare.sensitivity`: Fisher matrix of the material, ten extra iCIDR solves,
+(:mod:`compare.stats.sensitivity`: Fisher matrix of the material, ten extra iCIDR solves,
 ``fig8_sensitivity.png``).
 
 Files written atomically into ``out_dir``: ``report.md``, ``fig8.png``, ``errors.csv``,
@@ -30,10 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.ensemble import EnsembleProfiles, repeat_profiles
-from compare.errors import ErrorTable, bin_average, relative_errors
-from compare.forward import BlowUp, ForwardModel, TransientData
-from compare.integrity import checked_ensemble
+from compare.cg.ensemble_profiles import EnsembleProfiles, repeat_profiles
+from compare.stats.relative_error import ErrorTable, bin_average, relative_errors
+from compare.stats.forward import BlowUp, ForwardModel, TransientData
+from compare.cg.integrity import checked_ensemble
 from icidr.provenance import (atomic_path, begin_results, finish_results, versions,
                               write_text_atomic)
 
@@ -71,7 +71,7 @@ def run_continuum(case, out_dir: Path, nz: int, *, progress=True):
 
 def dem_ensemble_profiles(case, dem_dir: Path, repeats, *, progress=True):
     """Coarse-grain the transient dump of every finished, intact repeat -> EnsembleProfiles
-    (damaged repeats are left out and named on stderr: :mod:`compare.integrity`)."""
+    (damaged repeats are left out and named on stderr: :mod:`compare.cg.integrity`)."""
     chk = checked_ensemble(case, repeats, say=(lambda m: _say(m, True)) if progress else None)
     for r in chk.failed:
         if r.status == "damaged":
@@ -245,9 +245,8 @@ def write_deviations(path: Path, data, pred, repeats: list[str]) -> None:
 def statistical_section(case, data, model, sol, out: Path, *, sens=True, repeats=()):
     """Statistical verdict of ``sol`` and (``sens``) the Fisher matrix of the material;
     -> (summary dict, Markdown lines). Writes ``deviations.npz``."""
-    from compare import sensitivity as sn
-    from compare import verdict as vd
-
+    from compare.stats import sensitivity as sn
+    from compare.stats import verdict as vd
     try:
         pred = data.predict(sol)
     except BlowUp as e:  # no statistical comparison of times iCIDR did not reach
@@ -292,14 +291,13 @@ def statistical_section(case, data, model, sol, out: Path, *, sens=True, repeats
 
 def fluctuation_section(ens: EnsembleProfiles, case, stat: dict) -> list[str]:
     """Report lines on Tg and g (and ``stat['kinematic_fluidity']``): what the columns
-    are, which stresses, and the Zhang–Kamrin test (:mod:`compare.fluidity`)."""
-    from compare import fluidity
-
+    are, which stresses, and the Zhang–Kamrin test (:mod:`compare.stats.fluidity`)."""
+    from compare.stats import fluidity
     lines = ["## Fluctuations: granular temperature and fluidity", "",
              "`dem_profiles.csv` columns `Tg_mean`, `Tg_std`: granular temperature per unit "
              "mass in each bin, Tg = W/(2M) (RSS_x/nu_x + RSS_z/nu_z), about the within-bin "
              "linear fit of vx(z) and the bin mean of vz of that repeat and frame, with the "
-             "degrees of freedom of the fitted mean restored (compare/coarse_grain.py); "
+             "degrees of freedom of the fitted mean restored (compare/cg/coarse_grain.py); "
              "`g_mean`, `g_std`: fluidity g = gamma_dot/mu of the repeat means of the "
              "components (means first, the ratio after: single noisy bins and frames bias "
              "norms upward), gamma_dot = sqrt(u_z^2 + w_z^2) by centred differences of the "
@@ -482,7 +480,7 @@ def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
 
     ``steady_from``: an ensemble directory whose steady states the repeats start from
     (e.g. ``icidr fit``'s ``phi0_<phi0>/``; :func:`dem.ensemble.adopt_steady`). Damaged
-    repeats (:mod:`compare.integrity`) are reported and counted as failed, or, with
+    repeats (:mod:`compare.cg.integrity`) are reported and counted as failed, or, with
     ``rerun_damaged``, run again. ``out_dir/COMPLETE`` is written last.
     """
     from dem.ensemble import preflight

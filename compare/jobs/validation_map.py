@@ -13,7 +13,7 @@ the repeats within each state stay independent.
 Per state: the statistical verdict and p-value of ``validate`` (when it reports one;
 *uncorrected* for the number of states), T ± SD, the smallest detectable change of each
 material parameter (the marginal Fisher standard deviation), and the worst relative error of the paper's criterion. Beside them **one
-global test** of all states (:func:`compare.consistency.global_test`: T summed over states,
+global test** of all states (:func:`compare.stats.consistency.global_test`: T summed over states,
 repeat k flipped in every state together, valid because states that share steady states
 share the repeat index), the answer to "is iCIDR consistent with the DEM over the map" that
 per-state p-values cannot give (with 10 repeats, Holm over 7 states at alpha = 0.01 could
@@ -63,7 +63,7 @@ def _row(name, case, s) -> dict:
 
 
 def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, workers=None) -> dict:
-    from compare.validate import validate
+    from compare.jobs.validate import validate
 
     out = Path(out_dir)
     rows = []
@@ -98,7 +98,7 @@ def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, worker
 
 def global_result(dirs, base) -> dict:
     """The global test over the states' ``deviations.npz`` on the repeats every state has."""
-    from compare.consistency import global_test
+    from compare.stats.consistency import global_test
 
     devs = []
     if not dirs:
@@ -119,7 +119,7 @@ PARAMS = ("mu_s", "mu_d", "I0", "phi_c", "a")
 
 
 def markdown(rows, glob=None) -> str:
-    from compare.verdict import p_text, statistic_text
+    from compare.stats.verdict import p_text, statistic_text
 
     lines = []
     if glob:

@@ -6,7 +6,7 @@ at 3w, renormalised here so that it integrates to 1); the Lucy kernel is the 1-D
 polynomial ``5/(4c) (1 + 3|s|/c)(1 - |s|/c)^3`` with cutoff c. Disks are points at their
 centres. Each particle's kernel is renormalised on the grid (sum_k psi_k dz = 1), so the
 grid fields conserve mass and momentum exactly (the kernel must span a few grid points). Fields, stress split and Lees–Edwards images are exactly those of
-:mod:`compare.coarse_grain` (same accumulation code).
+:mod:`compare.cg.coarse_grain` (same accumulation code).
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import erf
 
-from compare.coarse_grain import Profiles, _check_box, _fields, _sums
-from compare.frames import Frame
+from compare.cg.coarse_grain import Profiles, _check_box, _fields, _sums
+from compare.cg.frames import Frame
 
 KERNELS = ("gaussian", "lucy")
 

@@ -3,7 +3,7 @@
 For theta = (mu_s, mu_d, I0, phi_c, a) (Table 1, (2.10), (2.11)) the derivative J of the
 bin-averaged iCIDR profiles at the DEM's times and bins (:meth:`ForwardModel.jacobian`,
 central differences) and the covariance C = Sigma_lambda / R of the DEM mean (shrunk, as in
-:mod:`compare.consistency`) give the Fisher matrix F = J^T C^-1 J. Per parameter:
+:mod:`compare.stats.consistency`) give the Fisher matrix F = J^T C^-1 J. Per parameter:
 
 * conditional SD 1/sqrt(F_kk): the smallest change of that parameter alone, the others
   known, that moves the prediction by one standard error in the Fisher metric;
@@ -11,7 +11,7 @@ central differences) and the covariance C = Sigma_lambda / R of the DEM mean (sh
 * correlations of F^-1.
 
 Like the inversion's Fisher errors these use a covariance estimated from R repeats and are
-optimistic (:mod:`compare.invert`); they rank what the experiment constrains.
+optimistic (:mod:`compare.jobs.invert`); they rank what the experiment constrains.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from compare.consistency import whitener
-from compare.forward import PARAMS
+from compare.stats.consistency import whitener
+from compare.stats.forward import PARAMS
 
 
 @dataclass

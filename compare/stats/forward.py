@@ -8,7 +8,7 @@ to (R, m) by :meth:`TransientData.flat`.
 
 :class:`ForwardModel` maps material parameters (mu_s, mu_d, I0, phi_c, a; Table 1) to the
 iCIDR prediction of those values: ``continuum.solve`` of the case with that [material], the
-profiles averaged over each DEM bin (:func:`compare.errors.bin_average`, the same average
+profiles averaged over each DEM bin (:func:`compare.stats.relative_error.bin_average`, the same average
 as the paper's error metric). It counts its solves and caches them.
 :meth:`ForwardModel.jacobian` differentiates by central differences with steps
 :data:`STEPS` (about 1e-3 relative, far above the integrator's rtol = 1e-6 noise).
@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from compare.errors import bin_average, match_times
+from compare.cg.coarse_grain import match_times
+from compare.stats.relative_error import bin_average
 
 PARAMS = ("mu_s", "mu_d", "I0", "phi_c", "a")
 FIELDS = ("phi", "u", "w")
@@ -48,7 +49,7 @@ class TransientData:
 
     @classmethod
     def from_ensemble(cls, ens, case, fields=FIELDS) -> "TransientData":
-        """From :class:`compare.ensemble.EnsembleProfiles` (with ``samples``) and the case."""
+        """From :class:`compare.cg.ensemble_profiles.EnsembleProfiles` (with ``samples``) and the case."""
         t_case = np.asarray(case.output_times, float)
         pairs, _ = match_times(ens.t, t_case, 0.5 * case.dem.dt + 1e-9)
         pairs = [(i, j) for i, j in pairs if t_case[j] > 0]

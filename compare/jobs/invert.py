@@ -1,6 +1,6 @@
 """Material parameters from the transient DEM: iCIDR as the forward model (item 4 of issue 8).
 
-The objective is the consistency statistic of :mod:`compare.consistency` itself,
+The objective is the consistency statistic of :mod:`compare.stats.consistency` itself,
 
     chi^2(theta) = (ybar - mu(theta))^T (Sigma_lambda / R)^-1 (ybar - mu(theta)) = T(theta),
 
@@ -9,11 +9,11 @@ mean (fixed: estimated once from the repeats). So the inverted material has, by
 construction, the smallest statistic of all materials, and its verdict is the test of the
 whole model family at its best.
 
-Fitting and the "not constrained" rule are :func:`compare.profile.fit`. An iCIDR solve is
+Fitting and the "not constrained" rule are :func:`compare.stats.profile.fit`. An iCIDR solve is
 ~0.4 s and least squares with finite differences through an integrator with rtol = 1e-6 is
 noise-dominated, so the fit is Gauss-Newton: at the current theta_k, one solve for
 mu(theta_k) and ten for the central-difference Jacobian J_k (:meth:`ForwardModel.jacobian`),
-then :func:`compare.profile.fit` of the linearised residuals
+then :func:`compare.stats.profile.fit` of the linearised residuals
 ``W (ybar - mu_k - J_k (theta - theta_k))`` inside a trust box; the step is accepted when the
 true statistic drops (else the box is halved). At convergence the same function is called
 once more on the linearisation at the best fit with the full bounds: its covariance is the
@@ -27,7 +27,7 @@ ensembles. The errors the report quotes are therefore the delete-one **jackknife
 repeats** of the whole estimate (covariance re-estimated without each repeat; linearised
 refits with the best fit's J, no extra solves), with Student t_{R-1} quantiles: 92-98.5 %
 coverage of the 95 % interval on the same ensembles. Its intervals and the "not
-constrained" rule are :func:`compare.profile.fit` of the quadratic (Gauss-Newton) chi^2
+constrained" rule are :func:`compare.stats.profile.fit` of the quadratic (Gauss-Newton) chi^2
 around the best fit with the jackknife covariance, with the inversion's bounds, at
 ``delta = t_{R-1}(0.8413)^2`` (68.3 %).
 
@@ -42,14 +42,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from compare.consistency import whitener
-from compare.forward import BOUNDS, PARAMS, BlowUp
-from compare.profile import fit as profile_fit
+from compare.stats.consistency import whitener
+from compare.stats.forward import BOUNDS, PARAMS, BlowUp
+from compare.stats.profile import fit as profile_fit
 
 
 @dataclass
 class Inversion:
-    """Best fit (a :class:`compare.profile.FitResult`), its statistic, and the path."""
+    """Best fit (a :class:`compare.stats.profile.FitResult`), its statistic, and the path."""
 
     result: object
     theta: np.ndarray
@@ -192,7 +192,7 @@ def interval_delta(R: int, level: float = 0.6827) -> float:
 
 def jackknife(data, inv: Inversion, *, fixed=None, bounds=None, level: float = 0.6827):
     """Delete-one jackknife over repeats (module doc); sets ``inv.jackknife`` and
-    ``inv.honest`` (a FitResult from :func:`compare.profile.fit`) and returns ``inv``."""
+    ``inv.honest`` (a FitResult from :func:`compare.stats.profile.fit`) and returns ``inv``."""
     names = inv.names
     fixed = dict(fixed or {})
     free = [k for k, n in enumerate(names) if n not in fixed]
@@ -230,7 +230,7 @@ def jackknife(data, inv: Inversion, *, fixed=None, bounds=None, level: float = 0
 def invert_data(data, model, theta0=None, *, fixed=None, bounds=None, n_boot: int = 0,
                 max_iter: int = 12, delta: float = 1.0, profile: bool = True,
                 level: float = 0.6827) -> Inversion:
-    """Invert :class:`compare.forward.TransientData` with a :class:`ForwardModel`."""
+    """Invert :class:`compare.stats.forward.TransientData` with a :class:`ForwardModel`."""
     Y = data.flat()
     W = whitener(Y)
     theta0 = model.theta() if theta0 is None else theta0
@@ -244,7 +244,7 @@ def invert_data(data, model, theta0=None, *, fixed=None, bounds=None, n_boot: in
 
 class LinearModel:
     """theta -> mu0 + J (theta - theta0): the linearised forward model (same interface as
-    :class:`compare.forward.ForwardModel`), for many-ensemble calibration runs."""
+    :class:`compare.stats.forward.ForwardModel`), for many-ensemble calibration runs."""
 
     def __init__(self, names, theta0, mu0, J):
         self.names = tuple(names)
@@ -275,18 +275,18 @@ def _say(msg, progress):
 
 def transient_data(case, out_dir, *, progress=True, workers=None, repeats=None):
     """The case's DEM ensemble (run, or reused from ``out_dir/dem`` as ``icidr validate``
-    leaves it) as :class:`compare.forward.TransientData`."""
+    leaves it) as :class:`compare.stats.forward.TransientData`."""
     return checked_transient_data(case, out_dir, progress=progress, workers=workers,
                                   repeats=repeats)[0]
 
 
 def checked_transient_data(case, out_dir, *, progress=True, workers=None, repeats=None):
-    """(:class:`compare.forward.TransientData` of the intact repeats, their failures:
-    :func:`compare.integrity.failures`, damaged and failed repeats by name)."""
+    """(:class:`compare.stats.forward.TransientData` of the intact repeats, their failures:
+    :func:`compare.cg.integrity.failures`, damaged and failed repeats by name)."""
     from pathlib import Path
 
-    from compare.forward import TransientData
-    from compare.integrity import checked_ensemble, failures
+    from compare.stats.forward import TransientData
+    from compare.cg.integrity import checked_ensemble, failures
     from dem import run_ensemble
 
     out = Path(out_dir)
@@ -336,8 +336,7 @@ def parse_also(items) -> dict:
 def comparison_table(names, columns: dict, stats: dict, alpha) -> list[str]:
     """Markdown: parameters as rows, one column per material (already formatted strings),
     then the statistic, p-value and verdict of each."""
-    from compare import verdict as vd
-
+    from compare.stats import verdict as vd
     labels = list(columns)
     first = labels[0]
     rows = ["| | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
@@ -438,8 +437,7 @@ def invert_markdown(data, model, inv: Inversion, table, stats: dict, failed: dic
                     work: dict) -> str:
     """invert.md: the comparison table, the error method, intervals, correlations, the
     verdict at the inverted material and the work done (``work``: solves and seconds)."""
-    from compare import verdict as vd
-
+    from compare.stats import verdict as vd
     names = model.names
     at_inv = vd.per_field_markdown(stats["transient inversion"])
     lines = ["# icidr invert: the material from the transient DEM (iCIDR as forward model)", "",
@@ -454,7 +452,7 @@ def invert_markdown(data, model, inv: Inversion, table, stats: dict, failed: dic
              "Jacobian: no iCIDR solve per deletion; where the mu_d-I0 valley is curved these "
              "intervals are approximate), Student t_{R-1}, 68.3 % intervals; 'not constrained' "
              "by the rule of "
-             "`compare.profile` (interval does not close inside the bounds, or best fit on a "
+             "`compare.stats.profile` (interval does not close inside the bounds, or best fit on a "
              "bound), applied to the quadratic (Gauss-Newton, linearised) chi^2 around the best "
              "fit. The Fisher errors beside them use the same covariance as the fit and are "
              "optimistic (95 % intervals cover 64-71 % on synthetic ensembles, the jackknife "
@@ -530,8 +528,8 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
     import time
     from pathlib import Path
 
-    from compare import verdict as vd
-    from compare.forward import ForwardModel
+    from compare.stats import verdict as vd
+    from compare.stats.forward import ForwardModel
     from icidr.case import to_toml
     from icidr.provenance import write_text_atomic
 

@@ -1,6 +1,6 @@
 """Bounded weighted least squares with profile-likelihood intervals: what a fit knows.
 
-Every fit of the suite (steady mu(I), Phi(I) of :mod:`compare.fit`; the transient
+Every fit of the suite (steady mu(I), Phi(I) of :mod:`compare.stats.fit`; the transient
 inversion) goes through :func:`fit`: ``residuals(x)`` are the data minus the model in units
 of their standard errors, so chi^2(x) = sum residuals^2 and the covariance is that of the
 stated errors (``absolute_sigma``). For each free parameter the profile chi^2 — the minimum

@@ -15,10 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.coarse_grain import Profiles, bin_fields, fluidity
-from compare.dump_reader import read_dump
-from compare.errors import bin_edges
-from compare.frames import Frame
+from compare.cg.coarse_grain import Profiles, bin_edges, bin_fields, fluidity, match_times
+from compare.cg.dump_reader import read_dump
+from compare.cg.frames import Frame
 
 FIELDS = ("phi", "u", "w", "p", "shear_stress", "mu", "Tg")  # Tg: bins only
 # the samples behind the fluidity g (averaged over repeats first, the ratio after)
@@ -26,7 +25,7 @@ G_COMPONENTS = ("u_z", "w_z", "normal_difference", "shear_stress", "p")
 
 def fluidity_jackknife(samples: dict, idx=None):
     """g = gamma_dot/mu of the means over the repeats ``idx`` (all) of the components
-    (:data:`G_COMPONENTS`, :func:`compare.coarse_grain.fluidity`), and its jackknife
+    (:data:`G_COMPONENTS`, :func:`compare.cg.coarse_grain.fluidity`), and its jackknife
     standard error over those repeats (zeros for one repeat)."""
     n = len(samples["p"])
     idx = list(range(n)) if idx is None else list(idx)
@@ -73,13 +72,13 @@ def repeat_profiles(repeat_dir, case, stage: str = "transient") -> Profiles:
 class EnsembleProfiles:
     """Mean and standard deviation over repeats, per field: arrays ``(nt, nb)``.
 
-    Fields: :data:`FIELDS` (``Tg`` granular temperature: :mod:`compare.coarse_grain`; a
+    Fields: :data:`FIELDS` (``Tg`` granular temperature: :mod:`compare.cg.coarse_grain`; a
     field some profile lacks, ``Tg`` of kernel profiles, is left out) and ``g``, the
     fluidity of the repeat-mean components (:func:`fluidity_jackknife`: its ``std`` is
     sqrt(n) times the jackknife error, so that std/sqrt(n) is its error like the others'; its
     components are in ``samples``). ``std`` is the sample standard deviation (ddof = 1) of the repeats -- the error bars of
     figure 8; ``n`` the number of repeats; ``samples`` the repeats themselves (n, nt, nb),
-    for the statistical comparison (:mod:`compare.consistency`). ``w_max``: mean and std over repeats of the
+    for the statistical comparison (:mod:`compare.stats.consistency`). ``w_max``: mean and std over repeats of the
     largest |w| over the bins at each time (figure 8d).
     """
 
@@ -123,8 +122,6 @@ class EnsembleProfiles:
     def at_times(self, times, tol: float) -> "EnsembleProfiles":
         """The ensemble at the frames matching ``times`` within ``tol`` (the case's output
         times, when ``dem.transient_dump_interval`` added frames between them)."""
-        from compare.errors import match_times
-
         idx = [i for i, _ in match_times(self.t, np.asarray(times, float), tol)[0]]
         if len(idx) == len(self.t):
             return self

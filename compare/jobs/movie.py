@@ -3,7 +3,7 @@
 * A validate run (``RUN_DIR/dem/repeat_*/transient.dump`` and ``icidr_nz<N>.nc``): at every
   transient dump frame, the disks of one repeat coloured by their velocity about the shear
   profile, u_x - V0 z/H, beside the phi, u, w profiles: DEM mean ± std over the intact repeats
-  (:func:`compare.integrity.intact_profiles`, the coarse-graining of ``icidr validate``)
+  (:func:`compare.cg.integrity.intact_profiles`, the coarse-graining of ``icidr validate``)
   and iCIDR (the finest grid) at the same time.
 * A continuum run (``RUN_DIR/profiles.nc`` or a ``.nc`` file): phi, u, w against z at every
   output time (at most ``max_frames``, evenly chosen).
@@ -100,8 +100,8 @@ def _repeat_results(run_dir: Path) -> list:
 def validate_run(run_dir: Path, repeat: int | None, progress=None):
     """(case, ensemble of the intact repeats, the repeat shown, its frames, the finest iCIDR
     solution or None) of a validate run; a CaseError when nothing can be shown."""
-    from compare.ensemble import EnsembleProfiles
-    from compare.integrity import check_repeat, intact_profiles
+    from compare.cg.ensemble_profiles import EnsembleProfiles
+    from compare.cg.integrity import check_repeat, intact_profiles
     from continuum.io import read_profiles
 
     results = _repeat_results(run_dir)
@@ -140,7 +140,7 @@ def validate_run(run_dir: Path, repeat: int | None, progress=None):
 
 def dense_case(case):
     """The case as ``icidr validate`` ran iCIDR at its finest grid (dense output times)."""
-    from compare.validate import dense_output_case
+    from compare.jobs.validate import dense_output_case
 
     return dense_output_case(case).replace({"continuum.nz": max(case.compare.validate_nz)})
 

@@ -9,7 +9,7 @@ Measurement. The iCIDR perturbation phi - phi0 at a reference time (bin-averaged
 DEM bins) gives the unit mode shape e; each DEM repeat's perturbation is projected on it,
 a_r(t) = sum_b (phi_rb(t) - phi0) e_b, and the iCIDR run's own on the same shape. The decay
 rate is the weighted least-squares fit of a(t) = A exp(lambda t) over t >= t_min
-(:func:`compare.profile.fit`, errors of the mean amplitude from the repeat scatter); its
+(:func:`compare.stats.profile.fit`, errors of the mean amplitude from the repeat scatter); its
 honest error comes from refits over repeats resampled with replacement (bootstrap), which
 carries the correlations between times within a repeat.
 """
@@ -20,9 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from compare import profile
-
-
+from compare.stats import profile
 def mode_shape(phi_binned: np.ndarray, phi0: float) -> np.ndarray:
     """Unit vector along phi - phi0 over the bins."""
     d = np.asarray(phi_binned, float) - phi0

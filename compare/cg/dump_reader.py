@@ -1,4 +1,4 @@
-"""LAMMPS ``dump custom`` text files -> :class:`compare.frames.Frame`, read with MDAnalysis.
+"""LAMMPS ``dump custom`` text files -> :class:`compare.cg.frames.Frame`, read with MDAnalysis.
 
 Any 2-D LAMMPS dump with the columns ``id radius mass x y vx vy`` (plus per-atom stress
 columns, by default ``c_stress[1] c_stress[2] c_stress[4]`` = xx, yy, xy of
@@ -9,7 +9,7 @@ tests/test_compare_dump.py against dumps written by LAMMPS):
 * positions are float32, sorted by atom id, and translated so that the box origin
   (xlo, ylo, zlo of the triclinic cell) is 0; coordinates are neither wrapped nor
   unwrapped (``unwrap_images=False``), so an atom LAMMPS has not yet remapped can lie just
-  outside [0, ly): :mod:`compare.coarse_grain` wraps it with its Lees–Edwards velocity;
+  outside [0, ly): :mod:`compare.cg.coarse_grain` wraps it with its Lees–Edwards velocity;
 * the box (xlo_bound ... with tilt xy) becomes lengths/angles; the cell is recovered here
   from ``ts.triclinic_dimensions`` (lx = a_x, ly = b_y, tilt = b_x);
 * extra columns land in ``ts.data[name]`` as float64, sorted by id; velocities are read
@@ -32,7 +32,7 @@ from pathlib import Path
 import MDAnalysis as mda
 import numpy as np
 
-from compare.frames import Frame, stack
+from compare.cg.frames import Frame, stack
 
 STRESS_COLUMNS = ("c_stress[1]", "c_stress[2]", "c_stress[4]")
 REQUIRED = ("id", "radius", "mass", "x", "y", "vx", "vy")

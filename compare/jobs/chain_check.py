@@ -38,10 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.coarse_grain import Profiles, _wrap, bin_fields
-from compare.ensemble import EnsembleProfiles, repeat_frames
-from compare.errors import relative_errors
-from compare.frames import Frame
+from compare.cg.coarse_grain import Profiles, _wrap, bin_fields
+from compare.cg.ensemble_profiles import EnsembleProfiles, repeat_frames
+from compare.stats.relative_error import relative_errors
+from compare.cg.frames import Frame
 
 P_MIN = 1e-3  # p-value below which the profile is not linear within noise
 SLOPE_TOL = 0.2  # |H du/dz - 1| allowed for the steady mean u profile

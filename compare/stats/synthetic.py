@@ -8,7 +8,7 @@ bins are -- within each field a separable kernel, squared-exponential across bin
 (``corr_time``), amplitudes close to the
 Figure 8 DEM's repeat scatter (phi 0.012, u 0.025, w 0.012). For the many-ensemble tests the
 forward model may be linearised: ``mu(theta) ~ mu0 + J (theta - theta_true)``
-(:meth:`Synthetic.linear`), with J from :meth:`compare.forward.ForwardModel.jacobian`.
+(:meth:`Synthetic.linear`), with J from :meth:`compare.stats.forward.ForwardModel.jacobian`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from compare.forward import FIELDS, PARAMS, ForwardModel, TransientData
+from compare.stats.forward import FIELDS, PARAMS, ForwardModel, TransientData
 
 SCATTER = {"phi": 0.012, "u": 0.025, "w": 0.012}
 
@@ -67,7 +67,7 @@ def spread_calibration(draw, second, n: int, rng_seed: int = 0):
     """How honest are the quoted spreads? Over ``n`` ensembles ``draw()`` (R, m) of
     deviations: (RMS quoted SD of T / SD of T over the ensembles, mean T, the same ratio for
     Delta T = T(deviations - ``second``) - T(deviations))."""
-    from compare.consistency import delta_statistic_sd, hotelling_shrunk, statistic_sd
+    from compare.stats.consistency import delta_statistic_sd, hotelling_shrunk, statistic_sd
 
     rows = []
     for k in range(n):
