@@ -10,7 +10,6 @@ from icidr import errors
 from icidr.case import CaseError
 from icidr.arguments import (add_case_args, add_dask_arg, case_from_args, positive_float,
                              positive_int, writable_dir)
-from icidr.provenance import begin_results, finish_results
 
 
 def _float_list(text: str, name: str) -> list[float]:
@@ -21,19 +20,36 @@ def _float_list(text: str, name: str) -> list[float]:
                         "0.76,0.78,0.80") from None
 
 
-def job_exit(prog: str, s: dict, rc: int, *, others: str = "the result is on the others",
+def _field(result, key: str, default):
+    """``result.key`` of a job's result object, or ``result[key]`` of its summary dict."""
+    if isinstance(result, dict):
+        return result.get(key, default)
+    return getattr(result, key, default)
+
+
+def job_exit(prog: str, result, rc: int, *, others: str = "the result is on the others",
              hint: str = "", see: str = "; see the report") -> int:
-    """The exit rule of every job: a failed or damaged repeat (``s["repeats_failed"]``,
-    ``s["failures"]``) is exit 3 with one line naming how many, which, and the first
-    problem; else ``rc`` (0 done or agrees, 1 disagrees)."""
+    """The exit rule of every job: a failed or damaged repeat (the result's
+    ``repeats_failed``, ``failures``, ``repeats_damaged``: a result object or a summary
+    dict) is exit 3 with one line naming how many, which, and the first problem; else ``rc``
+    (0 done or agrees, 1 disagrees)."""
     from compare.cg.integrity import first_failure
 
-    bad = s.get("repeats_failed") or []
+    bad = _field(result, "repeats_failed", None) or []
     if not bad:
         return rc
+    s = {"repeats_failed": bad, "failures": _field(result, "failures", None) or {},
+         "repeats_damaged": _field(result, "repeats_damaged", None) or {}}
     print(f"{prog}: failed: {len(bad)} repeat(s) failed or damaged ({', '.join(bad)}), "
           f"{others}; first: {first_failure(s)}{see}{hint}", file=sys.stderr)
     return errors.FAILED
+
+
+def _progress(args, name: str):
+    """The job's progress lines (none with --quiet)."""
+    from compare.jobs.job import Progress
+
+    return Progress(name, not args.quiet)
 
 
 def _validate(args) -> int:
@@ -41,52 +57,40 @@ def _validate(args) -> int:
 
     case = case_from_args(args)
     out = writable_dir(args.out or "icidr_validate")
-    s = validate(case, out, progress=not args.quiet, workers=args.workers,
-                 repeats=args.repeats, steady_from=args.steady_from,
-                 rerun_damaged=args.rerun_damaged)
-    print(f"icidr validate: {s['verdict']}\nicidr validate: statistical verdict "
-          f"{s.get('statistical_verdict_line', s['statistical_verdict'])}\n"
+    res = validate(case, out, progress=_progress(args, "validate"), workers=args.workers,
+                   repeats=args.repeats, steady_from=args.steady_from,
+                   rerun_damaged=args.rerun_damaged, dask=args.dask)
+    print(f"icidr validate: {res.verdict}\nicidr validate: statistical verdict "
+          f"{res.statistical_verdict_line}\n"
           f"icidr validate: report in {out / 'report.md'}")
     if args.strict:
-        rc = errors.OK if s["statistical_verdict"] == "consistent" else errors.DISAGREES
+        rc = errors.OK if res.statistical_verdict == "consistent" else errors.DISAGREES
     else:
-        rc = errors.OK if s["agrees"] else errors.DISAGREES
-    return job_exit("icidr validate", s, rc,  # the verdict is on the others; not complete
-                    others=f"the verdict is on the other {s['repeats_ok']}",
-                    hint="" if args.rerun_damaged or not s["repeats_damaged"] else
+        rc = errors.OK if res.agrees else errors.DISAGREES
+    return job_exit("icidr validate", res, rc,  # the verdict is on the others; not complete
+                    others=f"the verdict is on the other {res.repeats_ok}",
+                    hint="" if args.rerun_damaged or not res.repeats_damaged else
                     "; --rerun-damaged runs damaged repeats again")
 
 
 def _fit(args) -> int:
-    from compare.cg.integrity import unfinished_fit_repeats
-    from compare.jobs.table1 import phi0_case, run_fit
-    from dem.ensemble import preflight
+    from compare.jobs.table1 import run_fit
 
     case = case_from_args(args)
     if args.phi0:
         case = case.replace({"compare.fit_phi0": _float_list(args.phi0, "--phi0")})
     out = writable_dir(args.out or "icidr_fit")
-    for phi0 in case.compare.fit_phi0:  # every refusal before the directory is touched
-        preflight(phi0_case(case, phi0), out / f"phi0_{phi0:.4f}",
-                  stages=("prepare", "steady"), repeats=args.repeats, workers=args.workers)
-    out = begin_results(out)
-    with errors.run_failures():  # --dask reaches the ensembles as $ICIDR_DASK
-        s = run_fit(case, out, progress=not args.quiet, workers=args.workers,
-                    repeats=args.repeats)
-    bad = {n: f"{n}: did not finish (see its run.json)"
-           for n in unfinished_fit_repeats(out, case, args.repeats)}
-    for d in s.get("damaged_repeats", []):
+    with errors.run_failures():
+        res = run_fit(case, out, progress=_progress(args, "fit"), workers=args.workers,
+                      repeats=args.repeats, dask=args.dask)
+    for d in res.damaged_repeats:
         print(f"icidr fit: damaged, left out: {d}", file=sys.stderr)
-        bad.setdefault("/".join(d.split("/")[:2]), d)
-    if not bad:  # else the fit is on the others and the set is incomplete
-        finish_results(out, [p for p in out.iterdir() if p.is_file()], "icidr fit")
-    p, e = s["params"], s["errors"]
+    p, e = res.params, res.errors
     print("icidr fit: " + ", ".join(
         (f"{k} = {p[k]:.4f} +- {e[k]:.4f}" if p[k] is not None else f"{k} not constrained") +
-        f" (paper {s['paper'][k]})" for k in p))
+        f" (paper {res.paper[k]})" for k in p))
     print(f"icidr fit: Table 1 in {out / 'table1.md'}, [material] in {out / 'material.toml'}")
-    return job_exit("icidr fit", {"repeats_failed": list(bad), "failures": bad}, errors.OK,
-                    others="the fit is on the others")
+    return job_exit("icidr fit", res, errors.OK, others="the fit is on the others")
 
 
 
@@ -99,8 +103,8 @@ def _kolmogorov(args) -> int:
                         "fit --out` directory)")
     out = writable_dir(args.out or "icidr_kolmogorov")
     with errors.run_failures():
-        s = run_kolmogorov(case, out, fit_dir=args.fit, progress=not args.quiet,
-                           workers=args.workers, repeats=args.repeats)
+        s = run_kolmogorov(case, out, fit_dir=args.fit, progress=_progress(args, "kolmogorov"),
+                           workers=args.workers, repeats=args.repeats, dask=args.dask)
     fb, cr = s["force_balance"], s["creep"]
     fb_text = (f"chi^2 = {fb['chi2']:.1f}/{fb['dof']} (p = {fb['p_value']:.3f})" if fb else
                "not tested (fewer than 3 repeats)")
@@ -121,7 +125,8 @@ def _invert(args) -> int:
     out = writable_dir(args.out or "icidr_validate")
     with errors.run_failures():
         s = run_invert(case, out, fit_dir=args.fit, n_boot=args.bootstrap, also=args.also,
-                       progress=not args.quiet, workers=args.workers, repeats=args.repeats)
+                       progress=_progress(args, "invert"), workers=args.workers,
+                       repeats=args.repeats, dask=args.dask)
     print(f"icidr invert: {s['statistical_verdict']} at the inverted material (T = "
           f"{s['statistic']:.1f}, p = {s['p_value']:.4f}); not constrained: "
           f"{', '.join(s['not_constrained']) or 'none'}\nicidr invert: report in "
@@ -136,8 +141,8 @@ def _loop(args) -> int:
     case = case_from_args(args)
     out = writable_dir(args.out or "icidr_loop")
     with errors.run_failures():
-        s = run_loop(case, out, progress=not args.quiet, workers=args.workers,
-                     repeats=args.repeats)
+        s = run_loop(case, out, progress=_progress(args, "loop"), workers=args.workers,
+                     repeats=args.repeats, dask=args.dask)
     for lab, st in s["statistics"].items():
         print(f"icidr loop: {lab}: {s['paper_criterion'][lab]}; statistical verdict "
               f"{vd.verdict_line(st)}")
@@ -149,7 +154,8 @@ def _paper(args) -> int:
     from compare.jobs.paper import make_paper
 
     out = writable_dir(args.out or "icidr_paper")
-    s = make_paper(out, quick=args.quick, progress=not args.quiet, workers=args.workers)
+    s = make_paper(out, quick=args.quick, progress=_progress(args, "paper"),
+                   workers=args.workers, dask=args.dask)
     print(f"icidr paper: report in {out / 'report.md'}")
     bad = [k.removesuffix("_error") for k in s if k.endswith("_error")]
     if bad:  # a disagreement is a result; a section that could not be made is a failure
@@ -162,9 +168,8 @@ def _paper(args) -> int:
 def _movie(args) -> int:
     from compare.jobs.movie import make_movie
 
-    say = None if args.quiet else (lambda m: print(f"movie: {m}", file=sys.stderr))
     n, bad = make_movie(args.run_dir, args.out, fps=args.fps, repeat=args.repeat,
-                        max_frames=args.max_frames, progress=say)
+                        max_frames=args.max_frames, progress=_progress(args, "movie").say)
     print(f"icidr movie: {n} frames in {args.out}")
     return job_exit("icidr movie", {"repeats_failed": list(bad), "failures": bad}, errors.OK,
                     others="the movie shows the rest", see="")
@@ -179,8 +184,8 @@ def _beyond(args) -> int:
         raise CaseError(f"--parts {args.parts!r}: allowed are {', '.join(PARTS)}")
     out = writable_dir(args.out or "icidr_beyond")
     with errors.run_failures():
-        s = run_beyond(out, parts=parts, progress=not args.quiet, workers=args.workers,
-                       fit_dir=args.fit)
+        s = run_beyond(out, parts=parts, progress=_progress(args, "beyond"),
+                       workers=args.workers, fit_dir=args.fit, dask=args.dask)
     print(f"icidr beyond: report in {out / 'report.md'}")
     return job_exit("icidr beyond", s, errors.OK)
 
@@ -204,7 +209,7 @@ def _map(args) -> int:
     out = writable_dir(args.out or "icidr_map")
     with errors.run_failures():
         s = run_map(case, out, only=only, steady_from=args.steady_from,
-                    progress=not args.quiet, workers=args.workers)
+                    progress=_progress(args, "map"), workers=args.workers, dask=args.dask)
     print(f"icidr map: table in {out / 'map.md'}")
     return job_exit("icidr map", s, errors.OK)
 

@@ -196,10 +196,11 @@ def test_strict_exit_code_follows_the_statistical_verdict(monkeypatch, tmp_path,
     import compare.jobs.validate
     from icidr.cli import main
 
-    monkeypatch.setattr(compare.jobs.validate, "validate", lambda *a, **k: {
-        "verdict": "x", "agrees": agrees, "statistical_verdict": verdict, "statistic": 1.0,
-        "p_value": 0.5, "alpha": 0.01, "repeats_failed": [], "repeats_ok": 10,
-        "repeats_damaged": []})
+    monkeypatch.setattr(compare.jobs.validate, "validate", lambda case, out, **k:
+                        compare.jobs.validate.ValidateResult.from_summary(out, {
+                            "verdict": "x", "agrees": agrees, "statistical_verdict": verdict,
+                            "statistic": 1.0, "p_value": 0.5, "alpha": 0.01,
+                            "repeats_failed": [], "repeats_ok": 10, "repeats_damaged": {}}))
     args = ["validate", "--out", str(tmp_path), "--quiet"] + (["--strict"] if strict else [])
     assert main(args) == code
 

@@ -93,7 +93,7 @@ def test_validate_end_to_end_on_a_tiny_case_writes_every_report_file(tmp_path):
     assert summ["alpha"] == 0.01 and "p_value" in summ and "statistic" in summ
     assert "verdict" in summ and "agrees" in summ
     assert "Statistical verdict: too few repeats" in (tmp_path / "report.md").read_text()
-    assert np.isfinite(s["worst_relative_error"])
+    assert np.isfinite(s.summary["worst_relative_error"]) and s.complete
     # at t = 0 the DEM carries the initial field: small error in u and w
     row0 = summ["errors"]["41"][0]
     assert row0["u_max"] < 0.05 and row0["w_max"] < 0.05
@@ -113,7 +113,7 @@ def test_fit_end_to_end_on_a_tiny_case(tmp_path):
     from compare.jobs.table1 import run_fit
 
     case = load_case(None, TINY | {"compare.fit_phi0": [0.76, 0.78, 0.80]})
-    s = run_fit(case, tmp_path, progress=False, workers=1)
+    s = run_fit(case, tmp_path, progress=False, workers=1).summary
     I = [p["I"] for p in s["points"]]
     assert I[0] > I[1] > I[2] > 0  # denser -> slower (2.11)
     assert all(0 < p["mu"] < 1 for p in s["points"])
@@ -122,7 +122,9 @@ def test_fit_end_to_end_on_a_tiny_case(tmp_path):
     # a damaged input of a finished repeat: named, left out, the fit on the others
     series = tmp_path / "phi0_0.7800" / "repeat_001" / "series.csv"
     series.write_text(series.read_text()[:-30])
-    s2 = run_fit(case, tmp_path, progress=False, workers=1)
+    res2 = run_fit(case, tmp_path, progress=False, workers=1)
+    assert not res2.complete and res2.repeats_failed == ["phi0_0.7800/repeat_001"]
+    s2 = res2.summary
     (d,) = s2["damaged_repeats"]
     n_lines = len(series.read_text().splitlines())
     assert d.startswith(f"phi0_0.7800/repeat_001/series.csv: line {n_lines}: ")
@@ -144,18 +146,19 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     def fake_fit(case, out, **kw):
         out.mkdir(parents=True, exist_ok=True)
         (out / "table1.md").write_text("| mu_s | 0.25 |")
-        return {"params": {"mu_s": 0.3021, "mu_d": None, "phi_c": 0.81591},
-                "errors": {"mu_s": 0.0213, "mu_d": None, "phi_c": 0.00071},
-                "paper": {"mu_s": 0.248, "mu_d": 0.588, "phi_c": 0.817}}
+        return compare.jobs.table1.FitResult.from_summary(out, {
+            "params": {"mu_s": 0.3021, "mu_d": None, "phi_c": 0.81591},
+            "errors": {"mu_s": 0.0213, "mu_d": None, "phi_c": 0.00071},
+            "paper": {"mu_s": 0.248, "mu_d": 0.588, "phi_c": 0.817}})
 
     def fake_validate(case, out, **kw):
         assert case.dem.repeats == 10 and case.cell.phi0 == 0.78  # the paper's fig. 8 case
-        return {"verdict": "AGREES: largest relative error 1.00 %", "worst_relative_error":
-                0.0192, "worst_field": "u", "worst_time": 3.0001, "tolerance": 0.025,
-                "repeats_ok": 10, "repeats_failed": [],
-                "noise_floor": {"u": [0.003, 0.009]},
-                "statistical_verdict": "inconsistent", "statistic": 1500.0, "p_value": 0.002,
-                "alpha": 0.01}
+        return compare.jobs.validate.ValidateResult.from_summary(out, {
+            "verdict": "AGREES: largest relative error 1.00 %", "worst_relative_error":
+            0.0192, "worst_field": "u", "worst_time": 3.0001, "tolerance": 0.025,
+            "repeats_ok": 10, "repeats_failed": [], "noise_floor": {"u": [0.003, 0.009]},
+            "statistical_verdict": "inconsistent", "statistic": 1500.0, "p_value": 0.002,
+            "alpha": 0.01})
 
     fig = types.ModuleType("continuum.figures")
     fig.make_figures = lambda out, quick=False: {

@@ -165,20 +165,23 @@ def test_paper_exits_3_when_a_section_failed_and_is_then_incomplete(tmp_path, mo
     fig.make_figures = lambda out, quick=False: {"fig4a_t_star": 0.0105}
     monkeypatch.setitem(sys.modules, "continuum.figures", fig)
 
-    def fake_fit(case, out, **kw):
+    def fake_fit(case, out, **kw):  # run_fit writes its own COMPLETE (tests of icidr fit)
+        out.mkdir(parents=True, exist_ok=True)
         (out / "table1.md").write_text("| mu_s | 0.25 |")
-        return {"params": {"mu_s": 0.25}, "errors": {"mu_s": 0.01}}
+        return compare.jobs.table1.FitResult.from_summary(
+            out, {"params": {"mu_s": 0.25}, "errors": {"mu_s": 0.01}})
 
     def disagrees(case, out, **kw):  # a disagreement is a result, not a failure
-        return {"verdict": "DOES NOT AGREE: largest relative error 9.00 %",
-                "worst_relative_error": 0.09, "worst_field": "u", "worst_time": 3.0}
+        return compare.jobs.validate.ValidateResult.from_summary(out, {
+            "verdict": "DOES NOT AGREE: largest relative error 9.00 %",
+            "worst_relative_error": 0.09, "worst_field": "u", "worst_time": 3.0})
 
     monkeypatch.setattr(compare.jobs.table1, "run_fit", fake_fit)
     monkeypatch.setattr(compare.jobs.validate, "validate", disagrees)
     monkeypatch.setattr(compare.cg.integrity, "unfinished_fit_repeats", lambda *a: [])
     out = tmp_path / "paper"
     assert icidr_main(["paper", "--out", str(out), "--quiet"]) == 0
-    assert is_complete(out) and is_complete(out / "fit")
+    assert is_complete(out)
     monkeypatch.setattr(compare.jobs.validate, "validate", lambda *a, **k: 1 / 0)
     capsys.readouterr()
     assert icidr_main(["paper", "--out", str(out), "--quiet"]) == 3

@@ -303,8 +303,10 @@ def test_loop_exits_3_for_a_damaged_transient_or_fit_repeat(base, tmp_path, caps
     import compare.jobs.table1
     from compare.jobs.table1 import PAPER_TABLE_1
 
-    fit = {"material": dict(PAPER_TABLE_1), "params": dict(PAPER_TABLE_1)}
-    monkeypatch.setattr(compare.jobs.table1, "run_fit", lambda *a, **k: dict(fit))
+    fit = {"material": dict(PAPER_TABLE_1), "params": dict(PAPER_TABLE_1),
+           "errors": {}}
+    monkeypatch.setattr(compare.jobs.table1, "run_fit", lambda case, out, **k:
+                        compare.jobs.table1.FitResult.from_summary(out, dict(fit)))
     monkeypatch.setattr(compare.cg.integrity, "unfinished_fit_repeats", lambda *a: [])
     d = copy_run(base, tmp_path)
     assert _small("loop", "fig8_validate", "--out", str(d)) == 0  # intact: a result

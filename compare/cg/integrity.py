@@ -153,8 +153,8 @@ def expected_steps(case, stage: str) -> list[int]:
     """Absolute LAMMPS steps of the frames the deck writes for ``stage``."""
     from dem.deck import schedule
 
-    sch = schedule(case)
-    return list(sch.transient_frames if stage == "transient" else sch.steady_frames)
+    sched = schedule(case)
+    return list(sched.transient_frames if stage == "transient" else sched.steady_frames)
 
 
 def _stage_clock(rdir: Path, stage: str) -> tuple[float, int]:
@@ -293,9 +293,9 @@ def intact_profiles(case, repeats, stage: str = "transient", say=None) -> Intact
             continue
         if say:
             say(f"checking and coarse-graining {r.dir.name} ({k + 1}/{len(repeats)})")
-        frames, dmg = check_repeat(r.dir, case, stage)
-        if dmg:
-            damaged[r.dir.name] = dmg
+        frames, damage = check_repeat(r.dir, case, stage)
+        if damage:
+            damaged[r.dir.name] = damage
             continue
         profiles.append(bin_fields(frames, bin_height=case.compare.bin_height,
                                    method=case.compare.phi_method))
@@ -334,42 +334,42 @@ def checked_ensemble(case, repeats, *, stage: str = "transient", rerun=None, say
     from icidr.errors import RunFailed
 
     repeats = list(repeats)
-    chk = intact_profiles(case, repeats, stage, say)
+    intact = intact_profiles(case, repeats, stage, say)
     rerun_idx = []
-    if chk.damaged and rerun is not None:
+    if intact.damaged and rerun is not None:
         by_name = {r.dir.name: r for r in repeats}
-        rerun_idx = sorted(by_name[n].index for n in chk.damaged)
-        for n in chk.damaged:
+        rerun_idx = sorted(by_name[n].index for n in intact.damaged)
+        for n in intact.damaged:
             if say:
                 say(f"{n} is damaged: its {stage} stage is discarded and run again")
             discard_stage(by_name[n].dir, stage)
         again = {r.index: r for r in rerun(rerun_idx).repeats}
         repeats = [again.get(r.index, r) for r in repeats]
-        chk = intact_profiles(case, repeats, stage, say)
+        intact = intact_profiles(case, repeats, stage, say)
     failed = [r for r in repeats if not r.ok]
     by_name = {r.dir.name: r for r in repeats}
-    for n, ds in chk.damaged.items():
+    for n, ds in intact.damaged.items():
         failed.append(replace(by_name[n], ok=False, status="damaged",
                               error="; ".join(str(d) for d in ds[:3]) +
                               (f"; +{len(ds) - 3} more" if len(ds) > 3 else "")))
     failed.sort(key=lambda r: r.index)
-    if not chk.profiles:
+    if not intact.profiles:
         lines = "; ".join(f"{r.dir.name}: {r.error}" for r in failed) or "no repeats"
         raise RunFailed(f"no DEM repeat finished intact ({lines}); see the repeats' "
                         "run.json / lammps.out" + ("" if rerun is not None else
                                                    "; --rerun-damaged reruns damaged ones"))
-    return CheckedEnsemble(EnsembleProfiles.from_profiles(chk.profiles), repeats, failed,
-                           chk.damaged, rerun_idx)
+    return CheckedEnsemble(EnsembleProfiles.from_profiles(intact.profiles), repeats, failed,
+                           intact.damaged, rerun_idx)
 
 
-def failures(chk: "CheckedEnsemble", prefix: str = "") -> dict:
+def failures(checked: "CheckedEnsemble", prefix: str = "") -> dict:
     """repeat name -> its first problem (a damaged file: file, frame and what; a failed run:
     the LAMMPS error) of a :class:`CheckedEnsemble`: the ``failures`` of every job's
     summary, from which ``icidr`` sets exit code 3 and names the first on the terminal."""
     out = {}
-    for r in chk.failed:
-        dmg = chk.damaged.get(r.dir.name)
-        why = str(dmg[0]) if dmg else (r.error or r.status or "failed")
+    for r in checked.failed:
+        damage = checked.damaged.get(r.dir.name)
+        why = str(damage[0]) if damage else (r.error or r.status or "failed")
         out[prefix + r.dir.name] = why if why.startswith(r.dir.name) else \
             f"{r.dir.name}: {why}"
     return out
@@ -379,9 +379,9 @@ def first_failure(s: dict) -> str:
     """The first problem of the first failed or damaged repeat of a job's summary
     (``repeats_failed``, ``failures``, ``repeats_damaged``): file, frame and what."""
     name = s["repeats_failed"][0]
-    dmg = s.get("repeats_damaged", {}).get(name)
-    if dmg:
-        return dmg[0]
+    damage = s.get("repeats_damaged", {}).get(name)
+    if damage:
+        return damage[0]
     why = s.get("failures", {}).get(name) or "failed"
     return why if why.startswith(name) else f"{name}: {why}"
 

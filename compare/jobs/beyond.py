@@ -20,23 +20,17 @@ reused):
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from compare.stats import slow_mode
-from compare.cg.coarse_grain import Profiles, bin_fields
+from compare.cg.coarse_grain import Profiles, bin_edges, bin_fields
 from compare.cg.ensemble_profiles import repeat_frames, repeat_profiles
-from compare.cg.coarse_grain import bin_edges
+from compare.jobs.job import TRANSIENT, Progress, ensemble
 from compare.stats.relative_error import bin_average
 from icidr.provenance import atomic_path, versions, write_text_atomic
-
-
-def _say(msg, progress=True):
-    if progress:
-        print(f"beyond: {msg}", file=sys.stderr, flush=True)
 
 
 def phi_control_variate(runs: list[Profiles], phi0: float) -> dict:
@@ -144,16 +138,15 @@ def strip_uniformity(rdirs, case, n_strips: int = 4) -> dict:
     return out
 
 
-def _dem(case, out: Path, progress, workers, bad: dict):
+def _dem(case, out: Path, progress, workers, bad: dict, dask=None):
     """The ensemble's intact repeats and their profiles; the failed and damaged ones are
     left out and named in ``bad`` (:func:`compare.cg.integrity.failures`: exit code 3)."""
     from compare.cg.integrity import checked_ensemble, failures
-    from dem import run_ensemble
-
-    res = run_ensemble(case, out / "dem", workers=workers, progress=progress)
-    chk = checked_ensemble(case, res.repeats)  # RunFailed if no repeat is intact
-    bad.update(failures(chk, f"{out.name}/dem/"))
-    ok = [r for r in chk.repeats if r.ok and r.dir.name not in chk.damaged]
+    res = ensemble(case, out / "dem", TRANSIENT, workers=workers, progress=progress,
+                   dask=dask)
+    checked = checked_ensemble(case, res.repeats)  # RunFailed if no repeat is intact
+    bad.update(failures(checked, f"{out.name}/dem/"))
+    ok = [r for r in checked.repeats if r.ok and r.dir.name not in checked.damaged]
     runs = [repeat_profiles(r.dir, case, "transient") for r in ok]
     return ok, runs
 
@@ -217,10 +210,10 @@ def residual_table(t, cv, dem, model, amp: float) -> tuple[list[str], dict]:
     return rows, stats
 
 
-def precision(case, out: Path, *, progress=True, workers=None) -> tuple[dict, list[str]]:
+def precision(case, out: Path, *, progress=True, workers=None, dask=None) -> tuple[dict, list[str]]:
     """The precision Figure 8 (module doc) -> (summary, Markdown lines)."""
     bad = {}
-    ok, runs = _dem(case, out, progress, workers, bad)
+    ok, runs = _dem(case, out, progress, workers, bad, dask)
     sol = _icidr(case, out, progress)
     c = _compare(case, runs, sol)
     z, t, R, cv, model, dem, modes = (c[k] for k in ("z", "t", "R", "cv", "model", "dem",
@@ -285,7 +278,8 @@ def _figure(path, z, t, dem, model, phi0):
     plt.close(fig)
 
 
-def slow(case, out: Path, *, progress=True, workers=None, t_min: float | None = None):
+def slow(case, out: Path, *, progress=True, workers=None, t_min: float | None = None,
+         dask=None):
     """The slow phi mode (module doc) -> (summary, Markdown lines). ``t_min``: start of the
     rate fit (default min(20, t_end/4): after w has died out in fig. 7)."""
     from continuum.rheology import Material, RHEOLOGIES
@@ -294,7 +288,7 @@ def slow(case, out: Path, *, progress=True, workers=None, t_min: float | None = 
     if t_min is None:
         t_min = min(20.0, 0.25 * case.continuum.t_end)
     bad = {}
-    ok, runs = _dem(case, out, progress, workers, bad)
+    ok, runs = _dem(case, out, progress, workers, bad, dask)
     sol = _icidr(case, out, progress)
     z, t, h = runs[0].z, runs[0].t, runs[0].bin_height
     if np.sum(t >= t_min - 1e-9) < 3:
@@ -359,7 +353,7 @@ def _slow_figure(path, t, a_dem, a_icidr, r_dem, r_icidr, t_min):
 RESIDUAL_TIMES = (1.0, 3.0, 10.0, 20.0)
 
 
-def residual(case, out: Path, *, progress=True, workers=None, fit_dir=None):
+def residual(case, out: Path, *, progress=True, workers=None, fit_dir=None, dask=None):
     """What the departure beyond noise is not: the k = 1 residual modes of u, w, phi at a
     few times against the cell width (the case's N and 4 N: ``fig8_validate`` and
     ``fig8_precision``), the perturbation amplitude (the case's, half) and the material
@@ -383,7 +377,7 @@ def residual(case, out: Path, *, progress=True, workers=None, fit_dir=None):
             "|---|---|---|---|---|---|"]
     summary, bad = [], {}
     for label, c, sub in variants:
-        _, runs = _dem(c, sub, progress, workers, bad)
+        _, runs = _dem(c, sub, progress, workers, bad, dask)
         for mlabel, over in materials:
             cm = c.replace(over)
             sol = _icidr(cm, sub / ("icidr_fitted" if over else "."), progress)
@@ -405,18 +399,20 @@ PARTS = {"precision": ("fig8_precision", precision), "slow": ("fig8_slow", slow)
 
 
 def run_beyond(out_dir, *, parts=("precision", "slow"), progress=True, workers=None,
-               cases=None, fit_dir=None) -> dict:
+               cases=None, fit_dir=None, dask=None) -> dict:
     """Run the parts (module doc) into ``out_dir/<part>/``; report.md, summary.json."""
     from icidr.case import load_case, packaged_case
 
+    say = Progress.of(progress, "beyond")
     out = Path(out_dir)
     summary, lines = {}, ["# icidr beyond: results beyond the paper", ""]
     for name in parts:
         case_name, fn = PARTS[name]
         case = (cases or {}).get(name) or load_case(packaged_case(case_name))
-        _say(f"{name}: case {case_name} -> {out / name}", progress)
+        say(f"{name}: case {case_name} -> {out / name}")
         kw = {"fit_dir": fit_dir} if name == "residual" else {}
-        summary[name], body = fn(case, out / name, progress=progress, workers=workers, **kw)
+        summary[name], body = fn(case, out / name, progress=say, workers=workers, dask=dask,
+                                 **kw)
         write_text_atomic(out / name / "summary.json", json.dumps(summary[name], indent=1))
         lines += [f"## {name} (case `{case_name}`)", "", *body]
     bad = {k: v for name in parts for k, v in summary[name].get("failures", {}).items()}

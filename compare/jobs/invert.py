@@ -1,4 +1,4 @@
-"""Material parameters from the transient DEM: iCIDR as the forward model (item 4 of issue 8).
+"""Material parameters from the transient DEM: iCIDR as the forward model.
 
 The objective is the consistency statistic of :mod:`compare.stats.consistency` itself,
 
@@ -266,34 +266,28 @@ __all__ = ["LinearModel", "PARAMS", "Inversion", "bootstrap_refits", "gauss_newt
 
 # -- `icidr invert`: the command ------------------------------------------------------------
 
-def _say(msg, progress):
-    import sys
-
-    if progress:
-        print(f"invert: {msg}", file=sys.stderr, flush=True)
-
-
-def transient_data(case, out_dir, *, progress=True, workers=None, repeats=None):
+def transient_data(case, out_dir, *, progress=True, workers=None, repeats=None, dask=None):
     """The case's DEM ensemble (run, or reused from ``out_dir/dem`` as ``icidr validate``
     leaves it) as :class:`compare.stats.forward.TransientData`."""
     return checked_transient_data(case, out_dir, progress=progress, workers=workers,
-                                  repeats=repeats)[0]
+                                  repeats=repeats, dask=dask)[0]
 
 
-def checked_transient_data(case, out_dir, *, progress=True, workers=None, repeats=None):
+def checked_transient_data(case, out_dir, *, progress=True, workers=None, repeats=None,
+                           dask=None):
     """(:class:`compare.stats.forward.TransientData` of the intact repeats, their failures:
     :func:`compare.cg.integrity.failures`, damaged and failed repeats by name)."""
     from pathlib import Path
 
     from compare.stats.forward import TransientData
     from compare.cg.integrity import checked_ensemble, failures
-    from dem import run_ensemble
+    from compare.jobs.job import TRANSIENT, ensemble
 
     out = Path(out_dir)
-    res = run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
-                       workers=workers, progress=progress, repeats=repeats)
-    chk = checked_ensemble(case, res.repeats)
-    return TransientData.from_ensemble(chk.ensemble, case), failures(chk)
+    res = ensemble(case, out / "dem", TRANSIENT, workers=workers, progress=progress,
+                   repeats=repeats, dask=dask)
+    checked = checked_ensemble(case, res.repeats)
+    return TransientData.from_ensemble(checked.ensemble, case), failures(checked)
 
 
 def steady_fit_material(fit_dir):
@@ -522,28 +516,30 @@ def _require_repeats(case, asked: int, *, usable: int | None = None, where=None)
 
 
 def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
-               workers=None, repeats=None, fit_material=None) -> dict:
+               workers=None, repeats=None, fit_material=None, dask=None) -> dict:
     """``icidr invert``: write invert.md, invert.json, material_inverted.toml; -> summary."""
     import json
     import time
     from pathlib import Path
 
+    from compare.jobs.job import Progress
     from compare.stats import verdict as vd
     from compare.stats.forward import ForwardModel
     from icidr.case import to_toml
     from icidr.provenance import write_text_atomic
 
+    say = Progress.of(progress, "invert")
     out = Path(out_dir)
     _require_repeats(case, repeats or case.dem.repeats)
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
-    data, bad = checked_transient_data(case, out, progress=progress, workers=workers,
-                                       repeats=repeats)
+    data, bad = checked_transient_data(case, out, progress=say, workers=workers,
+                                       repeats=repeats, dask=dask)
     _require_repeats(case, repeats or case.dem.repeats, usable=data.n, where=out / "dem")
     model = ForwardModel(case, data)
     theta1 = model.theta()
-    _say(f"{data.n} repeats, {data.flat().shape[1]} values; Gauss-Newton from the case's "
-         "[material]", progress)
+    say(f"{data.n} repeats, {data.flat().shape[1]} values; Gauss-Newton from the case's "
+        "[material]")
     t0 = time.perf_counter()
     inv = invert_data(data, model, theta1)
     work = {"t_fit": time.perf_counter() - t0, "n_fit": model.n_solves, "t_boot": 0.0,
@@ -575,5 +571,5 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
     for k in stats:
         stats[k].pop("residuals_se", None)
     write_text_atomic(out / "invert.json", json.dumps(summary, indent=1, default=float))
-    _say(f"report: {out / 'invert.md'}", progress)
+    say(f"report: {out / 'invert.md'}")
     return summary

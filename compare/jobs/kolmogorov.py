@@ -40,22 +40,16 @@ where its own |tau|/p < mu_s, against the local law's 0.
 from __future__ import annotations
 
 import json
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from icidr.provenance import atomic_path, begin_results, finish_results, write_text_atomic
+from icidr.provenance import atomic_path, begin_results, write_text_atomic
 
 PROFILE_COLUMNS = ("z", "phi", "phi_se", "u", "u_se", "Tg", "Tg_se", "p", "p_se", "tau",
                    "tau_se", "shear_rate", "shear_rate_se")
-
-
-def _say(msg, progress):
-    if progress:
-        print(f"kolmogorov: {msg}", file=sys.stderr, flush=True)
 
 
 # ---------------------------------------------------------------- force balance
@@ -451,18 +445,19 @@ def run_kolmogorov(case, out_dir, *, fit_dir=None, progress=True, workers=None,
     """Ensemble (prepare, steady with the forcing), profiles, force balance, local
     prediction; profiles.csv, profiles.png, report.md, summary.json, COMPLETE."""
     from compare.cg.integrity import steady_series_damage
-    from dem import run_ensemble
+    from compare.jobs.job import STEADY, Progress, complete, ensemble
 
     if case.forcing.amplitude <= 0:
         from icidr.case import CaseError
 
         raise CaseError(f"forcing.amplitude = {case.forcing.amplitude!r}: the Kolmogorov "
                         "cell needs a force, allowed is > 0")
+    say = Progress.of(progress, "kolmogorov")
     out = begin_results(out_dir)
     timings = {}
     t0 = time.perf_counter()
-    res = run_ensemble(case, out / "dem", stages=("prepare", "steady"), workers=workers,
-                       progress=progress, repeats=repeats, dask=dask)
+    res = ensemble(case, out / "dem", STEADY, workers=workers, progress=say, repeats=repeats,
+                   dask=dask)
     timings["DEM (LAMMPS)"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     good = [r.dir for r in res.repeats if r.ok and not steady_series_damage(r.dir, case)]
@@ -498,7 +493,6 @@ def run_kolmogorov(case, out_dir, *, fit_dir=None, progress=True, workers=None,
                "repeats_ok": m.n_repeats, "repeats_failed": failed, "timings_s": timings,
                "case": case.to_toml()}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float))
-    if not failed:
-        finish_results(out, [p for p in out.iterdir() if p.is_file()], "icidr kolmogorov")
-    _say(f"report {out / 'report.md'}", progress)
+    complete(out, None, "icidr kolmogorov", problems=failed)
+    say(f"report {out / 'report.md'}")
     return summary

@@ -1,4 +1,4 @@
-"""``icidr loop``: the closed loop in one command (item 5 of issue 8).
+"""``icidr loop``: the closed loop in one command.
 
 steady DEM at ``compare.fit_phi0`` -> fitted [material] (:func:`compare.jobs.table1.run_fit`, in
 ``DIR/fit``) -> iCIDR on the DEM's own rheology -> the transient comparison against the
@@ -12,16 +12,10 @@ case's own material; the loop writes ``loop.md``, ``loop.json``, ``fitted/icidr_
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
 from compare.stats.forward import PARAMS
-
-
-def _say(msg, progress):
-    if progress:
-        print(f"loop: {msg}", file=sys.stderr, flush=True)
 
 
 def icidr_rows(case, out: Path, fitted: dict, nz: int) -> dict:
@@ -107,47 +101,48 @@ def loop_markdown(case, out: Path, rows: dict, mats: dict, stats: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def fit_and_transient_failures(fit_summary: dict, s1: dict, unfinished=()) -> dict:
+def fit_and_transient_failures(fit_summary: dict, transient_failures: dict,
+                               unfinished=()) -> dict:
     """``repeats_failed`` and ``failures`` (name -> first problem) of the loop: the steady
     repeats of the fit that did not finish or whose inputs are damaged
     (``fit/phi0_<phi0>/repeat_NNN``) and the transient repeats that validate left out."""
     bad = {f"fit/{n}": f"fit/{n}: did not finish (see its run.json)" for n in unfinished}
     for d in fit_summary.get("damaged_repeats", []):
         bad.setdefault("fit/" + "/".join(d.split("/")[:2]), "fit/" + d)
-    bad.update(s1.get("failures", {}))
+    bad.update(transient_failures)
     return {"repeats_failed": list(bad), "failures": bad}
 
 
 def run_loop(case, out_dir, *, progress=True, workers=None, repeats=None,
-             fit_summary=None) -> dict:
+             fit_summary=None, dask=None) -> dict:
     """``icidr loop`` (module doc): loop.md, loop.json, fitted/; -> the summary.
     ``fit_summary``: an ``icidr fit`` summary to use instead of running the fit."""
-    from compare.stats import verdict as vd
-    from compare.stats.forward import TransientData
+    from compare.jobs.job import TRANSIENT, Progress, ensemble
     from compare.jobs.table1 import run_fit
     from compare.jobs.validate import dem_ensemble_profiles, validate
-    from dem import run_ensemble
+    from compare.stats import verdict as vd
+    from compare.stats.forward import TransientData
     from icidr.provenance import versions, write_text_atomic
 
+    say = Progress.of(progress, "loop")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     unfinished = []
     if fit_summary is None:
-        from compare.cg.integrity import unfinished_fit_repeats
-
-        _say("steady DEM fit (icidr fit) in " + str(out / "fit"), progress)
-        fit_summary = run_fit(case, out / "fit", progress=progress, workers=workers,
-                              repeats=repeats)
-        unfinished = unfinished_fit_repeats(out / "fit", case, repeats)
+        say("steady DEM fit (icidr fit) in " + str(out / "fit"))
+        fit = run_fit(case, out / "fit", progress=say, workers=workers, repeats=repeats,
+                      dask=dask)
+        fit_summary, unfinished = fit.summary, fit.unfinished
     fitted = {k: float(fit_summary["material"][k]) for k in PARAMS}
-    _say("transient comparison with the case's material (icidr validate)", progress)
-    s1 = validate(case, out, progress=progress, workers=workers, repeats=repeats)
-    res = run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
-                       workers=workers, progress=False, repeats=repeats)
+    say("transient comparison with the case's material (icidr validate)")
+    transient = validate(case, out, progress=say, workers=workers, repeats=repeats,
+                         dask=dask)
+    res = ensemble(case, out / "dem", TRANSIENT, workers=workers, progress=False,
+                   repeats=repeats, dask=dask)
     ens = dem_ensemble_profiles(case, out / "dem", res.repeats, progress=False)
     data = TransientData.from_ensemble(ens, case)
-    _say("iCIDR on the fitted material", progress)
+    say("iCIDR on the fitted material")
     rows = icidr_rows(case, out, fitted, max(case.compare.validate_nz))
     mats = {"Table 1 (case)": {k: getattr(case.material, k) for k in PARAMS},
             "fitted (steady DEM)": fitted}
@@ -160,9 +155,9 @@ def run_loop(case, out_dir, *, progress=True, workers=None, repeats=None,
                "statistics": stats,
                "paper_criterion": {lab: r.get("paper") for lab, r in rows.items()},
                "errors": {lab: r.get("error") for lab, r in rows.items() if "error" in r},
-               "validate_verdict": s1["verdict"], "wall_s": time.perf_counter() - t0,
+               "validate_verdict": transient.verdict, "wall_s": time.perf_counter() - t0,
                "versions": versions(),
-               **fit_and_transient_failures(fit_summary, s1, unfinished)}
+               **fit_and_transient_failures(fit_summary, transient.failures, unfinished)}
     write_text_atomic(out / "loop.json", json.dumps(summary, indent=1, default=float))
-    _say(f"report: {out / 'loop.md'}", progress)
+    say(f"report: {out / 'loop.md'}")
     return summary

@@ -109,18 +109,18 @@ def validate_run(run_dir: Path, repeat: int | None, progress=None):
     if not ok:
         raise CaseError(f"{run_dir}: no finished DEM repeat under dem/ (run icidr validate)")
     case = _case_of_run(run_dir, ok[0].dir)
-    chk = intact_profiles(case, results, say=progress)
+    intact = intact_profiles(case, results, say=progress)
     bad = {r.dir.name: f"{r.dir.name}: {r.error}" for r in results if not r.ok}
-    bad.update({n: str(ds[0]) for n, ds in chk.damaged.items()})
-    if not chk.profiles:
+    bad.update({n: str(ds[0]) for n, ds in intact.damaged.items()})
+    if not intact.profiles:
         raise CaseError(f"{run_dir}: every repeat is damaged: " +
-                        "; ".join(chk.lines()[:3]))
-    ens = EnsembleProfiles.from_profiles(chk.profiles)
-    pick = chk.used[0] if repeat is None else next(
-        (r for r in chk.used if r.index == repeat), None)
+                        "; ".join(intact.lines()[:3]))
+    ens = EnsembleProfiles.from_profiles(intact.profiles)
+    pick = intact.used[0] if repeat is None else next(
+        (r for r in intact.used if r.index == repeat), None)
     if pick is None:
         raise CaseError(f"--repeat {repeat}: allowed are the intact repeats "
-                        f"{[r.index for r in chk.used]}")
+                        f"{[r.index for r in intact.used]}")
     frames, _ = check_repeat(pick.dir, case)
     nc = run_dir / f"icidr_nz{max(case.compare.validate_nz)}.nc"  # the run's own, not a stale one
     sol = None

@@ -13,15 +13,15 @@ indicative).
 from __future__ import annotations
 
 import json
-import sys
 import time
 import traceback
 from pathlib import Path
 
 from compare.jobs import report_rows as rows
+from compare.jobs.job import Progress, complete
 from icidr import errors
 from icidr.case import load_case, packaged_case
-from icidr.provenance import begin_results, finish_results, versions, write_text_atomic
+from icidr.provenance import begin_results, versions, write_text_atomic
 
 
 def _rel(path: Path, base: Path) -> str:
@@ -31,7 +31,7 @@ def _rel(path: Path, base: Path) -> str:
         return str(path)
 
 
-def _continuum_section(out: Path, quick: bool, case, progress, workers):
+def _continuum_section(out: Path, quick: bool, case, progress, workers, dask):
     from continuum.figures import make_figures
 
     res = make_figures(out / "continuum", quick=quick)
@@ -41,30 +41,27 @@ def _continuum_section(out: Path, quick: bool, case, progress, workers):
             ["", " ".join(pics), ""] if pics else [])
 
 
-def _fit_section(out: Path, quick: bool, case, progress, workers):
-    from compare.cg.integrity import unfinished_fit_repeats
+def _fit_section(out: Path, quick: bool, case, progress, workers, dask):
     from compare.jobs.table1 import run_fit
 
     # the DEM of Figure 8's case (the steady stage does not depend on [initial])
-    fit_dir = begin_results(out / "fit")
-    s = run_fit(case, fit_dir, progress=progress, workers=workers)
-    keep = {"params": s["params"], "errors": s["errors"]}
-    bad = unfinished_fit_repeats(fit_dir, case) + s.get("damaged_repeats", [])
+    fit = run_fit(case, out / "fit", progress=progress, workers=workers, dask=dask)
+    keep = {"params": fit.params, "errors": fit.errors}
+    bad = fit.unfinished + fit.damaged_repeats
     if bad:
         keep["failed"] = (f"{len(bad)} steady DEM repeat(s) did not finish or are damaged: "
                           f"{', '.join(bad)}")
-    else:
-        finish_results(fit_dir, [p for p in fit_dir.iterdir() if p.is_file()], "icidr fit")
-    return (keep, rows.fit_rows(s),
+    return (keep, rows.fit_rows(fit.summary),
             ["", f"Agrees: within {rows.N_SIGMA:g} standard errors of the paper's value. "
              "Full table with profile intervals: [fit/table1.md](fit/table1.md).", "",
              "![Figure 1](fit/fig1.png)", ""])
 
 
-def _validate_section(out: Path, quick: bool, case, progress, workers):
+def _validate_section(out: Path, quick: bool, case, progress, workers, dask):
     from compare.jobs.validate import validate
 
-    s = validate(case, out / "validate", progress=progress, workers=workers)
+    s = validate(case, out / "validate", progress=progress, workers=workers,
+                 dask=dask).summary
     keys = ("verdict", "worst_relative_error", "worst_field", "worst_time",
             "statistical_verdict", "statistic", "p_value", "alpha")
     keep = {k: s[k] for k in keys if k in s}
@@ -86,9 +83,10 @@ SECTIONS = (  # (summary key, heading, builder -> (summary value, rows, Markdown
 )
 
 
-def make_paper(out_dir, *, quick=False, progress=True, workers=None) -> dict:
+def make_paper(out_dir, *, quick=False, progress=True, workers=None, dask=None) -> dict:
     """Every section into ``out_dir`` (a failed section is reported and the others go on:
     ``summary[<section>_error]``); ``COMPLETE`` only when every section was produced."""
+    say = Progress.of(progress, "paper")
     out = begin_results(out_dir)
     lines = ["# icidr paper: the figures and tables of Schaeffer et al. (2019) the suite covers",
              "", "Each quantity beside the paper's value, with the tolerance or error it is "
@@ -99,7 +97,7 @@ def make_paper(out_dir, *, quick=False, progress=True, workers=None) -> dict:
     for key, heading, build in SECTIONS:
         lines += [f"## {heading}", ""]
         try:
-            summary[key], sec_rows, body = build(out, quick, case, progress, workers)
+            summary[key], sec_rows, body = build(out, quick, case, say, workers, dask)
             lines += rows.table(sec_rows) + body
             summary["rows"] += [dict(r.__dict__, section=key) for r in sec_rows]
             if isinstance(summary[key], dict) and summary[key].get("failed"):
@@ -108,7 +106,7 @@ def make_paper(out_dir, *, quick=False, progress=True, workers=None) -> dict:
         except Exception as e:  # report it and go on with the other sections
             summary[f"{key}_error"] = f"{type(e).__name__}: {e}"
             lines += [f"**Not produced: {type(e).__name__}: {e}**", ""]
-            print(f"paper: section {key} failed: {type(e).__name__}: {e}", file=sys.stderr)
+            say.warn(f"section {key} failed: {type(e).__name__}: {e}")
             if errors.DEBUG:
                 traceback.print_exc()
     summary["wall_s"] = time.perf_counter() - t0
@@ -116,8 +114,7 @@ def make_paper(out_dir, *, quick=False, progress=True, workers=None) -> dict:
               ", ".join(f"{k} {v}" for k, v in versions().items()), ""]
     write_text_atomic(out / "report.md", "\n".join(lines))
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=str))
-    if not any(k.endswith("_error") for k in summary):
-        finish_results(out, ["report.md", "summary.json"], "icidr paper")
-    if progress:
-        print(f"paper: report in {out / 'report.md'}", file=sys.stderr)
+    complete(out, ["report.md", "summary.json"], "icidr paper",
+             problems=[k for k in summary if k.endswith("_error")])
+    say(f"report in {out / 'report.md'}")
     return summary

@@ -13,8 +13,8 @@ case runs the continuum on the DEM's own rheology), ``report.md``, ``summary.jso
 from __future__ import annotations
 
 import json
-import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from compare.stats import rheometry
@@ -22,13 +22,37 @@ from compare.stats.fit import (MU_NAMES, PAPER_TABLE_1, SteadyPoint, figure_1, f
                          points_csv, repeat_points_csv, table_1_csv, table_1_markdown)
 from compare.stats.fluidity import (steady_markdown, steady_points, temperature_law,
                               temperature_law_markdown)
+from compare.jobs.job import STEADY, Progress, begin_results, complete, ensemble, preflight
 from icidr.case import CaseError, to_toml
 from icidr.provenance import versions, write_text_atomic
 
 
-def _say(msg, progress):
-    if progress:
-        print(f"fit: {msg}", file=sys.stderr, flush=True)
+@dataclass(frozen=True)
+class FitResult:
+    """What ``icidr fit`` found (:func:`run_fit`); ``summary``: summary.json as written."""
+
+    out: Path
+    params: dict  # Table 1 names -> fitted value (None: not constrained)
+    errors: dict  # their standard errors (None: not constrained)
+    paper: dict  # Table 1 of the paper
+    material: dict  # the fitted [material] (material.toml)
+    unfinished: list  # phi0_<phi0>/repeat_NNN whose run did not finish
+    damaged_repeats: list  # damage lines of finished repeats left out
+    failures: dict  # repeat (phi0_<phi0>/repeat_NNN) -> its first problem
+    complete: bool  # COMPLETE written (every repeat in)
+    summary: dict
+
+    @property
+    def repeats_failed(self) -> list:
+        return list(self.failures)
+
+    @classmethod
+    def from_summary(cls, out, summary: dict, unfinished=(), complete=False) -> "FitResult":
+        damaged = list(summary.get("damaged_repeats", []))
+        return cls(Path(out), summary["params"], summary["errors"],
+                   summary.get("paper", PAPER_TABLE_1), summary.get("material", {}),
+                   list(unfinished), damaged, fit_failures(unfinished, damaged), complete,
+                   summary)
 
 
 def phi0_case(case, phi0: float):
@@ -38,41 +62,41 @@ def phi0_case(case, phi0: float):
     return case.replace({"cell.phi0": float(phi0)})
 
 
-def measure(case, out_dir, *, progress=True, workers=None, repeats=None, run=True):
+def measure(case, out_dir, *, progress=True, workers=None, repeats=None, dask=None):
     """Steady points (one per phi0) from the (run or reused) DEM ensembles, the timings,
     and the finished repeats left out because their steady inputs are damaged
     (:func:`compare.cg.integrity.steady_series_damage`, one line each)."""
     from compare.cg.integrity import steady_series_damage
-    from dem import run_ensemble
 
+    say = Progress.of(progress, "fit")
     out = Path(out_dir)
     points, timings, damaged = [], {"DEM (LAMMPS)": 0.0, "analysis": 0.0}, []
     for phi0 in case.compare.fit_phi0:
         c = phi0_case(case, phi0)
         sub = out / f"phi0_{phi0:.4f}"
         t0 = time.perf_counter()
-        _say(f"phi0 = {phi0:g}: steady DEM in {sub}", progress)
-        res = run_ensemble(c, sub, stages=("prepare", "steady"), workers=workers,
-                           progress=progress, repeats=repeats)
+        say(f"phi0 = {phi0:g}: steady DEM in {sub}")
+        res = ensemble(c, sub, STEADY, workers=workers, progress=say, repeats=repeats,
+                       dask=dask)
         timings["DEM (LAMMPS)"] += time.perf_counter() - t0
         t0 = time.perf_counter()
         reps = []
         for r in (r for r in res.repeats if r.ok):
-            dmg = steady_series_damage(r.dir, c)
-            damaged += [f"{sub.name}/{d}" for d in dmg]
-            for d in dmg:
-                _say(f"phi0 = {phi0:g}: damaged, left out: {d}", progress)
-            if not dmg:
+            damage = steady_series_damage(r.dir, c)
+            damaged += [f"{sub.name}/{d}" for d in damage]
+            for d in damage:
+                say(f"phi0 = {phi0:g}: damaged, left out: {d}")
+            if not damage:
                 reps.append(rheometry.read_repeat(r.dir, c))
         if not reps:
-            _say(f"phi0 = {phi0:g}: no repeat finished; left out of the fit", progress)
+            say(f"phi0 = {phi0:g}: no repeat finished; left out of the fit")
             continue
         points.append(SteadyPoint.from_measurement(rheometry.measure(phi0, reps, c)))
         timings["analysis"] += time.perf_counter() - t0
         p = points[-1]
-        _say(f"phi0 = {phi0:g}: I = {p.I:.4f} +- {p.sI:.4f}, mu = {p.mu:.4f} +- "
-             f"{p.smu:.4f}, gamma_dot H/V0 = {p.gamma_dot / p.gamma_dot_nominal:.3f} "
-             f"({p.n_repeats} repeats)", progress)
+        say(f"phi0 = {phi0:g}: I = {p.I:.4f} +- {p.sI:.4f}, mu = {p.mu:.4f} +- "
+            f"{p.smu:.4f}, gamma_dot H/V0 = {p.gamma_dot / p.gamma_dot_nominal:.3f} "
+            f"({p.n_repeats} repeats)")
     return points, timings, damaged
 
 
@@ -180,9 +204,32 @@ def write_fit(points, out_dir, *, case=None, timings=None, damaged=()) -> dict:
     return summary
 
 
-def run_fit(case, out_dir, *, progress=True, workers=None, repeats=None) -> dict:
-    points, timings, damaged = measure(case, out_dir, progress=progress, workers=workers,
-                                       repeats=repeats)
-    summary = write_fit(points, out_dir, case=case, timings=timings, damaged=damaged)
-    _say(f"table: {Path(out_dir) / 'table1.md'}", progress)
-    return summary
+def fit_failures(unfinished, damaged) -> dict:
+    """repeat (``phi0_<phi0>/repeat_NNN``) -> its first problem: the repeats that did not
+    finish and the finished ones left out for damaged inputs."""
+    bad = {n: f"{n}: did not finish (see its run.json)" for n in unfinished}
+    for d in damaged:
+        bad.setdefault("/".join(d.split("/")[:2]), d)
+    return bad
+
+
+def run_fit(case, out_dir, *, progress=True, workers=None, repeats=None,
+            dask=None) -> FitResult:
+    """``icidr fit``: every phi0's ensemble checked before ``out_dir`` is touched, the
+    steady DEM measured and fitted, the files written, ``COMPLETE`` last when every repeat
+    is in; -> :class:`FitResult`."""
+    from compare.cg.integrity import unfinished_fit_repeats
+
+    say = Progress.of(progress, "fit")
+    for phi0 in case.compare.fit_phi0:  # every refusal before the directory is touched
+        preflight(phi0_case(case, phi0), Path(out_dir) / f"phi0_{phi0:.4f}", STEADY,
+                  repeats=repeats, workers=workers, dask=dask)
+    out = begin_results(out_dir)
+    points, timings, damaged = measure(case, out, progress=say, workers=workers,
+                                       repeats=repeats, dask=dask)
+    summary = write_fit(points, out, case=case, timings=timings, damaged=damaged)
+    unfinished = unfinished_fit_repeats(out, case, repeats)
+    bad = fit_failures(unfinished, summary["damaged_repeats"])
+    done = complete(out, None, "icidr fit", problems=bad)  # else the set is incomplete
+    say(f"table: {out / 'table1.md'}")
+    return FitResult.from_summary(out, summary, unfinished, done)

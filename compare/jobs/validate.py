@@ -26,6 +26,7 @@ import contextlib
 import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -34,8 +35,8 @@ from compare.cg.ensemble_profiles import EnsembleProfiles, repeat_profiles
 from compare.stats.relative_error import ErrorTable, bin_average, relative_errors
 from compare.stats.forward import BlowUp, ForwardModel, TransientData
 from compare.cg.integrity import checked_ensemble
-from icidr.provenance import (atomic_path, begin_results, finish_results, versions,
-                              write_text_atomic)
+from compare.jobs.job import TRANSIENT, Progress, complete, ensemble, preflight
+from icidr.provenance import atomic_path, begin_results, versions, write_text_atomic
 
 METRIC = ("max over bins of |DEM mean - iCIDR bin average| / scale (and the RMS over bins), "
           "scale = V0 for u and w, phi0 for phi; the iCIDR profile is averaged over each DEM "
@@ -43,9 +44,31 @@ METRIC = ("max over bins of |DEM mean - iCIDR bin average| / scale (and the RMS 
           "time step; the normalisation (V0, phi0) is our reading of the paper's 'relative error'")
 
 
-def _say(msg: str, progress: bool) -> None:
-    if progress:
-        print(f"validate: {msg}", file=sys.stderr, flush=True)
+@dataclass(frozen=True)
+class ValidateResult:
+    """What ``icidr validate`` found (:func:`validate`); ``summary``: summary.json as
+    written, every key of it."""
+
+    out: Path
+    verdict: str  # the paper's criterion (2.5 %)
+    agrees: bool
+    statistical_verdict: str  # "consistent", "inconsistent" or why there is none
+    statistical_verdict_line: str
+    repeats_ok: int
+    repeats_failed: list  # names of the failed and damaged repeats
+    failures: dict  # repeat name -> its first problem
+    repeats_damaged: dict  # repeat name -> its damage lines
+    complete: bool  # COMPLETE written (no repeat failed)
+    summary: dict
+
+    @classmethod
+    def from_summary(cls, out, summary: dict, complete: bool = False) -> "ValidateResult":
+        stat = summary.get("statistical_verdict", "")
+        return cls(Path(out), summary["verdict"], bool(summary.get("agrees")), stat,
+                   summary.get("statistical_verdict_line", stat),
+                   summary.get("repeats_ok", 0), list(summary.get("repeats_failed", [])),
+                   dict(summary.get("failures", {})),
+                   dict(summary.get("repeats_damaged", {})), complete, summary)
 
 
 def dense_output_case(case, n: int = 201):
@@ -60,23 +83,25 @@ def run_continuum(case, out_dir: Path, nz: int, *, progress=True):
     """iCIDR at ``nz`` into ``icidr_nz<nz>.nc`` (reused when the same case is there)."""
     from continuum.io import solve_cached
 
+    say = Progress.of(progress, "validate")
     c = dense_output_case(case).replace({"continuum.nz": nz})
-    _say(f"iCIDR nz = {nz} to t = {c.continuum.t_end:g}", progress)
-    sol = solve_cached(c, out_dir / f"icidr_nz{nz}.nc", progress=progress or None,
-                       log=(lambda m: _say(m.strip(), True)) if progress else None)
-    if progress:
-        print(file=sys.stderr)
+    say(f"iCIDR nz = {nz} to t = {c.continuum.t_end:g}")
+    sol = solve_cached(c, out_dir / f"icidr_nz{nz}.nc", progress=bool(say) or None,
+                       log=(lambda m: say(m.strip())) if say else None)
+    if say:
+        print(file=say.stream or sys.stderr)
     return sol
 
 
 def dem_ensemble_profiles(case, dem_dir: Path, repeats, *, progress=True):
     """Coarse-grain the transient dump of every finished, intact repeat -> EnsembleProfiles
     (damaged repeats are left out and named on stderr: :mod:`compare.cg.integrity`)."""
-    chk = checked_ensemble(case, repeats, say=(lambda m: _say(m, True)) if progress else None)
-    for r in chk.failed:
-        if r.status == "damaged":
-            print(f"validate: {r.dir.name} left out: {r.error}", file=sys.stderr)
-    return chk.ensemble
+    say = Progress.of(progress, "validate")
+    checked = checked_ensemble(case, repeats, say=say.say)
+    for r in checked.failed:
+        if r.status == "damaged":  # named even when quiet
+            say.warn(f"{r.dir.name} left out: {r.error}")
+    return checked.ensemble
 
 
 def compared_times(ens: EnsembleProfiles, case) -> EnsembleProfiles:
@@ -228,10 +253,10 @@ def perturbation_rows(pert: dict) -> list[str]:
     return rows
 
 
-def _intact_names(chk) -> list[str]:
+def _intact_names(checked) -> list[str]:
     """Names of the repeats in the checked ensemble, in its order."""
-    bad = {r.dir.name for r in chk.failed}
-    return [r.dir.name for r in chk.repeats if r.dir.name not in bad]
+    bad = {r.dir.name for r in checked.failed}
+    return [r.dir.name for r in checked.repeats if r.dir.name not in bad]
 
 
 def write_deviations(path: Path, data, pred, repeats: list[str]) -> None:
@@ -441,7 +466,7 @@ def write_profile_files(ens: EnsembleProfiles, sols: dict, table: ErrorTable, ca
     write_text_atomic(out / "dem_profiles.csv", profiles_csv(ens))
 
 
-def summary_dict(case, ens, tables: dict, sols: dict, chk, timings: dict, lammps_s: float,
+def summary_dict(case, ens, tables: dict, sols: dict, checked, timings: dict, lammps_s: float,
                  pert: dict, stat: dict) -> dict:
     """summary.json: the paper's criterion on the finest grid, every table, the repeats'
     fate, noise floor, timings and the statistical verdict (``stat``)."""
@@ -454,10 +479,10 @@ def summary_dict(case, ens, tables: dict, sols: dict, chk, timings: dict, lammps
         "worst_relative_error": worst, "worst_field": field, "worst_time": t_worst,
         "tolerance": case.compare.tolerance, "metric": METRIC,
         "errors": {str(nz): tb.rows() for nz, tb in tables.items()},
-        "repeats_ok": ens.n, "repeats_failed": [r.dir.name for r in chk.failed],
-        "failures": {r.dir.name: r.error for r in chk.failed},
-        "repeats_damaged": {k: [str(d) for d in v] for k, v in chk.damaged.items()},
-        "repeats_rerun": [f"repeat_{k:03d}" for k in chk.rerun],
+        "repeats_ok": ens.n, "repeats_failed": [r.dir.name for r in checked.failed],
+        "failures": {r.dir.name: r.error for r in checked.failed},
+        "repeats_damaged": {k: [str(d) for d in v] for k, v in checked.damaged.items()},
+        "repeats_rerun": [f"repeat_{k:03d}" for k in checked.rerun],
         "icidr_status": {str(nz): s.status for nz, s in sols.items()},
         "noise_floor": {k: v.tolist() for k, v in noise.items()},
         "timings_s": timings, "lammps_wall_s_as_run": lammps_s,
@@ -467,30 +492,26 @@ def summary_dict(case, ens, tables: dict, sols: dict, chk, timings: dict, lammps
     }
 
 
-def _say_verdicts(summary: dict, out: Path, progress: bool) -> None:
-    _say(summary["verdict"], progress)
-    _say("statistical verdict: " + summary.get("statistical_verdict_line",
-                                                summary["statistical_verdict"]), progress)
-    _say(f"report: {out / 'report.md'}", progress)
-
-
 def validate(case, out_dir, *, progress=True, workers=None, repeats=None,
-             steady_from=None, sensitivity=True, rerun_damaged=False, dask=None) -> dict:
-    """Run (or resume) the whole comparison; return the summary (also in summary.json).
+             steady_from=None, sensitivity=True, rerun_damaged=False,
+             dask=None) -> ValidateResult:
+    """Run (or resume) the whole comparison; -> :class:`ValidateResult` (its ``summary``
+    also in summary.json). ``progress``: a :class:`compare.jobs.job.Progress` or a bool;
+    ``dask``: the ensemble's scheduler (:func:`dem.run_ensemble`).
 
     ``steady_from``: an ensemble directory whose steady states the repeats start from
     (e.g. ``icidr fit``'s ``phi0_<phi0>/``; :func:`dem.ensemble.adopt_steady`). Damaged
     repeats (:mod:`compare.cg.integrity`) are reported and counted as failed, or, with
     ``rerun_damaged``, run again. ``out_dir/COMPLETE`` is written last.
     """
-    from dem.ensemble import preflight
     from icidr import locks
 
     with locks.scope():  # one writer of out_dir; everything checked before it is touched
         locks.acquire(out_dir, locks.EXCLUSIVE)
-        preflight(case, Path(out_dir) / "dem", stages=("prepare", "steady", "transient"),
-                  repeats=repeats, workers=workers, steady_from=steady_from, dask=dask)
-        return _validate(case, out_dir, progress=progress, workers=workers, repeats=repeats,
+        preflight(case, Path(out_dir) / "dem", TRANSIENT, repeats=repeats, workers=workers,
+                  steady_from=steady_from, dask=dask)
+        return _validate(case, out_dir, progress=Progress.of(progress, "validate"),
+                         workers=workers, repeats=repeats,
                          steady_from=steady_from, sensitivity=sensitivity,
                          rerun_damaged=rerun_damaged, dask=dask)
 
@@ -509,32 +530,30 @@ def result_files(case, out: Path) -> list[Path]:
     return [out / n for n in names if (out / n).is_file()]
 
 
-def _validate(case, out_dir, *, progress, workers, repeats, steady_from, sensitivity,
-              rerun_damaged, dask) -> dict:
-    from dem import run_ensemble
-
+def _validate(case, out_dir, *, progress: Progress, workers, repeats, steady_from,
+              sensitivity, rerun_damaged, dask) -> ValidateResult:
+    say = progress
     out = begin_results(out_dir)
     stale = stale_files(case, out)
     for p in stale:  # never listed in, or drawn beside, the new result
         p.unlink()
-        _say(f"removed {p.name}: not part of this result (stale)", progress)
+        say(f"removed {p.name}: not part of this result (stale)")
     (out / "fig8_sensitivity.png").unlink(missing_ok=True)  # made again when computed
 
-    def ensemble(indices=None):
-        return run_ensemble(case, out / "dem", stages=("prepare", "steady", "transient"),
-                            workers=workers, progress=progress, repeats=repeats,
-                            steady_from=steady_from, indices=indices, dask=dask)
+    def run(indices=None):
+        return ensemble(case, out / "dem", TRANSIENT, workers=workers, progress=say,
+                        repeats=repeats, steady_from=steady_from, indices=indices, dask=dask)
 
     timings = {}
     with _timed(timings, "DEM (LAMMPS)"):
-        res = ensemble()
+        res = run()
     with _timed(timings, "iCIDR"):
-        sols = {nz: run_continuum(case, out, nz, progress=progress)
+        sols = {nz: run_continuum(case, out, nz, progress=say)
                 for nz in case.compare.validate_nz}
     with _timed(timings, "analysis (coarse-graining, errors)"):
-        chk = checked_ensemble(case, res.repeats, rerun=ensemble if rerun_damaged else None,
-                               say=(lambda m: _say(m, True)) if progress else None)
-        full = chk.ensemble  # every frame (dem.transient_dump_interval adds some)
+        checked = checked_ensemble(case, res.repeats, rerun=run if rerun_damaged else None,
+                                   say=say.say)
+        full = checked.ensemble  # every frame (dem.transient_dump_interval adds some)
         ens = compared_times(full, case)  # the case's output times: the compared ones
         tables = {nz: compare_to(ens, s, case) for nz, s in sols.items()}
     nz_fine = max(sols)
@@ -542,20 +561,23 @@ def _validate(case, out_dir, *, progress, workers, repeats, steady_from, sensiti
         data = TransientData.from_ensemble(ens, case)
         stat, stat_lines = statistical_section(
             case, data, ForwardModel(case, data, nz=nz_fine), sols[nz_fine], out,
-            sens=sensitivity, repeats=_intact_names(chk))
+            sens=sensitivity, repeats=_intact_names(checked))
         pert = perturbation_errors(ens, sols[nz_fine], tables[nz_fine], case)
         stat_lines += fluctuation_section(full, case, stat)
     with _timed(timings, "report (figure, files)"):
         write_profile_files(full, sols, tables[nz_fine], case, out)
     lammps_s = lammps_wall_seconds(res.repeats)
-    summary = summary_dict(case, ens, tables, sols, chk, timings, lammps_s, pert, stat)
+    summary = summary_dict(case, ens, tables, sols, checked, timings, lammps_s, pert, stat)
     summary["stale_removed"] = [p.name for p in stale]
     extra = stat_lines + ([f"Removed from the directory, not part of this result: "
                            f"{', '.join(p.name for p in stale)}.", ""] if stale else [])
     write_text_atomic(out / "report.md", report_markdown(
-        case, ens, tables, sols, timings, chk.failed, lammps_s, extra, pert, stat))
+        case, ens, tables, sols, timings, checked.failed, lammps_s, extra, pert, stat))
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
-    if not chk.failed:  # complete: every repeat in (a failed one makes the set incomplete)
-        finish_results(out, result_files(case, out), "icidr validate")
-    _say_verdicts(summary, out, progress)
-    return summary
+    done = complete(out, result_files(case, out), "icidr validate",
+                    problems=[r.dir.name for r in checked.failed])
+    result = ValidateResult.from_summary(out, summary, done)
+    say(result.verdict)
+    say("statistical verdict: " + result.statistical_verdict_line)
+    say(f"report: {out / 'report.md'}")
+    return result

@@ -24,7 +24,6 @@ never reject: the smallest p is 0.00195). Outputs: ``map.md``,
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -62,9 +61,12 @@ def _row(name, case, s) -> dict:
             "failures": s.get("failures", {})}
 
 
-def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, workers=None) -> dict:
+def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, workers=None,
+            dask=None) -> dict:
+    from compare.jobs.job import Progress
     from compare.jobs.validate import validate
 
+    say = Progress.of(progress, "map")
     out = Path(out_dir)
     rows = []
     for name, case in states(base).items():
@@ -74,14 +76,13 @@ def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, worker
         if steady_from is not None and case.cell.H == base.cell.H:
             src = Path(steady_from) / f"phi0_{case.cell.phi0:.4f}"
             if not src.exists():
-                print(f"map: {name}: no {src.name} in {steady_from}; its repeats run their "
-                      "own steady states", file=sys.stderr, flush=True)
+                say.warn(f"{name}: no {src.name} in {steady_from}; its repeats run their "
+                         "own steady states")
                 src = None
-        if progress:
-            print(f"map: {name}" + (f" (steady states from {src})" if src else ""),
-                  file=sys.stderr, flush=True)
-        s = validate(case, out / name, progress=progress, workers=workers, steady_from=src)
-        rows.append(_row(name, case, s))
+        say(f"{name}" + (f" (steady states from {src})" if src else ""))
+        res = validate(case, out / name, progress=say, workers=workers, steady_from=src,
+                       dask=dask)
+        rows.append(_row(name, case, res.summary))
     glob = global_result([out / r["state"] for r in rows], base)
     bad = {f"{r['state']}/{k}": f"{r['state']}/{v}" for r in rows
            for k, v in r["failures"].items()}

@@ -79,8 +79,8 @@ def fit_rate(t, a, t_min: float, *, n_boot: int = 500, seed: int = 0) -> Rate:
         rng = np.random.default_rng(seed)
         for _ in range(n_boot):
             s = a[rng.integers(0, R, R)]
-            sm = s.std(axis=0, ddof=1) / np.sqrt(R)
-            boot.append(_fit(t, s.mean(axis=0), np.maximum(sm, 1e-9),
+            se_mean = s.std(axis=0, ddof=1) / np.sqrt(R)
+            boot.append(_fit(t, s.mean(axis=0), np.maximum(se_mean, 1e-9),
                              profiles=False).params["lambda"])
     sb = float(np.std(boot, ddof=1)) if len(boot) > 1 else float("nan")
     return Rate(f.params["A"], f.params["lambda"], float(np.sqrt(f.cov[1, 1])), sb, f.chi2,
