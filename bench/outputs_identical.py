@@ -1,0 +1,178 @@
+"""Are two results directories of the same job the same result? ``python bench/outputs_identical.py
+BASE_DIR NEW_DIR`` compares the files of two ``icidr validate`` / ``icidr fit`` / ``icidr
+continuum`` output directories (made from the same stored DEM repeats by two versions of the
+code) and prints what differs, file by file; provenance is left out.
+
+- summary.json (and other .json): every key path, values compared exactly; provenance keys
+  (:data:`PROVENANCE`) skipped; keys only in one side listed.
+- .csv: columns only in one side listed; in the shared columns every cell compared as text.
+- .md, .toml and other text: a unified diff, the provenance lines (versions, wall times, the
+  report's "## Time" section) left out.
+- .png: the pixel arrays (matplotlib.image.imread), not the bytes (metadata differ).
+- .nc: every variable's array (scipy.io.netcdf_file) and the attributes but provenance.
+- .npz: every array.
+
+Subdirectories (the DEM repeats ``dem/``, ``phi0_*/``) and ``COMPLETE`` (sizes, hashes and
+a time) are not compared. Exit code 0 when nothing but provenance differs, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import csv
+import difflib
+import io
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+PROVENANCE = {"versions", "code", "timings_s", "lammps_wall_s_as_run", "wall_s", "finished",
+              "numerics_sha256", "created", "python", "source_sha256"}
+SKIP = {"COMPLETE"}
+
+
+def _json_diff(a, b, path="") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b), key=str):
+            p = f"{path}.{k}" if path else str(k)
+            if k in PROVENANCE:
+                continue
+            if k not in b:
+                out.append(f"  only in base: {p}")
+            elif k not in a:
+                out.append(f"  only in new:  {p}")
+            else:
+                out += _json_diff(a[k], b[k], p)
+        return out
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return [f"  {path}: length {len(a)} -> {len(b)}"]
+        out = []
+        for i, (x, y) in enumerate(zip(a, b)):
+            out += _json_diff(x, y, f"{path}[{i}]")
+        return out
+    if a != b and not (a != a and b != b):  # NaN equals NaN here
+        return [f"  {path}: {str(a)[:80]!s} -> {str(b)[:80]!s}"]
+    return []
+
+
+def _csv_diff(a: str, b: str) -> list[str]:
+    ra, rb = list(csv.reader(io.StringIO(a))), list(csv.reader(io.StringIO(b)))
+    if not ra or not rb:
+        return [] if ra == rb else ["  one side empty"]
+    ha, hb = ra[0], rb[0]
+    out = [f"  column only in base: {c}" for c in ha if c not in hb]
+    out += [f"  column only in new:  {c}" for c in hb if c not in ha]
+    if len(ra) != len(rb):
+        return out + [f"  rows {len(ra) - 1} -> {len(rb) - 1}"]
+    shared = [c for c in ha if c in hb]
+    ia, ib = {c: ha.index(c) for c in shared}, {c: hb.index(c) for c in shared}
+    for c in shared:
+        n = sum(x[ia[c]] != y[ib[c]] for x, y in zip(ra[1:], rb[1:]))
+        if n:
+            out.append(f"  column {c}: {n} of {len(ra) - 1} cells differ")
+    return out
+
+
+def _drop_provenance(text: str) -> list[str]:
+    """Lines of a report without the provenance: versions, wall times, the Time section."""
+    keep, in_time = [], False
+    for line in text.splitlines():
+        if line.startswith("## "):
+            in_time = line.strip() == "## Time"
+        if in_time or line.startswith(("Versions:", "Time:", "Wall time")):
+            continue
+        keep.append(line)
+    return keep
+
+
+def _text_diff(a: str, b: str, name: str) -> list[str]:
+    d = list(difflib.unified_diff(_drop_provenance(a), _drop_provenance(b), f"base/{name}",
+                                  f"new/{name}", n=0, lineterm=""))
+    return [f"  {x[:200]}" for x in d]
+
+
+def _png_diff(pa: Path, pb: Path) -> list[str]:
+    from matplotlib.image import imread
+
+    x, y = imread(pa), imread(pb)
+    if x.shape != y.shape:
+        return [f"  image {x.shape} -> {y.shape}"]
+    n = int(np.sum(np.any(x != y, axis=-1) if x.ndim == 3 else x != y))
+    return [f"  {n} of {x.shape[0] * x.shape[1]} pixels differ "
+            f"(max |diff| {float(np.max(np.abs(x - y))):.3g})"] if n else []
+
+
+def _nc_diff(pa: Path, pb: Path) -> list[str]:
+    from scipy.io import netcdf_file
+
+    out = []
+    with netcdf_file(pa, "r", mmap=False) as fa, netcdf_file(pb, "r", mmap=False) as fb:
+        va, vb = fa.variables, fb.variables
+        out += [f"  variable only in base: {k}" for k in va if k not in vb]
+        out += [f"  variable only in new:  {k}" for k in vb if k not in va]
+        for k in (k for k in va if k in vb):
+            x, y = np.asarray(va[k].data), np.asarray(vb[k].data)
+            if x.shape != y.shape or not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
+                out.append(f"  variable {k} differs")
+        aa, ab = fa._attributes, fb._attributes
+        for k in sorted(set(aa) | set(ab)):
+            if k not in PROVENANCE and aa.get(k) != ab.get(k):
+                out.append(f"  attribute {k} differs")
+    return out
+
+
+def _npz_diff(pa: Path, pb: Path) -> list[str]:
+    with np.load(pa) as x, np.load(pb) as y:
+        out = [f"  array only in one side: {k}" for k in set(x.files) ^ set(y.files)]
+        out += [f"  array {k} differs" for k in x.files if k in y.files
+                and not np.array_equal(x[k], y[k])]
+    return out
+
+
+def compare_file(pa: Path, pb: Path) -> list[str]:
+    suffix = pa.suffix
+    if suffix == ".png":
+        return _png_diff(pa, pb)
+    if suffix == ".nc":
+        return _nc_diff(pa, pb)
+    if suffix == ".npz":
+        return _npz_diff(pa, pb)
+    a, b = pa.read_text(), pb.read_text()
+    if suffix == ".json":
+        return _json_diff(json.loads(a), json.loads(b))
+    if suffix == ".csv":
+        return _csv_diff(a, b)
+    return _text_diff(a, b, pa.name)
+
+
+def compare_dirs(base: Path, new: Path) -> dict[str, list[str]]:
+    """file name -> what differs (empty: the same but provenance)."""
+    names = sorted({p.name for d in (base, new) for p in d.iterdir()
+                    if p.is_file() and p.name not in SKIP})
+    out = {}
+    for n in names:
+        pa, pb = base / n, new / n
+        out[n] = (["  only in new"] if not pa.exists() else ["  only in base"]
+                  if not pb.exists() else compare_file(pa, pb))
+    return out
+
+
+def main(argv=None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 2:
+        print(__doc__.split("\n\n")[0], file=sys.stderr)
+        return 2
+    base, new = map(Path, args)
+    diffs = compare_dirs(base, new)
+    for name, lines in diffs.items():
+        print(f"{name}: {'identical (but provenance)' if not lines else 'DIFFERS'}")
+        for line in lines:
+            print(line)
+    return 1 if any(diffs.values()) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
