@@ -66,7 +66,7 @@ def coverage(n):
     import numpy as np
 
     from compare.stats.forward import PARAMS
-    from compare.jobs.invert import LinearModel, invert_data
+    from compare.stats.inversion import LinearModel, invert_data
     from compare.stats.synthetic import SCATTER, Synthetic
 
     rng = np.random.default_rng(22)

@@ -25,7 +25,7 @@ def main():
     import numpy as np
 
     from compare.stats.forward import PARAMS
-    from compare.jobs.invert import invert_data
+    from compare.stats.inversion import invert_data
     from compare.stats.synthetic import SCATTER, Synthetic
 
     ap = argparse.ArgumentParser()

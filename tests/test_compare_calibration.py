@@ -10,7 +10,7 @@
   noncentrality of ~150 for 90 % power);
 * the inversion's 95 % intervals (jackknife, t_9) cover the truth in 95 % +- 3 binomial SE
   of 200 ensembles -- with the *linearised* forward model mu0 + J (theta - theta_true)
-  (compare.jobs.invert.LinearModel) and the noise scaled by 1e-3 so that no interval reaches a
+  (compare.stats.inversion.LinearModel) and the noise scaled by 1e-3 so that no interval reaches a
   bound (in the linear model coverage does not depend on the scale otherwise).
 """
 
@@ -20,7 +20,7 @@ from scipy import stats
 
 from compare.stats.consistency import INCONSISTENT, consistency_test
 from compare.stats.forward import PARAMS
-from compare.jobs.invert import LinearModel, invert_data
+from compare.stats.inversion import LinearModel, invert_data
 from compare.stats.synthetic import SCATTER, Synthetic, figure8_noise, spread_calibration
 
 pytestmark = pytest.mark.slow

@@ -1,4 +1,4 @@
-"""The statistical comparison (compare.stats.consistency, compare.jobs.invert): known answers on
+"""The statistical comparison (compare.stats.consistency, compare.stats.inversion): known answers on
 synthetic data without iCIDR or LAMMPS (fast); the calibration on iCIDR-based synthetic
 ensembles is in test_compare_calibration.py (slow)."""
 
@@ -8,7 +8,7 @@ import pytest
 from compare.stats.consistency import (CONSISTENT, INCONSISTENT, TOO_FEW, consistency_test,
                                  hotelling_shrunk, naive_chi2,
                                  shrinkage_lambda, whitener)
-from compare.jobs.invert import LinearModel, gauss_newton, invert_data
+from compare.stats.inversion import LinearModel, gauss_newton, invert_data
 from compare.stats.forward import TransientData
 from icidr.case import CaseError, load_case
 

@@ -14,7 +14,7 @@ the same repeats, in closed form):
 
 It is inverted with the Woodbury identity (rank R - 1 update of a diagonal), never
 densely. ``Sigma_lambda / R`` is the covariance of the DEM mean used by the statistic, the
-Fisher matrix (:mod:`compare.stats.sensitivity`) and the inversion (:mod:`compare.jobs.invert`).
+Fisher matrix (:mod:`compare.stats.sensitivity`) and the inversion (:mod:`compare.stats.inversion`).
 
 **Statistic.** ``T = R ebar^T Sigma_lambda^-1 ebar``: a shrinkage Hotelling statistic. At
 lambda = 1 it is the naive sum of squared residuals in standard-error units, sum t_i^2; as

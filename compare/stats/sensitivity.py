@@ -11,7 +11,7 @@ central differences) and the covariance C = Sigma_lambda / R of the DEM mean (sh
 * correlations of F^-1.
 
 Like the inversion's Fisher errors these use a covariance estimated from R repeats and are
-optimistic (:mod:`compare.jobs.invert`); they rank what the experiment constrains.
+optimistic (:mod:`compare.stats.inversion`); they rank what the experiment constrains.
 """
 
 from __future__ import annotations
