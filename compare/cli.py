@@ -112,10 +112,7 @@ def _kolmogorov(args) -> int:
           f"{fb_text}; creep where |tau|/p < mu_s: "
           + (f"{cr['rate']:.5f} +- {cr['rate_se']:.5f} ({cr['bins']} bins)" if cr["bins"]
              else "no sub-yield bins") + f"\nicidr kolmogorov: report in {out / 'report.md'}")
-    if s["repeats_failed"]:
-        print(f"icidr kolmogorov: failed: {', '.join(s['repeats_failed'])}", file=sys.stderr)
-        return errors.FAILED
-    return errors.OK
+    return job_exit("icidr kolmogorov", s, errors.OK)
 
 
 def _invert(args) -> int:

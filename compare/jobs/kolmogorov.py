@@ -460,8 +460,15 @@ def run_kolmogorov(case, out_dir, *, fit_dir=None, progress=True, workers=None,
                    dask=dask)
     timings["DEM (LAMMPS)"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    good = [r.dir for r in res.repeats if r.ok and not steady_series_damage(r.dir, case)]
-    failed = [r.dir.name for r in res.repeats if r.dir not in good]
+    failures = {}  # repeat -> its first problem (the exit rule names the first)
+    for r in res.repeats:
+        damage = steady_series_damage(r.dir, case) if r.ok else []
+        if not r.ok or damage:
+            why = str(damage[0]) if damage else (r.error or r.status or "failed")
+            failures[r.dir.name] = why if why.startswith(r.dir.name) else \
+                f"{r.dir.name}: {why}"
+    good = [r.dir for r in res.repeats if r.dir.name not in failures]
+    failed = list(failures)
     if not good:
         raise RuntimeError("no repeat finished")
     m = measure(case, good)
@@ -490,7 +497,8 @@ def run_kolmogorov(case, out_dir, *, fit_dir=None, progress=True, workers=None,
                "creep": cr, "drift_p": m.drift_p, "local": {"p": loc.p, "tau_bar": loc.tau_bar,
                                                            "plug_fraction": float(
                                                                np.mean(loc.plug))},
-               "repeats_ok": m.n_repeats, "repeats_failed": failed, "timings_s": timings,
+               "repeats_ok": m.n_repeats, "repeats_failed": failed, "failures": failures,
+               "timings_s": timings,
                "case": case.to_toml()}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float))
     complete(out, None, "icidr kolmogorov", problems=failed)
