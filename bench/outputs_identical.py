@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-PROVENANCE = {"versions", "code", "timings_s", "lammps_wall_s_as_run", "wall_s", "finished",
-              "numerics_sha256", "created", "python", "source_sha256"}
+PROVENANCE = {"versions", "code", "timings_s", "lammps_wall_s_as_run", "wall_s", "wall_time",
+              "finished"}
 SKIP = {"COMPLETE"}
 
 
@@ -53,9 +53,21 @@ def _json_diff(a, b, path="") -> list[str]:
         for i, (x, y) in enumerate(zip(a, b)):
             out += _json_diff(x, y, f"{path}[{i}]")
         return out
+    if isinstance(a, str) and isinstance(b, str) and "\n" in a + b:  # a TOML text
+        d = difflib.unified_diff(a.splitlines(), b.splitlines(), n=0, lineterm="")
+        return [f"  {path}: {x}" for x in list(d)[2:] if x[:1] in "-+"]
     if a != b and not (a != a and b != b):  # NaN equals NaN here
         return [f"  {path}: {str(a)[:80]!s} -> {str(b)[:80]!s}"]
     return []
+
+
+def _strip(x):
+    """``x`` without its provenance keys (order kept)."""
+    if isinstance(x, dict):
+        return {k: _strip(v) for k, v in x.items() if k not in PROVENANCE}
+    if isinstance(x, list):
+        return [_strip(v) for v in x]
+    return x
 
 
 def _csv_diff(a: str, b: str) -> list[str]:
@@ -88,10 +100,26 @@ def _drop_provenance(text: str) -> list[str]:
     return keep
 
 
+def _window(line: str, other: str, width: int = 160) -> str:
+    """``line`` around its first difference from ``other`` (long report lines)."""
+    if len(line) <= width:
+        return line
+    k = next((i for i, (x, y) in enumerate(zip(line, other)) if x != y),
+             min(len(line), len(other)))
+    lo = max(0, k - width // 3)
+    return ("..." if lo else "") + line[lo:lo + width] + "..."
+
+
 def _text_diff(a: str, b: str, name: str) -> list[str]:
     d = list(difflib.unified_diff(_drop_provenance(a), _drop_provenance(b), f"base/{name}",
                                   f"new/{name}", n=0, lineterm=""))
-    return [f"  {x[:200]}" for x in d]
+    out = []
+    for i, x in enumerate(d):
+        pair = (d[i + 1] if x[:1] == "-" and i + 1 < len(d) and d[i + 1][:1] == "+" else
+                d[i - 1] if x[:1] == "+" and i and d[i - 1][:1] == "-" else x)
+        out.append("  " + x[0] + _window(x[1:], pair[1:]) if x[:1] in "-+" and
+                   not x.startswith(("---", "+++")) else "  " + x)
+    return out
 
 
 def _png_diff(pa: Path, pb: Path) -> list[str]:
@@ -119,8 +147,13 @@ def _nc_diff(pa: Path, pb: Path) -> list[str]:
                 out.append(f"  variable {k} differs")
         aa, ab = fa._attributes, fb._attributes
         for k in sorted(set(aa) | set(ab)):
-            if k not in PROVENANCE and aa.get(k) != ab.get(k):
-                out.append(f"  attribute {k} differs")
+            if k in PROVENANCE or aa.get(k) == ab.get(k):
+                continue
+            try:  # a JSON attribute (the solver's stats): its provenance keys left out
+                sub = _json_diff(json.loads(aa[k]), json.loads(ab[k]), k)
+            except (KeyError, TypeError, ValueError):
+                sub = [f"  attribute {k} differs"]
+            out += sub
     return out
 
 
@@ -142,7 +175,11 @@ def compare_file(pa: Path, pb: Path) -> list[str]:
         return _npz_diff(pa, pb)
     a, b = pa.read_text(), pb.read_text()
     if suffix == ".json":
-        return _json_diff(json.loads(a), json.loads(b))
+        ja, jb = json.loads(a), json.loads(b)
+        out = _json_diff(ja, jb)
+        if not out and json.dumps(_strip(ja)) != json.dumps(_strip(jb)):
+            out = ["  the same keys and values in another order"]
+        return out
     if suffix == ".csv":
         return _csv_diff(a, b)
     return _text_diff(a, b, pa.name)
