@@ -1,5 +1,8 @@
 """Commands of the comparison part: ``icidr validate``, ``fit``, ``invert``, ``loop``, ``map``,
-``beyond``, ``kolmogorov``, ``paper``, ``smoke`` and ``movie`` (one parser function each)."""
+``beyond``, ``kolmogorov``, ``paper``, ``smoke`` and ``movie`` (one parser function and one
+handler each). A handler checks its arguments, calls the job in :mod:`compare.jobs` with
+``progress`` (``--quiet``) and ``dask`` (``--dask``) as arguments, prints the result and
+returns the exit code by :func:`job_exit`."""
 
 from __future__ import annotations
 
