@@ -91,9 +91,6 @@ def main(argv=None) -> int:
     except CaseError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return errors.BAD_INPUT
-    dask_env = os.environ.get("ICIDR_DASK")
-    if getattr(args, "dask", None):  # every ensemble of this command goes to Dask
-        os.environ["ICIDR_DASK"] = args.dask
     try:
         with warnings.catch_warnings(), locks.scope():  # the command's locks end with it
             if not errors.DEBUG:  # numerical warnings of edge cases (1 repeat: no std)
@@ -127,10 +124,6 @@ def main(argv=None) -> int:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-        if dask_env is None:
-            os.environ.pop("ICIDR_DASK", None)
-        else:
-            os.environ["ICIDR_DASK"] = dask_env
 
 
 def _debug_traceback() -> None:
