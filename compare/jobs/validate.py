@@ -31,11 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.cg.ensemble_profiles import EnsembleProfiles, repeat_profiles
-from compare.stats.relative_error import ErrorTable, bin_average, relative_errors
-from compare.stats.forward import BlowUp, ForwardModel, TransientData
+from compare.cg.ensemble_profiles import EnsembleProfiles
 from compare.cg.integrity import checked_ensemble
 from compare.jobs.job import TRANSIENT, Progress, complete, ensemble, preflight
+from compare.stats.forward import BlowUp, ForwardModel, TransientData
+from compare.stats.relative_error import ErrorTable, bin_average, relative_errors
 from icidr.provenance import atomic_path, begin_results, versions, write_text_atomic
 
 METRIC = ("max over bins of |DEM mean - iCIDR bin average| / scale (and the RMS over bins), "
