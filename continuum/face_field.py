@@ -51,10 +51,21 @@ def face_divergence(kappa, F, h):
     return out / h
 
 
-class FaceFieldModel:
-    """The shear cell with one extra field at the faces (module doc)."""
+MODELS: dict = {}   # continuum.rheology name -> its model class (registered by subclassing)
 
+
+class FaceFieldModel:
+    """The shear cell with one extra field at the faces (module doc). A subclass with a
+    ``rheology`` name registers itself in :data:`MODELS`, which
+    :func:`continuum.solver.model_from_case` reads."""
+
+    rheology = ""                   # the continuum.rheology name this model runs
     field = ""                      # the extra field's name (Solution.extra key)
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        if cls.rheology:
+            MODELS[cls.rheology] = cls
     extra_fields: tuple = ()
     integrators = ("scipy",)
     band_order = bandwidth = None

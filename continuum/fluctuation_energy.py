@@ -82,6 +82,7 @@ def local_temperature(phis, u_z, w_z, q, c, alpha):
 class TemperatureModel(FaceFieldModel):
     """iCIDR with the granular temperature Tg at the faces (module doc)."""
 
+    rheology = "temperature"
     field = "Tg"
 
     def read_parameters(self, mat) -> None:

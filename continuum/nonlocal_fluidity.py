@@ -75,6 +75,7 @@ def fluidity_rates(Y, gf, grec, q, A, T0, mu_s):
 class FluidityModel(FaceFieldModel):
     """iCIDR with the fluidity g at the faces (module doc): unknowns [phi, u, w, g]."""
 
+    rheology = "fluidity"
     field = "g"
 
     def read_parameters(self, mat) -> None:

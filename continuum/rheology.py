@@ -236,7 +236,6 @@ class Fluidity(ICIDR):
     (stability of the (phi, u, w) block, chi) use; the solver runs its own model class."""
 
     name = "fluidity"
-    model = "continuum.nonlocal_fluidity:FluidityModel"
 
 
 class Temperature(ICIDR):
@@ -244,7 +243,6 @@ class Temperature(ICIDR):
     local flux functions are iCIDR's (the limit K = 0, inertia -> 0)."""
 
     name = "temperature"
-    model = "continuum.fluctuation_energy:TemperatureModel"
 
 
 RHEOLOGIES = {cls.name: cls for cls in (MuIPhiI, ICIDR, Fluidity, Temperature)}

@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from continuum import fluctuation_energy, nonlocal_fluidity  # noqa: F401  (register models)
+from continuum.face_field import MODELS
 from continuum.integrators import STEPPERS, resolve
 from continuum.model import ShearCellModel
 from continuum.trackers import (BLEW_UP, FINISHED, BlowUp, Diagnostics, Outputs,  # noqa: F401
@@ -45,18 +47,10 @@ class Solution:
 
 
 def model_from_case(case):
-    """The model class of ``continuum.rheology``: :class:`ShearCellModel` for a local
-    rheology, or the class a rheology names in its ``model`` attribute ("module:Class",
-    e.g. the non-local fluidity model), built from the case."""
-    from importlib import import_module
-
-    from continuum.rheology import RHEOLOGIES
-
-    spec = getattr(RHEOLOGIES[case.continuum.rheology], "model", None)
-    if spec is None:
-        return ShearCellModel.from_case(case)
-    mod, name = spec.split(":")
-    return getattr(import_module(mod), name).from_case(case)
+    """The model of ``continuum.rheology`` built from the case: a registered model with an
+    extra field (:data:`continuum.face_field.MODELS`: the non-local fluidity, the
+    fluctuation energy) or :class:`ShearCellModel` for a local rheology."""
+    return MODELS.get(case.continuum.rheology, ShearCellModel).from_case(case)
 
 
 def solve(case, *, progress=None, jacobian: str | None = None, model=None,

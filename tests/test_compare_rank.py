@@ -6,7 +6,7 @@ import json
 
 from conftest import SMALL, copy_run, validate
 
-from compare.rank import CSV_COLUMNS
+from compare.jobs.rank import CSV_COLUMNS
 from icidr.cli import main as icidr_main
 from icidr.provenance import is_complete
 

@@ -6,10 +6,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from compare.ensemble import EnsembleProfiles
-from compare.fit import SteadyPoint, mu_of_I, PAPER_TABLE_1
-from compare.table1 import write_fit
-from compare.validate import compare_to, figure_8, report_markdown, verdict
+from compare.cg.ensemble_profiles import EnsembleProfiles
+from compare.stats.fit import SteadyPoint, mu_of_I, PAPER_TABLE_1
+from compare.jobs.table1 import write_fit
+from compare.jobs.validate import compare_to, figure_8, report_markdown, verdict
 from icidr.case import load_case
 
 TINY = {"dem.n_particles": 250, "cell.H": 10.0, "dem.steady_time": 10.0,
@@ -73,8 +73,8 @@ def test_fit_outputs_and_material_block_is_includable(tmp_path):
 
 @pytest.mark.slow
 def test_validate_end_to_end_on_a_tiny_case_writes_every_report_file(tmp_path):
-    from compare.smoke import check_chain
-    from compare.validate import validate
+    from compare.jobs.chain_check import check_chain
+    from compare.jobs.validate import validate
 
     # check_chain asserts a linear steady u profile within its block errors: that needs the
     # smoke's steady window (40 time units, frames every 0.5; dem/smoke.py), not TINY's 5
@@ -93,7 +93,7 @@ def test_validate_end_to_end_on_a_tiny_case_writes_every_report_file(tmp_path):
     assert summ["alpha"] == 0.01 and "p_value" in summ and "statistic" in summ
     assert "verdict" in summ and "agrees" in summ
     assert "Statistical verdict: too few repeats" in (tmp_path / "report.md").read_text()
-    assert np.isfinite(s["worst_relative_error"])
+    assert np.isfinite(s.summary["worst_relative_error"]) and s.complete
     # at t = 0 the DEM carries the initial field: small error in u and w
     row0 = summ["errors"]["41"][0]
     assert row0["u_max"] < 0.05 and row0["w_max"] < 0.05
@@ -110,10 +110,10 @@ def test_validate_end_to_end_on_a_tiny_case_writes_every_report_file(tmp_path):
 
 @pytest.mark.slow
 def test_fit_end_to_end_on_a_tiny_case(tmp_path):
-    from compare.table1 import run_fit
+    from compare.jobs.table1 import run_fit
 
     case = load_case(None, TINY | {"compare.fit_phi0": [0.76, 0.78, 0.80]})
-    s = run_fit(case, tmp_path, progress=False, workers=1)
+    s = run_fit(case, tmp_path, progress=False, workers=1).summary
     I = [p["I"] for p in s["points"]]
     assert I[0] > I[1] > I[2] > 0  # denser -> slower (2.11)
     assert all(0 < p["mu"] < 1 for p in s["points"])
@@ -122,7 +122,9 @@ def test_fit_end_to_end_on_a_tiny_case(tmp_path):
     # a damaged input of a finished repeat: named, left out, the fit on the others
     series = tmp_path / "phi0_0.7800" / "repeat_001" / "series.csv"
     series.write_text(series.read_text()[:-30])
-    s2 = run_fit(case, tmp_path, progress=False, workers=1)
+    res2 = run_fit(case, tmp_path, progress=False, workers=1)
+    assert not res2.complete and res2.repeats_failed == ["phi0_0.7800/repeat_001"]
+    s2 = res2.summary
     (d,) = s2["damaged_repeats"]
     n_lines = len(series.read_text().splitlines())
     assert d.startswith(f"phi0_0.7800/repeat_001/series.csv: line {n_lines}: ")
@@ -136,26 +138,27 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     import sys
     import types
 
-    import compare.integrity
-    import compare.table1
-    import compare.validate
-    from compare.paper import make_paper
+    import compare.cg.integrity
+    import compare.jobs.table1
+    import compare.jobs.validate
+    from compare.jobs.paper import make_paper
 
     def fake_fit(case, out, **kw):
         out.mkdir(parents=True, exist_ok=True)
         (out / "table1.md").write_text("| mu_s | 0.25 |")
-        return {"params": {"mu_s": 0.3021, "mu_d": None, "phi_c": 0.81591},
-                "errors": {"mu_s": 0.0213, "mu_d": None, "phi_c": 0.00071},
-                "paper": {"mu_s": 0.248, "mu_d": 0.588, "phi_c": 0.817}}
+        return compare.jobs.table1.FitResult.from_summary(out, {
+            "params": {"mu_s": 0.3021, "mu_d": None, "phi_c": 0.81591},
+            "errors": {"mu_s": 0.0213, "mu_d": None, "phi_c": 0.00071},
+            "paper": {"mu_s": 0.248, "mu_d": 0.588, "phi_c": 0.817}})
 
     def fake_validate(case, out, **kw):
         assert case.dem.repeats == 10 and case.cell.phi0 == 0.78  # the paper's fig. 8 case
-        return {"verdict": "AGREES: largest relative error 1.00 %", "worst_relative_error":
-                0.0192, "worst_field": "u", "worst_time": 3.0001, "tolerance": 0.025,
-                "repeats_ok": 10, "repeats_failed": [],
-                "noise_floor": {"u": [0.003, 0.009]},
-                "statistical_verdict": "inconsistent", "statistic": 1500.0, "p_value": 0.002,
-                "alpha": 0.01}
+        return compare.jobs.validate.ValidateResult.from_summary(out, {
+            "verdict": "AGREES: largest relative error 1.00 %", "worst_relative_error":
+            0.0192, "worst_field": "u", "worst_time": 3.0001, "tolerance": 0.025,
+            "repeats_ok": 10, "repeats_failed": [], "noise_floor": {"u": [0.003, 0.009]},
+            "statistical_verdict": "inconsistent", "statistic": 1500.0, "p_value": 0.002,
+            "alpha": 0.01})
 
     fig = types.ModuleType("continuum.figures")
     fig.make_figures = lambda out, quick=False: {
@@ -167,9 +170,9 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
         "fig7_status": ("finished", "finished"), "fig7_w_max_local_max_t": [2.8],
         "fig7_w_max_end": 3e-4}
     monkeypatch.setitem(sys.modules, "continuum.figures", fig)
-    monkeypatch.setattr(compare.table1, "run_fit", fake_fit)
-    monkeypatch.setattr(compare.validate, "validate", fake_validate)
-    monkeypatch.setattr(compare.integrity, "unfinished_fit_repeats", lambda *a: [])
+    monkeypatch.setattr(compare.jobs.table1, "run_fit", fake_fit)
+    monkeypatch.setattr(compare.jobs.validate, "validate", fake_validate)
+    monkeypatch.setattr(compare.cg.integrity, "unfinished_fit_repeats", lambda *a: [])
     make_paper(tmp_path, progress=False)
     md = (tmp_path / "report.md").read_text()
     for row in (
@@ -197,7 +200,7 @@ def test_paper_report_assembles_every_item_and_survives_a_missing_part(tmp_path,
     for repr_like in ("[14.4", "{'", "('", "0.01488239702626447", "None"):
         assert repr_like not in md, repr_like
     assert json.loads((tmp_path / "summary.json").read_text())["rows"][0]["verdict"] == "agrees"
-    monkeypatch.setattr(compare.validate, "validate", lambda *a, **k: 1 / 0)
+    monkeypatch.setattr(compare.jobs.validate, "validate", lambda *a, **k: 1 / 0)
     make_paper(tmp_path, progress=False)
     md = (tmp_path / "report.md").read_text()
     assert "Not produced: ZeroDivisionError" in md and "0.302 ± 0.021" in md
@@ -208,7 +211,7 @@ def test_loop_puts_table_1_and_the_fitted_material_side_by_side(tmp_path):
     """The closed loop on the tiny case with a given steady fit (the fit itself is
     test_fit_end_to_end_on_a_tiny_case): both materials compared with the same repeats; a
     fitted material iCIDR cannot run is a row saying so."""
-    from compare.loop import run_loop
+    from compare.jobs.loop import run_loop
 
     case = load_case(None, TINY | {"initial.kind": "sine"})
     fitted = dict(PAPER_TABLE_1, a=0.25, mu_s=0.3)
@@ -228,7 +231,7 @@ def test_loop_puts_table_1_and_the_fitted_material_side_by_side(tmp_path):
 
 def test_errors_relative_to_the_perturbation_amplitudes():
     """An offset of 0.008 in u is 5 % of a-hat = 0.16; w and phi agree exactly."""
-    from compare.validate import perturbation_errors
+    from compare.jobs.validate import perturbation_errors
 
     ens, sol = synthetic_ensemble_and_solution(offset_u=0.008)
     case = load_case(None, {"cell.H": 10.0, "continuum.output_times": [0.0, 0.5, 1.0],
@@ -240,7 +243,7 @@ def test_errors_relative_to_the_perturbation_amplitudes():
 
 
 def test_statistical_data_leave_out_t0_and_match_the_dem_times():
-    from compare.forward import TransientData
+    from compare.stats.forward import TransientData
 
     ens, sol = synthetic_ensemble_and_solution()
     rng = np.random.default_rng(0)

@@ -140,7 +140,7 @@ def test_steady_fluidity_local_limit_and_creep_decay_length():
 def test_calibration_recovers_a_known_amplitude_from_noisy_repeats():
     """Synthetic forced cell: DEM-like bins from the steady model at A = 0.6 plus noise of
     known size; the fit recovers A within 3 of its jackknife SEs and chi^2 ~ dof."""
-    from compare.nonlocal_calibration import fit_fluidity, predicted_profile
+    from compare.stats.nonlocal_calibration import fit_fluidity, predicted_profile
 
     H, hb = 30.0, 2.0
     z = np.arange(1.0, 30.0, 2.0)
@@ -212,3 +212,15 @@ def test_extra_field_written_and_read_back_with_the_profiles(tmp_path):
     icidr = solve(_case(continuum__nz=21))
     write_profiles(icidr, tmp_path / "i.nc")
     assert read_profiles(tmp_path / "i.nc").extra == {}        # iCIDR's file has none
+
+
+def test_every_rheology_name_runs_a_model_and_the_registries_agree():
+    from continuum.face_field import MODELS
+    from continuum.rheology import RHEOLOGIES
+    from icidr import forms
+
+    assert set(RHEOLOGIES) == set(forms.RHEOLOGIES) and set(MODELS) <= set(RHEOLOGIES)
+    for name in forms.RHEOLOGIES:
+        m = model_from_case(_case(continuum__rheology=name))
+        assert m.rheo.name == name
+        assert (type(m) is MODELS[name]) if name in MODELS else hasattr(m, "walls")

@@ -1,0 +1,163 @@
+"""``icidr loop``: the closed loop in one command.
+
+steady DEM at ``compare.fit_phi0`` -> fitted [material] (:func:`compare.jobs.table1.run_fit`, in
+``DIR/fit``) -> iCIDR on the DEM's own rheology -> the transient comparison against the
+same DEM repeats as Table 1's (``DIR/dem``, run or reused as by ``icidr validate``), with
+Table 1 and the fitted material side by side: the paper's criterion (largest relative
+error), the statistical verdict (:mod:`compare.stats.verdict`) and errors relative to the
+perturbation amplitudes for each. ``DIR/report.md`` etc. are ``icidr validate``'s for the
+case's own material; the loop writes ``loop.md``, ``loop.json``, ``fitted/icidr_nz<N>.nc``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from compare.stats.forward import PARAMS
+
+
+def icidr_rows(case, out: Path, fitted: dict, nz: int) -> dict:
+    """{label: {"case", "sol"}}: iCIDR at ``nz`` for the case's material (``out``) and for
+    the fitted one (``out/fitted``); a fitted material iCIDR cannot run is a row with its
+    "error" (e.g. a fitted phi_c below the cell's phi0), not a crash."""
+    from compare.jobs.validate import run_continuum
+
+    rows = {"Table 1 (case)": {"case": case, "sol": run_continuum(case, out, nz,
+                                                                  progress=False)}}
+    (out / "fitted").mkdir(exist_ok=True)
+    try:
+        fcase = case.replace({f"material.{k}": v for k, v in fitted.items()})
+        rows["fitted (steady DEM)"] = {"case": fcase,
+                                      "sol": run_continuum(fcase, out / "fitted", nz,
+                                                           progress=False)}
+    except Exception as e:
+        rows["fitted (steady DEM)"] = {"case": None, "sol": None, "error": repr(e)}
+    return rows
+
+
+def evaluate_rows(rows: dict, ens, data, tolerance: float) -> dict:
+    """The prediction of each row's solution at the DEM values {label: (m,)}; each row gets
+    the paper's criterion ("paper", "worst") and the errors relative to the perturbation
+    amplitudes ("pert"), or the "error" of an iCIDR run that stopped before the DEM's last
+    time."""
+    from compare.jobs.validate import compare_to, perturbation_errors, verdict
+
+    preds = {}
+    for lab, r in rows.items():
+        if r["sol"] is None:
+            continue
+        try:
+            preds[lab] = data.predict(r["sol"])
+        except Exception as e:
+            r["error"] = repr(e)
+            continue
+        tab = compare_to(ens, r["sol"], r["case"])
+        r["paper"] = verdict(tab, tolerance)
+        r["worst"] = tab.worst
+        r["pert"] = perturbation_errors(ens, r["sol"], tab, r["case"])
+    return preds
+
+
+def _table_row(title: str, rows: dict, stats: dict, fn) -> str:
+    """One Markdown row: ``fn(row, statistics)`` per material, or why it was not evaluated."""
+    def cell(lab):
+        r = rows[lab]
+        if "error" in r or lab not in stats:
+            return "not evaluated: " + r.get("error", "")
+        return fn(r, stats[lab])
+
+    return f"| {title} | " + " | ".join(cell(lab) for lab in rows) + " |"
+
+
+def loop_markdown(case, out: Path, rows: dict, mats: dict, stats: dict) -> str:
+    """loop.md: the materials side by side, the paper's criterion, the errors relative to
+    the perturbations and the statistical verdict of each."""
+    from compare.stats import verdict as vd
+    labels = list(rows)
+    lines = ["# icidr loop: steady DEM -> fitted material -> iCIDR -> transient DEM", "",
+             f"Fit: `{out / 'fit' / 'table1.md'}`; Table 1's full comparison: `report.md`.", "",
+             "| | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    for k in PARAMS:
+        lines.append(f"| {k} | " + " | ".join(f"{mats[lab][k]:.4g}" for lab in labels) + " |")
+    lines += [
+        _table_row("paper's criterion (largest relative error, our reading of the "
+                   "normalisation)", rows, stats,
+                   lambda r, s: f"{100 * r['worst'][0]:.2f} % ({r['worst'][1]} at "
+                                f"t = {r['worst'][2]:g})"),
+        _table_row("max error / a-hat (u), / b-hat (w), / phi perturbation", rows, stats,
+                   lambda r, s: ", ".join(f"{100 * r['pert'][f]['relative']:.0f} %"
+                                          for f in ("u", "w", "phi"))),
+        _table_row("statistic T ± SD", rows, stats, lambda r, s: vd.statistic_text(s)),
+        _table_row(f"T - T({labels[0]}) ± paired SD", rows, stats,
+                   lambda r, s: vd.delta_text(s)),
+        _table_row("p-value", rows, stats, lambda r, s: vd.p_text(s["p_value"])),
+        _table_row(f"statistical verdict (alpha = {case.compare.alpha:g})", rows, stats,
+                   lambda r, s: s["verdict"]),
+        ""]
+    if stats:
+        lines += vd.explanation(next(iter(stats.values())))
+    return "\n".join(lines) + "\n"
+
+
+def fit_and_transient_failures(fit_summary: dict, transient_failures: dict,
+                               unfinished=()) -> dict:
+    """``repeats_failed`` and ``failures`` (name -> first problem) of the loop: the steady
+    repeats of the fit that did not finish or whose inputs are damaged
+    (``fit/phi0_<phi0>/repeat_NNN``) and the transient repeats that validate left out."""
+    bad = {f"fit/{n}": f"fit/{n}: did not finish (see its run.json)" for n in unfinished}
+    for d in fit_summary.get("damaged_repeats", []):
+        bad.setdefault("fit/" + "/".join(d.split("/")[:2]), "fit/" + d)
+    bad.update(transient_failures)
+    return {"repeats_failed": list(bad), "failures": bad}
+
+
+def run_loop(case, out_dir, *, progress=True, workers=None, repeats=None,
+             fit_summary=None, dask=None) -> dict:
+    """``icidr loop`` (module doc): loop.md, loop.json, fitted/; -> the summary.
+    ``fit_summary``: an ``icidr fit`` summary to use instead of running the fit."""
+    from compare.jobs.job import TRANSIENT, Progress, ensemble
+    from compare.jobs.table1 import run_fit
+    from compare.jobs.validate import dem_ensemble_profiles, validate
+    from compare.stats import verdict as vd
+    from compare.stats.forward import TransientData
+    from icidr.provenance import versions, write_text_atomic
+
+    say = Progress.of(progress, "loop")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    unfinished = []
+    if fit_summary is None:
+        say("steady DEM fit (icidr fit) in " + str(out / "fit"))
+        fit = run_fit(case, out / "fit", progress=say, workers=workers, repeats=repeats,
+                      dask=dask)
+        fit_summary, unfinished = fit.summary, fit.unfinished
+    fitted = {k: float(fit_summary["material"][k]) for k in PARAMS}
+    say("transient comparison with the case's material (icidr validate)")
+    transient = validate(case, out, progress=say, workers=workers, repeats=repeats,
+                         dask=dask)
+    res = ensemble(case, out / "dem", TRANSIENT, workers=workers, progress=False,
+                   repeats=repeats, dask=dask)
+    ens = dem_ensemble_profiles(case, out / "dem", res.repeats, progress=False)
+    data = TransientData.from_ensemble(ens, case)
+    say("iCIDR on the fitted material")
+    rows = icidr_rows(case, out, fitted, max(case.compare.validate_nz))
+    mats = {"Table 1 (case)": {k: getattr(case.material, k) for k in PARAMS},
+            "fitted (steady DEM)": fitted}
+    stats = vd.compare_materials(data, evaluate_rows(rows, ens, data, case.compare.tolerance),
+                                 case)
+    write_text_atomic(out / "loop.md", loop_markdown(case, out, rows, mats, stats))
+    for s in stats.values():
+        s.pop("residuals_se", None)
+    summary = {"fitted_material": fitted, "fit_params": fit_summary.get("params"),
+               "statistics": stats,
+               "paper_criterion": {lab: r.get("paper") for lab, r in rows.items()},
+               "errors": {lab: r.get("error") for lab, r in rows.items() if "error" in r},
+               "validate_verdict": transient.verdict, "wall_s": time.perf_counter() - t0,
+               "versions": versions(),
+               **fit_and_transient_failures(fit_summary, transient.failures, unfinished)}
+    write_text_atomic(out / "loop.json", json.dumps(summary, indent=1, default=float))
+    say(f"report: {out / 'loop.md'}")
+    return summary
