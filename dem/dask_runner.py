@@ -2,7 +2,7 @@
 
 ``run_on_dask(address, case, out_dir, indices, ...)`` connects to the scheduler at
 ``address`` (``"local"``: a ``LocalCluster`` of ``workers`` single-threaded worker
-processes, closed afterwards) and submits :func:`dem.ensemble.run_repeat` for every repeat.
+processes, closed afterwards) and submits :func:`dem.repeat.run_repeat` for every repeat.
 The task runs on a worker exactly what a local run does, in ``out_dir/repeat_NNN``, which
 must therefore be on a file system the workers share with the client (on HPC: the cluster's
 shared file system). The case travels as its validated values; the LAMMPS launcher is
@@ -25,6 +25,8 @@ import uuid
 from pathlib import Path
 
 from icidr.case import Case, CaseError, validate
+from dem.lammps_env import launcher
+from dem.repeat import RepeatResult, repeat_dir, run_repeat
 
 _EVENT_POLL = 2.0  # seconds between checks of the stop event by a running task
 
@@ -60,9 +62,6 @@ def _worker_closing() -> bool:
 def _task(values: dict, source: str, index: int, out_dir: str, stages, ranks, lmp, mpiexec,
           stop_name: str):
     """On a worker: rebuild the case, resolve the launcher, run the repeat."""
-    from dem.ensemble import RepeatResult, repeat_dir, run_repeat
-    from dem.lammps_env import launcher
-
     case = Case(validate(values), source)
     stop = _StopFlag(stop_name)
     if stop.is_set():  # queued when Ctrl-C came: do not start
@@ -127,8 +126,6 @@ def run_on_dask(address: str, case, out_dir, indices, *, stages, ranks, lmp, mpi
                 workers, procs: dict, steps, on_done):
     """The RepeatResults of ``indices`` run as Dask tasks (see the module)."""
     from distributed import Event, as_completed
-
-    from dem.ensemble import RepeatResult, repeat_dir
 
     client, cluster = _client(address, workers)
     stage_start, stage_end, stage_list = steps

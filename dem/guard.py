@@ -1,6 +1,6 @@
 """LAMMPS never outlives its driver: ``python .../dem/guard.py DRIVER_PID CMD...``.
 
-The driver (:func:`dem.ensemble._run_lammps`) starts this guard in a new session; the guard
+The driver (:func:`dem.repeat._run_lammps`) starts this guard in a new session; the guard
 runs CMD (LAMMPS, or mpiexec and its ranks) in that same process group, so the driver's
 SIGTERM to the group (Ctrl-C, ``stop``) reaches all of them at once, as before. The guard
 also checks once a second that DRIVER_PID is still its parent: when the driver has died --

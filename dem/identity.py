@@ -8,26 +8,21 @@ the keys the stage reads (cumulatively: the steady stage reads the preparation's
 ``[initial]`` and the transient's keys, so ``icidr fit`` and ``icidr validate`` at the same
 phi0 can share one steady state. ``tests/test_dem_identity.py`` checks these key lists
 against the deck text: a key changes a stage's LAMMPS commands exactly when it is listed.
+The key lists are the stage table's (:mod:`dem.stages`).
 """
 
 from __future__ import annotations
+
+from dem import stages as stage_table
 
 DECK_PROTOCOL = 2  # 2: transient fluctuations about the streaming profile; Pxx, Pyy, slabs
 # (keys added since, forcing.* and dem.transient_dump_interval, enter an identity only when
 # they change the deck: at their defaults the deck and the identity are protocol 2's)
 
-STAGE_KEYS = {
-    "prepare": ("cell.H", "cell.phi0", "dem.n_particles", "dem.diameters", "dem.density",
-                "dem.kn", "dem.dt", "dem.prepare_time", "dem.prepare_temperature"),
-    "steady": ("dem.kt_over_kn", "dem.eta_n", "dem.eta_t", "dem.mu_p", "dem.steady_time",
-               "dem.steady_window", "dem.steady_dump_interval", "dem.series_interval",
-               "dem.slab_height", "dem.slab_interval", "forcing.amplitude", "forcing.mode"),
-    "transient": ("initial.kind", "initial.eps", "initial.u_amplitude",
-                  "initial.w_amplitude", "continuum.t_end", "output_times",
-                  "dem.keep_fluctuations", "dem.replace_bin_height",
-                  "dem.transient_dump_interval"),
-}
-ORDER = ("prepare", "steady", "transient")
+
+def stage_keys(stage: str) -> tuple[str, ...]:
+    """The case keys ``stage``'s own commands read (the stage table's ``keys``)."""
+    return stage_table.get(stage).keys
 
 
 def _value(case, dotted: str):
@@ -40,8 +35,8 @@ def _value(case, dotted: str):
 def stage_identity(case, stage: str, seed: int) -> dict:
     """Identity of ``stage`` (and the stages before it) of the repeat with ``seed``."""
     keys = {"protocol": DECK_PROTOCOL, "seed": seed}
-    for s in ORDER[:ORDER.index(stage) + 1]:
-        keys.update({k: _value(case, k) for k in STAGE_KEYS[s]})
+    for s in stage_table.chain(stage):
+        keys.update({k: _value(case, k) for k in stage_keys(s)})
     if case.initial.kind != "gaussian_w":
         keys.pop("initial.eps", None)  # read only by the Gaussian bump (3.16)
     if case.initial.kind != "sine":
@@ -58,7 +53,7 @@ def stage_identity(case, stage: str, seed: int) -> dict:
 
 
 def identities(case, seed: int) -> dict:
-    return {s: stage_identity(case, s, seed) for s in ORDER}
+    return {s: stage_identity(case, s, seed) for s in stage_table.names()}
 
 
 def differences(stored: dict, current: dict) -> list[str]:

@@ -28,6 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from icidr.provenance import write_text_atomic
+from dem import stages as stage_table
+from dem.lees_edwards import shear_rate
 
 SERIES_COLUMNS = ("t", "pressure", "shear_stress", "kinetic_energy", "stage", "step",
                   "ke_total", "ke_rot", "mu", "I", "pxx", "pyy", "pxy")
@@ -100,6 +102,33 @@ def read_slabs(path: str | Path, *, length: float, height: float,
     for name, col in (("sxx", 6), ("syy", 7), ("sxy", 8)):
         out[name] = a[..., col] * count / area
     return out
+
+
+def stage_series(rdir, case, sch) -> list[dict]:
+    """The series rows of every finished shearing stage of the table (``series_<stage>.dat``),
+    t measured from the stage's start."""
+    rows = []
+    for name in stage_table.names():
+        st = stage_table.get(name)
+        dat = Path(rdir) / str(st.series)
+        if st.sheared and (Path(rdir) / st.restart).exists() and dat.exists():
+            rows += series_rows(read_series_dat(dat), stage=name,
+                                t0_step=sch.stage_start(name), dt=sch.dt,
+                                n_atoms=case.dem.n_particles, shear_rate=shear_rate(case),
+                                density=case.dem.density)
+    return rows
+
+
+def stage_dumps(rdir, sch) -> dict[str, list]:
+    """[step, t] of every frame of each finished stage's dump (t from the stage's start)."""
+    dumps = {}
+    for name in stage_table.names():
+        st = stage_table.get(name)
+        p = Path(rdir) / str(st.dump)
+        if st.dump and (Path(rdir) / st.restart).exists() and p.exists():
+            t0 = sch.stage_start(name)
+            dumps[name] = [[s, round((s - t0) * sch.dt, 12)] for s in dump_steps(p)]
+    return dumps
 
 
 def write_series_csv(path: str | Path, rows: list[dict]) -> None:

@@ -2,7 +2,7 @@
 reading a dump back, estimated from the case before any run (a billion disks or a hundred
 million repeats are refused at once, with the estimate, instead of filling the machine).
 
-Disk per repeat: the dump frames the schedule writes (:func:`dem.deck.schedule`: steady
+Disk per repeat: the dump frames the schedule writes (:func:`dem.stages.schedule`: steady
 window and transient output times) at :data:`DUMP_BYTES_PER_ATOM` per atom line, three
 restarts at :data:`RESTART_BYTES_PER_ATOM`, and :data:`REPEAT_BYTES` of logs and series.
 Memory: :data:`LAMMPS_BYTES_PER_ATOM` per atom of each repeat running at once (``workers``)
@@ -18,6 +18,8 @@ import shutil
 from pathlib import Path
 
 from icidr.case import CaseError
+from dem import stages as stage_table
+from dem.stages import schedule
 
 DUMP_BYTES_PER_ATOM = 140
 RESTART_BYTES_PER_ATOM = 250
@@ -48,13 +50,12 @@ def available_memory() -> int | None:
 
 def estimate(case, repeats: int, workers: int) -> dict:
     """Bytes of disk for ``repeats`` repeats and of memory with ``workers`` at once."""
-    from dem.deck import schedule
-
     sch = schedule(case)
     n = case.dem.n_particles
-    frames = len(sch.steady_frames) + len(sch.transient_frames)
+    frames = sum(len(sch.frames(s)) for s in stage_table.names())
     dump = DUMP_BYTES_PER_ATOM * n
-    per_repeat = dump * frames + 3 * RESTART_BYTES_PER_ATOM * n + REPEAT_BYTES
+    per_repeat = (dump * frames + len(stage_table.names()) * RESTART_BYTES_PER_ATOM * n
+                  + REPEAT_BYTES)
     memory = (min(workers, repeats) * (LAMMPS_BYTES + LAMMPS_BYTES_PER_ATOM * n)
               + READ_FACTOR * dump * len(sch.transient_frames))
     return {"disk": per_repeat * repeats, "disk_per_repeat": per_repeat, "memory": memory}

@@ -1,10 +1,25 @@
-"""A small real `icidr validate` run (100 disks, 2 repeats, LAMMPS + iCIDR nz = 21, ~6 s),
-shared by the tests of damaged repeats and of movies."""
+"""The small DEM cases of the tests, declared once, and a small real `icidr validate` run
+(100 disks, 2 repeats, LAMMPS + iCIDR nz = 21, ~6 s), shared by the tests of damaged repeats
+and of movies."""
 
 import pytest
 
 from icidr.cli import main as icidr_main
 from icidr.provenance import is_complete
+
+# 100 disks in H = 6, 1 rank: one repeat runs all its stages in ~2 s (overrides of a case)
+TINY_DEM = {"dem.n_particles": 100, "cell.H": 6.0, "dem.ranks": 1, "dem.prepare_time": 1.0,
+            "dem.steady_time": 3.0, "dem.steady_window": 2.0}
+# ... with a short transient (two frames)
+TINY_RUN = {**TINY_DEM, "continuum.t_end": 0.5, "continuum.output_times": [0.0, 0.5]}
+# 250 disks in H = 10 (the fast rheometry of the report and beyond tests)
+SMALL_DEM = {"dem.n_particles": 250, "cell.H": 10.0}
+
+
+def as_sets(overrides: dict) -> list[str]:
+    """Overrides as the command line's ``--set key=value`` values."""
+    return [f"{k}={v}" for k, v in overrides.items()]
+
 
 SMALL = ["dem.n_particles=100", "cell.H=6.0", "dem.repeats=2", "dem.ranks=1",
          "dem.steady_time=3.0", "dem.steady_window=2.0", "dem.prepare_time=1.0",

@@ -6,11 +6,12 @@ import pytest
 
 from dem.deck import deck_text
 from dem.ensemble import run_repeat
-from dem.identity import STAGE_KEYS, identities
+from dem import stages as stage_table
+from dem.identity import identities
 from dem.lammps_env import Launcher
 from icidr.case import SCHEMA, CaseError, load_case
 
-STAGES = ("prepare", "steady", "transient")
+STAGES = stage_table.names()
 
 
 def _commands(case, upto):
@@ -71,7 +72,7 @@ def test_identity_changes_exactly_when_the_deck_does(base):
 
 
 def test_material_compare_continuum_keys_are_not_identity():
-    listed = {k for keys in STAGE_KEYS.values() for k in keys}
+    listed = {k for s in STAGES for k in stage_table.get(s).keys}
     assert not any(k.startswith(("material.", "compare.")) for k in listed)
     assert {"dem.repeats", "dem.ranks", "continuum.nz", "continuum.rheology"}.isdisjoint(listed)
     a = identities(load_case(), 3)
@@ -181,3 +182,19 @@ def test_forcing_enters_the_steady_stage_only_when_on():
     f3 = forced.replace({"forcing.mode": 2})
     assert identities(f3, 7)["steady"] != ids1["steady"]
     assert any("sin(2.0*PI*2*y/ly)" in c for c in _commands(f3, "steady"))
+
+
+def test_stored_fig8_repeats_keep_their_identity():
+    """The identity of repeat 0 of the packaged fig8_validate is the one its stored repeats
+    carry (the SHA-256 of run.json's "identity" of /work/runs/fig8/dem/repeat_000, written
+    before the stage table existed): a change of the table or of dem.identity that would
+    make every stored repeat another case's fails here."""
+    import hashlib
+
+    from icidr.case import packaged_case
+
+    case = load_case(packaged_case("fig8_validate"))
+    ids = identities(case, case.dem.seed)
+    assert list(ids) == ["prepare", "steady", "transient"]
+    digest = hashlib.sha256(json.dumps(ids, sort_keys=True).encode()).hexdigest()
+    assert digest == "5c26f22a5d42d8cb263582be0fe1906c5a8a0939f822f11db6f1ddbfae4308b8"
