@@ -121,3 +121,78 @@ def test_a_part_not_installed_is_skipped_a_broken_one_is_not(monkeypatch, tmp_pa
     eps.append(EP("broken", "icidr_broken_part:register", cli.COMMANDS))
     with pytest.raises(ModuleNotFoundError, match="icidr_missing_dependency"):
         cli.part_commands()
+
+
+# Import cycles inside a package (every import counts, those inside functions too). The one
+# known exception, to be removed when it is fixed:
+KNOWN_CYCLES = [{"continuum.jit", "continuum.model"}]  # continuum: lead fixing
+
+
+def module_graph(package: str, root: Path = None) -> dict[str, set[str]]:
+    """{module: the modules of ``package`` it imports} (``from pkg import sub`` is an import
+    of the submodule ``pkg.sub``; ``pkg`` alone is the package's ``__init__``)."""
+    root = ROOT if root is None else root
+    files = sorted((root / package).glob("*.py"))
+    mods = {package if f.stem == "__init__" else f"{package}.{f.stem}" for f in files}
+    graph = {}
+    for f in files:
+        me = package if f.stem == "__init__" else f"{package}.{f.stem}"
+        edges = set()
+        for node in ast.walk(ast.parse(f.read_text(), str(f))):
+            if isinstance(node, ast.Import):
+                edges |= {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                subs = {f"{node.module}.{a.name}" for a in node.names} & mods
+                edges |= subs or {node.module}
+        graph[me] = {m for m in edges if m in mods and m != me}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[set[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = set()
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.add(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(comp)
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+@pytest.mark.parametrize("package", ["icidr", *PARTS])
+def test_no_import_cycle_inside_a_package(package):
+    found = [c for c in cycles(module_graph(package)) if c not in KNOWN_CYCLES]
+    assert found == [], f"import cycles in {package}/: {found}"
+
+
+def test_the_cycle_check_sees_imports_in_functions(tmp_path):
+    """It can fail: a cycle closed by an import inside a function is found, with the module
+    named by ``from pkg import sub``."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from pkg import b\n")
+    (pkg / "b.py").write_text("def f():\n    from pkg.c import g\n    return g\n")
+    (pkg / "c.py").write_text("import pkg.a\n")
+    (pkg / "d.py").write_text("import pkg.c\n")
+    assert cycles(module_graph("pkg", tmp_path)) == [{"pkg.a", "pkg.b", "pkg.c"}]
