@@ -1,6 +1,6 @@
 """Calibration of the statistical comparison on synthetic ensembles (compare.synthetic):
 acceptance of the truth, p-value histogram, power curve, coverage of the inversion's 95 %
-intervals (Fisher vs jackknife errors). Prints the numbers quoted in the README; the slow
+intervals (Fisher vs jackknife errors). Prints the numbers quoted in docs/validate.md; the slow
 tests (tests/test_compare_calibration.py) assert them.
 
     python bench/calibration.py [--n 200]

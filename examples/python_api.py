@@ -1,5 +1,5 @@
 """The Python API in one script: load a case, solve the continuum, run a small DEM ensemble,
-coarse-grain it and compare (public names only; see the README, "Python API").
+coarse-grain it and compare (public names only; see docs/python-api.md).
 
     python examples/python_api.py OUT_DIR
 

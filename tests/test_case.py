@@ -84,14 +84,15 @@ def test_packaged_cases_load():
         packaged_case("nope")
 
 
-def test_readme_documents_every_key_with_its_default():
-    """The README's key table is `icidr keys`: regenerate it when the schema changes."""
+def test_the_docs_document_every_key_with_its_default():
+    """The key table of docs/case-file.md is `icidr keys`: regenerate it when the schema
+    changes."""
     from pathlib import Path
 
     from icidr.case import keys_markdown
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    table = readme.split("<!-- keys:begin -->\n", 1)[1].split("<!-- keys:end -->", 1)[0]
+    page = (Path(__file__).resolve().parents[1] / "docs" / "case-file.md").read_text()
+    table = page.split("<!-- keys:begin -->\n", 1)[1].split("<!-- keys:end -->", 1)[0]
     assert table.strip() == keys_markdown().strip()
 
 

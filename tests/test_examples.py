@@ -1,5 +1,5 @@
-"""The Python API: the README's example is examples/python_api.py, run here as a user would;
-every public name listed in the README exists."""
+"""The Python API: the example of docs/python-api.md is examples/python_api.py, run here as a
+user would; every public name listed there exists."""
 
 import os
 import re
@@ -21,15 +21,15 @@ def test_python_api_example_runs(tmp_path):
     assert m and 0 < float(m.group(1)) < 100
 
 
-def test_readme_example_is_the_script_and_public_names_exist():
+def test_docs_example_is_the_script_and_public_names_exist():
     import importlib
 
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "docs" / "python-api.md").read_text()
     script = (ROOT / "examples/python_api.py").read_text()
     block = readme.split("<!-- api-example:begin -->")[1].split("<!-- api-example:end -->")[0]
     code = block.split("```python\n")[1].split("```")[0]
     body = script.split('"""', 2)[2].strip()
-    assert code.strip() == body  # the README shows exactly the tested script
+    assert code.strip() == body  # the page shows exactly the tested script
     names = readme.split("<!-- api-names:begin -->")[1].split("<!-- api-names:end -->")[0]
     first_cells = [ln.split("|")[1] for ln in names.splitlines() if ln.startswith("| `")]
     listed = [n for c in first_cells for n in re.findall(r"`([\w.]+)`", c)]
