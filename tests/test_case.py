@@ -55,10 +55,23 @@ def test_unknown_section_in_file(tmp_path):
         load_case(f)
 
 
-def test_every_key_is_documented():
+def test_every_key_is_declared_consistently():
+    """Each key's default passes its own type, choices and check (a default the schema would
+    refuse fails here), a checked key says in words what is allowed (the one-line error
+    names it), and a key with choices names every choice in its documentation."""
     for section, keys in SCHEMA.items():
         for k, key in keys.items():
-            assert key.doc, f"{section}.{k} has no doc"
+            name = f"{section}.{k}"
+            assert isinstance(key.default, key.kind), name
+            if key.list_of is not None:
+                assert all(isinstance(x, key.list_of) for x in key.default), name
+            if key.choices:
+                assert key.default in key.choices, name
+                assert all(f"'{c}'" in key.doc or str(c) in key.doc for c in key.choices), name
+            if key.check is not None:
+                assert key.check(key.default), name
+                assert key.allowed, f"{name}: a check without the words of what it allows"
+            assert len(key.doc.split()) >= 3, name
 
 
 def test_initial_fields_match_paper_formulas():
@@ -77,9 +90,45 @@ def test_initial_fields_match_paper_formulas():
         np.testing.assert_array_equal(f.phi(z), 0.78)
 
 
-def test_packaged_cases_load():
-    for name in ("fig3_muI", "fig6_icidr", "fig7_icidr", "fig8_validate"):
-        load_case(packaged_case(name))
+# What each packaged case is (its name and the README's list): checked on the loaded case,
+# includes resolved. A new packaged case without an entry here fails.
+PACKAGED = {
+    "fig3_muI": {"continuum.rheology": "muI", "continuum.scheme": "chebyshev",
+                 "continuum.nz": 201, "initial.kind": "gaussian_w"},
+    "fig3a_muI_fd201": {"continuum.rheology": "muI", "continuum.scheme": "fd",
+                        "continuum.nz": 201, "initial.kind": "gaussian_w"},
+    "fig3c_muI_fd47": {"continuum.rheology": "muI", "continuum.scheme": "fd",
+                       "continuum.nz": 47, "initial.kind": "gaussian_w"},
+    "fig4b_sweep": {"continuum.rheology": "muI", "continuum.scheme": "chebyshev"},
+    "fig6_icidr": {"continuum.rheology": "icidr", "initial.kind": "gaussian_w",
+                   "continuum.t_end": 20.0},
+    "fig7_icidr": {"continuum.rheology": "icidr", "initial.kind": "sine",
+                   "initial.u_amplitude": 0.16, "initial.w_amplitude": 0.1},
+    "fig8_validate": {"continuum.rheology": "icidr", "initial.kind": "sine",
+                      "dem.repeats": 10, "continuum.t_end": 20.0},
+    "fig8_precision": {"initial.kind": "sine", "dem.n_particles": 3600, "dem.repeats": 40},
+    "fig8_slow": {"initial.kind": "sine", "continuum.t_end": 150.0},
+    "fit_extended": {"dem.repeats": 10},
+    "kolmogorov": {"forcing.mode": 1, "dem.repeats": 10},
+}
+
+
+def test_packaged_cases_load_and_are_what_they_are_named():
+    names = sorted(p.stem for p in packaged_case("fig8_validate").parent.glob("*.toml"))
+    assert names == sorted(PACKAGED)
+    for name, want in PACKAGED.items():
+        case = load_case(packaged_case(name))
+        for dotted, value in want.items():
+            section, key = dotted.split(".")
+            assert getattr(getattr(case, section), key) == value, (name, dotted)
+    fig8 = load_case(packaged_case("fig8_validate"))
+    assert fig8.output_times == [0.0, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 20.0]  # Figure 8's
+    assert 201 in load_case(packaged_case("fig4b_sweep")).continuum.nz_list
+    ext = load_case(packaged_case("fit_extended")).compare.fit_phi0
+    base = fig8.compare.fit_phi0  # both ways beyond the paper's phi0 range
+    assert min(ext) < min(base) and max(ext) > max(base) and set(base) <= set(ext)
+    assert load_case(packaged_case("kolmogorov")).forcing.amplitude > 0  # the forced cell
+    assert fig8.forcing.amplitude == 0
     with pytest.raises(CaseError, match="available"):
         packaged_case("nope")
 

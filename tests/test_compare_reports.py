@@ -68,7 +68,16 @@ def test_fit_outputs_and_material_block_is_includable(tmp_path):
     assert c.material.mu_s == pytest.approx(s["params"]["mu_s"])
     assert c.material.a == pytest.approx(s["params"]["a"])
     assert abs(c.material.phi_c - 0.817) < 0.01
-    assert "0.248" in (tmp_path / "table1.md").read_text()
+    # the free fits recover the synthetic truth (Table 1, 1 % noise) within 3 standard
+    # errors, and table1.md shows those numbers: fitted, error and pull of each parameter
+    md = (tmp_path / "table1.md").read_text()
+    for name in ("mu_s", "mu_d", "I0", "phi_c", "a"):
+        fit, err = s["params"][name], s["errors"][name]
+        assert abs(fit - PAPER_TABLE_1[name]) < 3 * err, name
+        row = next(ln for ln in md.splitlines() if ln.startswith(f"| {name} | {fit:.4f} |"))
+        cells = [c.strip() for c in row.split("|")[1:-1]]
+        assert float(cells[2]) == pytest.approx(err, abs=6e-5)
+        assert float(cells[5]) == pytest.approx((fit - PAPER_TABLE_1[name]) / err, abs=0.06)
 
 
 @pytest.mark.slow

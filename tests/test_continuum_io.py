@@ -76,7 +76,13 @@ def test_cli_sweep_and_stability(tmp_path, capsys):
     assert text[0] == "nz,status,t_end" and text[1].startswith("47,finished")
     assert text[2].startswith("81,blew_up")
     assert main(["stability", "fig3_muI", "--out", str(tmp_path / "st")]) == 0
-    assert (tmp_path / "st" / "stability.csv").exists()
+    st = np.genfromtxt(tmp_path / "st" / "stability.csv", delimiter=",", names=True)
+    assert len(st) == 201  # every node of the Figure 3 state
+    # (A 4): mu(I),Phi(I) is ill-posed exactly where chi > 0, somewhere in the bump (3.16);
+    # iCIDR's Lambda (growth over xi^2 at large xi) is ~0 everywhere: well posed
+    assert np.array_equal(st["Lambda_muI"] > 0, st["chi"] > 0)
+    assert 0 < (st["chi"] > 0).sum() < 201
+    assert st["Lambda_muI"].max() > 1 and np.abs(st["Lambda_icidr"]).max() < 1e-6
 
 
 def test_cli_converge_prints_orders(tmp_path, capsys):

@@ -7,15 +7,32 @@ from icidr.case import CaseError, load_case, packaged_case
 from icidr.initial import InitialField
 from dem.deck import DUMP_COLUMNS, deck_text, schedule
 from dem.lammps_env import new_lammps
-from dem.lees_edwards import cell_length, disk_areas
+from dem.lees_edwards import cell_length
 from dem.velocity_field import lammps_expressions
 
 
-def test_cell_length_gives_phi0():
-    case = load_case()
-    L = cell_length(case)
-    n_each = case.dem.n_particles // 5
-    assert n_each * disk_areas(case).sum() / (L * case.cell.H) == pytest.approx(0.78, rel=1e-12)
+@pytest.mark.parametrize("over", [{}, {"cell.phi0": 0.70, "dem.n_particles": 250,
+                                         "cell.H": 10.0, "dem.diameters": [0.9, 1.1]}])
+def test_the_deck_box_and_disks_have_phi0(over):
+    """LAMMPS itself, given the deck's preparation up to the disk masses, holds disks whose
+    area sum pi r^2 over its box area lx ly is cell.phi0 (the deck's masses are pi r^2 rho_*)."""
+    case = load_case(None, over)
+    text = deck_text(case, seed=3, ranks=1, stages=("prepare",))
+    cmds = [ln.split("#")[0].strip() for ln in text.splitlines()]
+    cmds = [c for c in cmds if c and not c.startswith(("variable start", "if ", "log "))]
+    lmp = new_lammps()
+    for c in cmds[:next(i for i, c in enumerate(cmds) if "density/disc" in c) + 1]:
+        lmp.command(c)
+    n = lmp.get_natoms()
+    r = lmp.numpy.extract_atom("radius")[:n].copy()
+    m = lmp.numpy.extract_atom("rmass")[:n].copy()
+    lo, hi, *_ = lmp.extract_box()
+    lx, ly = hi[0] - lo[0], hi[1] - lo[1]
+    lmp.close()
+    assert n == case.dem.n_particles
+    assert np.pi * (r ** 2).sum() / (lx * ly) == pytest.approx(case.cell.phi0, rel=1e-9)
+    np.testing.assert_allclose(m, np.pi * r ** 2 * case.dem.density, rtol=1e-12)
+    assert lx == pytest.approx(cell_length(case), rel=1e-12) and ly == case.cell.H
 
 
 def test_deck_has_the_appendix_c_model_and_contract_columns():
