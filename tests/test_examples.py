@@ -3,9 +3,12 @@ user would; every public name listed there exists."""
 
 import os
 import re
+import runpy
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -17,8 +20,25 @@ def test_python_api_example_runs(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "DEM: 2/2 repeats finished" in r.stdout
     assert "coarse-grained: 2 repeats, 5 times, 3 bins" in r.stdout
-    m = re.search(r"largest relative error ([0-9.]+) %", r.stdout)
-    assert m and 0 < float(m.group(1)) < 100
+    m = re.search(r"largest relative error ([0-9.]+) % \((\w+) at t = ([0-9.]+)\)", r.stdout)
+    assert m, r.stdout
+    # the same script in this process (its DEM repeats are reused): its objects
+    argv, sys.argv = sys.argv, ["python_api.py", str(tmp_path)]
+    try:
+        g = runpy.run_path(str(ROOT / "examples/python_api.py"))
+    finally:
+        sys.argv = argv
+    table, ens = g["table"], g["ens"]
+    worst, field, t = table.worst
+    assert (f"{100 * worst:.2f}", field, float(m.group(3))) == (m.group(1), m.group(2), t)
+    # At this size (2 repeats of 100 disks) DEM and iCIDR differ by the DEM's fluctuations:
+    # at every output time each field's largest error is within 3 times the largest spread
+    # of the repeats (plus 0.005 for the nz = 41 grid and 2-unit bins). A comparison at the
+    # wrong time, a flipped w or a wrong scale breaks it.
+    for name in ("phi", "u", "w"):
+        err = table.max_err[name] * table.scales[name]
+        spread = np.nanmax(ens.std[name], axis=1)
+        assert np.all(err <= 3 * spread + 0.005), (name, err, spread)
 
 
 def test_docs_example_is_the_script_and_public_names_exist():
