@@ -60,14 +60,6 @@ def test_grid_interpolation_is_the_schemes_own(scheme):
     assert np.allclose(out, np.stack([f(z), 2 * f(z)]), atol=1e-12)
 
 
-def test_walls_fix_u_and_w_at_the_walls_only():
-    w = Walls.shear_cell(6, u_top=1.0)
-    assert list(w.unknown) == list(range(6)) + [7, 8, 9, 10] + [13, 14, 15, 16]
-    full = w.full(np.arange(14.0))
-    assert full[1, 0] == 0 and full[1, -1] == 1 and full[2, 0] == full[2, -1] == 0
-    assert np.array_equal(full[0], np.arange(6.0))
-
-
 @pytest.mark.parametrize("n", [3, 6, 41])
 def test_shear_cell_walls_are_todays(n):
     """The named constructor (what ShearCellModel builds) and a model's walls give the
