@@ -12,8 +12,9 @@ TINY_DEM = {"dem.n_particles": 100, "cell.H": 6.0, "dem.ranks": 1, "dem.prepare_
             "dem.steady_time": 3.0, "dem.steady_window": 2.0}
 # ... with a short transient (two frames)
 TINY_RUN = {**TINY_DEM, "continuum.t_end": 0.5, "continuum.output_times": [0.0, 0.5]}
-# 250 disks in H = 10 (the fast rheometry of the report and beyond tests)
-SMALL_DEM = {"dem.n_particles": 250, "cell.H": 10.0}
+# 250 disks in H = 10, steady 10 (window 5): the report, beyond and map tests
+SMALL_DEM = {"dem.n_particles": 250, "cell.H": 10.0, "dem.prepare_time": 3.0,
+             "dem.steady_time": 10.0, "dem.steady_window": 5.0}
 
 
 def as_sets(overrides: dict) -> list[str]:
@@ -21,10 +22,9 @@ def as_sets(overrides: dict) -> list[str]:
     return [f"{k}={v}" for k, v in overrides.items()]
 
 
-SMALL = ["dem.n_particles=100", "cell.H=6.0", "dem.repeats=2", "dem.ranks=1",
-         "dem.steady_time=3.0", "dem.steady_window=2.0", "dem.prepare_time=1.0",
-         "continuum.t_end=2.0", "continuum.output_times=[0.0, 0.5, 1.0, 1.5, 2.0]",
-         "compare.validate_nz=[21]"]
+SMALL = as_sets({**TINY_DEM, "dem.repeats": 2, "continuum.t_end": 2.0,
+                 "continuum.output_times": [0.0, 0.5, 1.0, 1.5, 2.0],
+                 "compare.validate_nz": [21]})
 
 
 def copy_run(src, tmp_path):

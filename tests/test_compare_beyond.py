@@ -9,9 +9,9 @@ import pytest
 from compare.beyond import phi_control_variate, run_beyond
 from compare.coarse_grain import Profiles
 from icidr.case import load_case
+from conftest import SMALL_DEM
 
-TINY = {"dem.n_particles": 250, "cell.H": 10.0, "dem.steady_time": 10.0,
-        "dem.steady_window": 5.0, "dem.prepare_time": 3.0, "continuum.t_end": 2.0,
+TINY = {**SMALL_DEM, "continuum.t_end": 2.0,
         "continuum.output_times": [0.0, 0.5, 1.0, 1.5, 2.0], "dem.repeats": 3,
         "compare.validate_nz": [41], "initial.kind": "sine"}
 

@@ -8,6 +8,7 @@ from compare.kolmogorov import (PROFILE_COLUMNS, Measured, balance_profile, cree
                                 force_balance, local_prediction, profiles_csv)
 from continuum.rheology import Material
 from icidr.case import load_case, packaged_case
+from conftest import SMALL_DEM, TINY_DEM, as_sets
 
 H, NB = 30.0, 15
 K = 2 * np.pi / H
@@ -106,9 +107,9 @@ def test_creep_and_profiles_csv():
     assert len(lines) == NB + 1
 
 
-TINY = ["dem.n_particles=100", "cell.H=6.0", "dem.repeats=3", "dem.steady_time=6.0",
-        "dem.steady_window=3.0", "dem.prepare_time=1.0", "dem.steady_dump_interval=0.5",
-        "forcing.amplitude=0.1"]
+TINY = as_sets({**TINY_DEM, "dem.repeats": 3, "dem.steady_time": 6.0,
+                "dem.steady_window": 3.0, "dem.steady_dump_interval": 0.5,
+                "forcing.amplitude": 0.1})
 
 
 def test_icidr_kolmogorov_end_to_end_at_tiny_size(tmp_path, capsys):
@@ -140,8 +141,8 @@ def test_forced_cell_stress_passes_the_force_balance_and_a_wrong_force_fails(tmp
     from dem import run_ensemble
 
     case = load_case(packaged_case("kolmogorov"), {
-        "dem.n_particles": 250, "cell.H": 10.0, "dem.repeats": 4, "dem.steady_time": 40.0,
-        "dem.steady_window": 15.0, "dem.prepare_time": 3.0, "forcing.amplitude": 0.2})
+        **SMALL_DEM, "dem.repeats": 4, "dem.steady_time": 40.0, "dem.steady_window": 15.0,
+        "forcing.amplitude": 0.2})
     res = run_ensemble(case, tmp_path / "dem", stages=("prepare", "steady"), workers=1,
                        progress=False)
     assert all(r.ok for r in res.repeats)

@@ -11,9 +11,9 @@ from compare.fit import SteadyPoint, mu_of_I, PAPER_TABLE_1
 from compare.table1 import write_fit
 from compare.validate import compare_to, figure_8, report_markdown, verdict
 from icidr.case import load_case
+from conftest import SMALL_DEM
 
-TINY = {"dem.n_particles": 250, "cell.H": 10.0, "dem.steady_time": 10.0,
-        "dem.steady_window": 5.0, "dem.prepare_time": 3.0, "continuum.t_end": 1.0,
+TINY = {**SMALL_DEM, "continuum.t_end": 1.0,
         "continuum.output_times": [0.0, 0.5, 1.0], "dem.repeats": 2,
         "compare.validate_nz": [21, 41]}
 

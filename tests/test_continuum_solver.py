@@ -138,7 +138,7 @@ def test_icidr_fd_w_max_has_a_local_maximum_near_t_3_and_decays(fig7_fd):
 
 @pytest.mark.slow
 def test_icidr_fd_agreement_centred_transport(integrator):
-    """Fig. 7a-c with centred transport (the default upwind one: test_icidr_fd_47_and_201_agree)."""
+    """Fig. 7a-c, centred transport (upwind, the default: test_icidr_fd_47_and_201_agree)."""
     opts = ["initial.kind=sine", "continuum.scheme=fd", "continuum.transport=centred",
             "continuum.t_end=10.0", "continuum.output_times=[1.0, 3.0, 10.0]"]
     _agree(run(integrator, *opts, "continuum.nz=47"), run(integrator, *opts, "continuum.nz=201"),

@@ -10,10 +10,9 @@ distributed = pytest.importorskip("distributed")  # the optional extra icidr[das
 from dem import run_ensemble  # noqa: E402
 from dem.smoke import smoke_case  # noqa: E402
 from icidr.cli import main as icidr_main  # noqa: E402
+from conftest import TINY_DEM, as_sets  # noqa: E402
 
-CASE = smoke_case({"dem.n_particles": 100, "cell.H": 6.0, "dem.steady_time": 3.0,
-                   "dem.steady_window": 2.0, "dem.prepare_time": 1.0, "dem.ranks": 1,
-                   "dem.repeats": 2, "continuum.t_end": 1.0,
+CASE = smoke_case({**TINY_DEM, "dem.repeats": 2, "continuum.t_end": 1.0,
                    "continuum.output_times": [0.0, 0.5, 1.0]})
 FILES = ("prepare.restart", "steady.restart", "transient.restart", "steady.dump",
          "transient.dump", "series.csv", "series_steady.dat", "series_transient.dat",
@@ -60,9 +59,8 @@ def test_dask_local_from_the_command_line(tmp_path, monkeypatch, capsys):
     """`--dask local` starts (and closes) a LocalCluster; ICIDR_DASK does the same."""
     args = ["dem", "fig8_validate", "--out", str(tmp_path), "--quiet", "--workers", "2",
             "--stages", "prepare"]
-    for k, v in (("dem.n_particles", 100), ("cell.H", 6.0), ("dem.repeats", 2),
-                 ("dem.prepare_time", 1.0)):
-        args += ["--set", f"{k}={v}"]
+    for s in as_sets({**TINY_DEM, "dem.repeats": 2}):
+        args += ["--set", s]
     monkeypatch.delenv("ICIDR_DASK", raising=False)
     assert icidr_main(args + ["--dask", "local"]) == 0
     assert "2/2 repeats finished" in capsys.readouterr().out
@@ -89,9 +87,8 @@ def test_ctrl_c_on_a_local_dask_cluster_marks_the_repeats_interrupted(tmp_path):
 
     args = [sys.executable, "-m", "icidr.cli", "dem", "fig8_validate", "--out", str(tmp_path),
             "--quiet", "--dask", "local", "--workers", "2"]
-    for s in ("dem.n_particles=100", "cell.H=6.0", "dem.repeats=2", "dem.ranks=1",
-              "dem.steady_time=60.0", "dem.steady_window=2.0", "dem.prepare_time=1.0",
-              "continuum.t_end=1.0", "continuum.output_times=[0.0, 1.0]"):
+    for s in as_sets({**TINY_DEM, "dem.repeats": 2, "dem.steady_time": 60.0,
+                      "continuum.t_end": 1.0, "continuum.output_times": [0.0, 1.0]}):
         args += ["--set", s]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          env={**os.environ, "OMP_NUM_THREADS": "1"}, start_new_session=True)

@@ -19,6 +19,7 @@ from dem.lammps_env import new_lammps
 from dem.smoke import series_problems, smoke_case
 from icidr.cli import main as icidr_main
 from icidr.initial import InitialField
+from conftest import TINY_DEM, TINY_RUN, as_sets
 
 # 250 disks, H = 10, steady 50 (frames in the last 40), transient to t = 1, 2 ranks
 CASE = smoke_case()
@@ -180,10 +181,7 @@ def test_one_rank_agrees_with_two_statistically(run2, tmp_path):
 
 
 def test_ensemble_failure_isolated_and_resume(tmp_path):
-    case = CASE.replace({"dem.n_particles": 100, "cell.H": 6.0, "dem.steady_time": 4.0,
-                         "dem.steady_window": 2.0, "dem.prepare_time": 1.0,
-                         "dem.repeats": 2, "dem.ranks": 1, "continuum.t_end": 0.5,
-                         "continuum.output_times": [0.0, 0.5]})
+    case = CASE.replace({**TINY_RUN, "dem.steady_time": 4.0, "dem.repeats": 2})
     res = run_ensemble(case, tmp_path, stages="prepare", progress=False)
     assert res.ok
     r0, r1 = (r.dir for r in res.repeats)
@@ -211,10 +209,9 @@ def test_icidr_smoke_passes(run2):
 
 
 def test_icidr_dem_command(tmp_path, capsys):
-    args = ["dem", "fig8_validate", "--out", str(tmp_path), "--quiet",
-            "--set", "dem.n_particles=100", "--set", "cell.H=6.0", "--set", "dem.repeats=1",
-            "--set", "dem.steady_time=3.0", "--set", "dem.steady_window=2.0",
-            "--set", "dem.prepare_time=1.0"]
+    args = ["dem", "fig8_validate", "--out", str(tmp_path), "--quiet"]
+    for s in as_sets({**TINY_DEM, "dem.repeats": 1}):
+        args += ["--set", s]
     assert icidr_main(args + ["--stages", "prepare,steady"]) == 0
     assert (tmp_path / "repeat_000" / "steady.restart").exists()
     assert not (tmp_path / "repeat_000" / "transient.dump").exists()
@@ -226,9 +223,7 @@ def test_icidr_dem_command(tmp_path, capsys):
 
 def test_resumed_run_is_identical_to_uninterrupted(tmp_path):
     """Every stage starts from clear + read_restart, so stopping between stages changes nothing."""
-    case = CASE.replace({"dem.n_particles": 100, "cell.H": 6.0, "dem.steady_time": 3.0,
-                         "dem.steady_window": 2.0, "dem.prepare_time": 1.0, "dem.ranks": 1,
-                         "continuum.t_end": 0.5, "continuum.output_times": [0.0, 0.5]})
+    case = CASE.replace(TINY_RUN)
     a = run_ensemble(case, tmp_path / "a", progress=False)
     run_ensemble(case, tmp_path / "b", stages="prepare", progress=False)
     run_ensemble(case, tmp_path / "b", stages="prepare,steady", progress=False)
@@ -241,8 +236,7 @@ def test_resumed_run_is_identical_to_uninterrupted(tmp_path):
 
 def test_many_output_times(tmp_path):
     """The default 201 evenly spaced output times (a long next-dump expression) all appear."""
-    case = CASE.replace({"dem.n_particles": 100, "cell.H": 6.0, "dem.steady_time": 1.0,
-                         "dem.steady_window": 1.0, "dem.prepare_time": 1.0, "dem.ranks": 1,
+    case = CASE.replace({**TINY_DEM, "dem.steady_time": 1.0, "dem.steady_window": 1.0,
                          "continuum.t_end": 1.0, "continuum.output_times": [],
                          "continuum.n_outputs": 201})
     res = run_ensemble(case, tmp_path, progress=False)
