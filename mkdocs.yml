@@ -17,6 +17,7 @@ markdown_extensions:
 nav:
   - Home: index.md
   - Results: results.md
+  - Which physics does the DEM need?: nonlocal.md
   - The case file: case-file.md
   - Main job and verdict: validate.md
   - Fit: fit.md
