@@ -46,18 +46,23 @@ from continuum.rheology import _icidr_sqrt_pressure
 from icidr import forms
 
 
-def temperature_rates(Y, F, grec, q, c, alpha, K, lam):
-    """(phi_t, u_t, w_t) at the nodes and Tg_t at the faces (module doc)."""
-    Z = gradient(Y[1:], grec)
-    u_z, w_z = Z[0], Z[1]
-    phis = to_stress_points(Y[0], grec)
+def temperature_stresses(phis, u_z, w_z, F, q, c, alpha):
+    """(p, sqrt(p), M, Psi, tau_xz, sigma_zz) at the faces: the equation of state
+    p = Tg/(c Psi^alpha) and iCIDR's (5.2) at that p (module doc)."""
     Psi = forms.psi_of(phis, q.phi)
     M = forms.mu_of(Psi, q.mu)
     p = F / (c * Psi ** alpha)
     s = np.sqrt(np.where(np.real(p) > 0, p, 1e-300))   # a Newton trial may cross Tg = 0
     k = M * s / Psi
-    T = k * u_z
-    S = -p + k * w_z
+    return p, s, M, Psi, k * u_z, -p + k * w_z
+
+
+def temperature_rates(Y, F, grec, q, c, alpha, K, lam):
+    """(phi_t, u_t, w_t) at the nodes and Tg_t at the faces (module doc)."""
+    Z = gradient(Y[1:], grec)
+    u_z, w_z = Z[0], Z[1]
+    phis = to_stress_points(Y[0], grec)
+    p, s, M, Psi, T, S = temperature_stresses(phis, u_z, w_z, F, q, c, alpha)
     R = transport_rates(Y, Z, T, S, grec)
     W = T * u_z + S * w_z
     Gamma = M * Psi * p * s + 3 * w_z * p
@@ -94,12 +99,8 @@ class TemperatureModel(FaceFieldModel):
                                  self.K, self.lam)
 
     def face_stresses(self, phis, u_z, w_z, F):
-        q = self.rheo.params
-        Psi = forms.psi_of(phis, q.phi)
-        M = forms.mu_of(Psi, q.mu)
-        p = F / (self.c * Psi ** self.alpha)
-        k = M * np.sqrt(p) / Psi
-        return k * u_z, -p + k * w_z
+        return temperature_stresses(phis, u_z, w_z, F, self.rheo.params, self.c,
+                                    self.alpha)[4:]
 
     def initial_face(self, phi, u, w):
         """Tg of the steady shear the perturbation is put on (mean shear u_top/H, w = 0):

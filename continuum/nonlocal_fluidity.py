@@ -21,15 +21,18 @@ at fixed stress ratio (the reading of Kamrin & Koval's steady model, mu given by
 momentum balance) the same equation linearises to the cooperativity length
 xi = A d/sqrt(|mu - mu_s|), which diverges at the yield point as Bouzid et al. (2013)
 measured. The equation is linear in g, so g stays positive (g_loc > 0, g_zz of a minimum
->= 0).
+>= 0). The bound on the growth rate of the coupled system grows like 1/T0 (docs/nonlocal.md):
+iCIDR's mu_loc = M(phi) does not depend on the shear rate, so at fixed stress the local
+relaxation is marginal; the model is well-posed for T0 > 0, not uniformly as T0 -> 0.
 
-and the stresses tau_xz = p u_z/g, sigma_zz = -p + p w_z/g, with p iCIDR's (5.1, corrected
+The stresses are tau_xz = p u_z/g, sigma_zz = -p + p w_z/g, with p iCIDR's (5.1, corrected
 5.6): the compressibility (5.3)-(5.6) is iCIDR's unchanged, only the friction becomes
 non-local. A = ``material.fluidity_A``, T0 = ``material.fluidity_T0``. At A = 0, g relaxes
 to g_loc in t_g and the model is iCIDR as T0 -> 0; in a homogeneous steady state
 g = g_loc and the model is iCIDR exactly. The walls of the shear cell are the symmetry
 planes of the periodic Lees-Edwards cell (point reflection about z = 0 and H/2), where the
-scalar g is even: g_z = 0 there.
+scalar g is even: g_z = 0 there. :func:`steady_fluidity` is the steady model under given
+stresses (the forced-cell calibration, :mod:`compare.stats.nonlocal_calibration`).
 
 Discretisation: g at the faces, the state layout, the exact Jacobian and the integrator of
 :class:`continuum.face_field.FaceFieldModel`.
@@ -47,6 +50,7 @@ from continuum.rates import transport_rates
 from continuum.rheology import _icidr_sqrt_pressure
 from icidr import forms
 
+
 def local_state(phis, u_z, w_z, q):
     """iCIDR at the stress points: (p, g_loc) = (p of (5.6), Psi sqrt(p)/M), the latter as
     2 (R - w_z)/M^2 (the same, finite at Psi = 0)."""
@@ -57,15 +61,18 @@ def local_state(phis, u_z, w_z, q):
     return s * s, 2 * (R - w_z) / (M * M)
 
 
-def fluidity_rates(Y, gf, grec, q, A, T0, mu_s):
+def fluidity_stresses(p, u_z, w_z, g):
+    """(tau_xz, sigma_zz) = (p u_z/g, -p + p w_z/g)."""
+    return p * u_z / g, -p + p * w_z / g
+
+
+def fluidity_rates(Y, gf, grec, q, A, T0):
     """(phi_t, u_t, w_t) at the nodes (3, N) and g_t at the faces (N - 1,) of the fields
-    Y = (phi, u, w) and the face fluidity ``gf`` (module doc; ``mu_s`` is not used by the
-    iCIDR-local form, it is the yield point of the xi reading)."""
+    Y = (phi, u, w) and the face fluidity ``gf`` (module doc)."""
     Z = gradient(Y[1:], grec)
     u_z, w_z = Z[0], Z[1]
     p, g_loc = local_state(to_stress_points(Y[0], grec), u_z, w_z, q)
-    T = p * u_z / gf
-    S = -p + p * w_z / gf
+    T, S = fluidity_stresses(p, u_z, w_z, gf)
     R = transport_rates(Y, Z, T, S, grec)
     rate = np.sqrt(u_z * u_z + w_z * w_z)
     G = np.sqrt(p) / T0 * (A * A * face_laplacian(gf, grec.h) + rate - rate / g_loc * gf)
@@ -79,15 +86,13 @@ class FluidityModel(FaceFieldModel):
     field = "g"
 
     def read_parameters(self, mat) -> None:
-        self.A, self.T0, self.mu_s = float(mat.fluidity_A), float(mat.fluidity_T0), float(mat.mu_s)
+        self.A, self.T0 = float(mat.fluidity_A), float(mat.fluidity_T0)
 
     def face_rates(self, Y, F):
-        return fluidity_rates(Y, F, self.grid.params, self.rheo.params, self.A, self.T0,
-                              self.mu_s)
+        return fluidity_rates(Y, F, self.grid.params, self.rheo.params, self.A, self.T0)
 
     def face_stresses(self, phis, u_z, w_z, F):
-        p, _ = local_state(phis, u_z, w_z, self.rheo.params)
-        return p * u_z / F, -p + p * w_z / F
+        return fluidity_stresses(local_state(phis, u_z, w_z, self.rheo.params)[0], u_z, w_z, F)
 
     def initial_face(self, phi, u, w):
         return local_state(*self.grid.at_stress_points(phi, u, w), self.rheo.params)[1]

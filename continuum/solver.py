@@ -21,8 +21,7 @@ from continuum import fluctuation_energy, nonlocal_fluidity  # noqa: F401  (regi
 from continuum.face_field import MODELS
 from continuum.integrators import STEPPERS, resolve
 from continuum.model import ShearCellModel
-from continuum.trackers import (BLEW_UP, FINISHED, BlowUp, Diagnostics, Outputs,  # noqa: F401
-                                Progress, Run, print_progress)
+from continuum.trackers import BlowUp, Diagnostics, Outputs, Progress, Run
 from icidr.initial import InitialField
 
 
