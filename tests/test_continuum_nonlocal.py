@@ -224,3 +224,47 @@ def test_every_rheology_name_runs_a_model_and_the_registries_agree():
         m = model_from_case(_case(continuum__rheology=name))
         assert m.rheo.name == name
         assert (type(m) is MODELS[name]) if name in MODELS else hasattr(m, "walls")
+
+
+def test_a_toy_face_field_model_runs_through_the_solver(tmp_path, monkeypatch):
+    """The recipe of docs/ARCHITECTURE.md, "A model with an extra field": a subclass in a
+    temporary module (a passive scalar c at the faces relaxing to 1 at rate 2, iCIDR's
+    stresses) registers itself and runs through solve with its field in Solution.extra;
+    c(t) = 1 + (c0 - 1) exp(-2 t) exactly, and the flow is iCIDR's."""
+    import importlib
+    import sys
+
+    (tmp_path / "toy_scalar.py").write_text(
+        "import numpy as np\n"
+        "from continuum.face_field import FaceFieldModel\n"
+        "from continuum.grid import gradient, to_stress_points\n"
+        "from continuum.rates import transport_rates\n"
+        "from continuum.rheology import stresses_of\n\n"
+        "class ToyModel(FaceFieldModel):\n"
+        "    rheology = 'toy_scalar'\n"
+        "    field = 'c'\n\n"
+        "    def face_rates(self, Y, F):\n"
+        "        g = self.grid.params\n"
+        "        Z = gradient(Y[1:], g)\n"
+        "        T, S = self.face_stresses(to_stress_points(Y[0], g), Z[0], Z[1], F)\n"
+        "        return transport_rates(Y, Z, T, S, g), 2.0 * (1.0 - F)\n\n"
+        "    def face_stresses(self, phis, u_z, w_z, F):\n"
+        "        return stresses_of(phis, u_z, w_z, self.rheo.params)\n\n"
+        "    def initial_face(self, phi, u, w):\n"
+        "        return np.full(phi.size - 1, 3.0)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    toy = importlib.import_module("toy_scalar")
+    from continuum.face_field import MODELS
+
+    try:
+        assert MODELS["toy_scalar"] is toy.ToyModel
+        c = _case()
+        m = toy.ToyModel.from_case(c)
+        sol = solve(c, model=m)
+        ref = solve(c)
+        expect = 1 + 2 * np.exp(-2 * sol.t)
+        assert np.allclose(sol.extra["c"], expect[:, None], rtol=1e-4)
+        assert np.abs(sol.u - ref.u).max() < 10 * c.continuum.rtol
+    finally:
+        MODELS.pop("toy_scalar", None)
+        sys.modules.pop("toy_scalar", None)
