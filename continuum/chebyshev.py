@@ -20,6 +20,8 @@ from collections import namedtuple
 
 import numpy as np
 
+from continuum.grid_registry import Grid
+
 
 def cheb(n: int):
     """Gauss-Lobatto points x_j = cos(pi j/(n-1)) and differentiation matrix (Trefethen 2000)."""
@@ -79,7 +81,7 @@ def mass_flux(phi, w, g):
     return phi * w
 
 
-class ChebyshevGrid:
+class ChebyshevGrid(Grid, scheme="chebyshev", record=ChebyshevRecord):
     """Gauss-Lobatto collocation; the interface of :mod:`continuum.grid`."""
 
     dense = True

@@ -29,6 +29,8 @@ from collections import namedtuple
 import numpy as np
 import scipy.sparse as sp
 
+from continuum.grid_registry import Grid
+
 
 # -- the operators on arrays, functions of the grid's record (fields stacked in front) -----------
 FDRecord = namedtuple("FDRecord", ("h", "upwind"))   # node spacing, upwind transport?
@@ -75,7 +77,7 @@ def nodal_from_gradient(w, Z, g):
     return out
 
 
-class FDGrid:
+class FDGrid(Grid, scheme="fd", record=FDRecord, compiled=True):
     """Uniform nodes with faces between them; the interface of :mod:`continuum.grid`."""
 
     dense = False

@@ -22,25 +22,23 @@ where stresses live and their quadrature) and
 
 The wall conditions are not the grid's: :class:`Walls` declares which (field, wall) node
 values are fixed and to what (the shear cell: u and w at both walls, (3.9); phi free).
-Adding a discretisation: a module with the grid class and its Jacobian assembler, one entry
-in :data:`GRIDS`, and the choice in the case schema (``continuum.scheme``).
+Adding a discretisation: a module with the grid class (a :class:`continuum.grid_registry.Grid`
+subclass naming its scheme, record and whether it compiles: it registers itself in
+:data:`GRIDS` and :data:`RECORDS`) and its Jacobian assembler, its import below, and the
+choice in the case schema (``continuum.scheme``; a test checks they agree).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from continuum import chebyshev, fd
-from continuum.chebyshev import ChebyshevGrid
-from continuum.fd import FDGrid
-
-GRIDS = {"fd": FDGrid, "chebyshev": ChebyshevGrid}
+from continuum import chebyshev, fd  # noqa: F401  (their grid classes register themselves)
+from continuum.grid_registry import GRIDS, RECORDS
 
 # The right-hand side's operators as functions of a grid's record (``grid.params``, a
 # namedtuple whose type names the grid): what :func:`continuum.rates.rates` calls, in
 # Python or compiled (:mod:`continuum.jit`). A grid module defines each of OPERATORS.
 OPERATORS = ("to_stress_points", "gradient", "div", "mass_flux", "nodal_from_gradient")
-RECORDS = {fd.FDRecord: fd, chebyshev.ChebyshevRecord: chebyshev}
 BY_RECORD = {op: {rec: getattr(mod, op) for rec, mod in RECORDS.items()} for op in OPERATORS}
 
 

@@ -14,7 +14,7 @@ fast-math; bit-identical in the tests).
 Compiled code is cached on disk (``ICIDR_JIT_CACHE``, default ``~/.cache/icidr/jit``) in
 a directory named by a hash of the sources of those modules, so an edited formula is never
 served from a stale cache. ``ICIDR_JIT=0`` turns compilation off. Which grids are compiled:
-those whose record type is in :data:`COMPILED_GRIDS` (FD; the Chebyshev right-hand side
+those whose record type is in :data:`continuum.grid_registry.COMPILED` (FD, ``compiled=True``; the Chebyshev right-hand side
 is dominated by its dense products, which numpy already does in BLAS).
 """
 
@@ -24,9 +24,8 @@ import os
 import time
 from pathlib import Path
 
-from continuum import fd
-
-COMPILED_GRIDS = (fd.FDRecord,)
+from continuum import grid  # noqa: F401  (the grids register themselves)
+from continuum.grid_registry import COMPILED
 _state: dict = {}
 compile_seconds: dict[str, float] = {}      # first-call time of each compiled signature
 
@@ -136,7 +135,7 @@ def compiled(fn, grid_record):
     """``fn`` (:func:`continuum.rates.rhs_into`, :func:`continuum.rates.domain_margins`)
     compiled for grids of ``grid_record``'s type, or ``fn`` itself (numpy) when numba is
     absent, off, or the grid not compiled."""
-    if not isinstance(grid_record, COMPILED_GRIDS) or not enabled():
+    if not isinstance(grid_record, tuple(COMPILED)) or not enabled():
         return fn
     return _dispatcher(fn)
 

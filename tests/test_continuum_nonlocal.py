@@ -219,7 +219,11 @@ def test_every_rheology_name_runs_a_model_and_the_registries_agree():
     from continuum.rheology import RHEOLOGIES
     from icidr import forms
 
+    from continuum.grid import GRIDS
+    from icidr.case import SCHEMA
+
     assert set(RHEOLOGIES) == set(forms.RHEOLOGIES) and set(MODELS) <= set(RHEOLOGIES)
+    assert set(SCHEMA["continuum"]["scheme"].choices) == set(GRIDS)   # the grids registered
     for name in forms.RHEOLOGIES:
         m = model_from_case(_case(continuum__rheology=name))
         assert m.rheo.name == name

@@ -1,0 +1,33 @@
+"""The registry of discretisations (``continuum.scheme``): a grid class subclasses
+:class:`Grid` with its scheme name, its parameter record type and whether the compiled
+right-hand side (:mod:`continuum.jit`) covers it, and is registered by that::
+
+    class FDGrid(Grid, scheme="fd", record=FDRecord, compiled=True): ...
+
+:mod:`continuum.grid` reads :data:`GRIDS` (scheme -> class) and :data:`RECORDS` (record type
+-> the grid's module, whose functions are the right-hand side's operators);
+:mod:`continuum.jit` reads :data:`COMPILED`. This module imports nothing of continuum, so
+the grid modules can import it without a cycle.
+"""
+
+from __future__ import annotations
+
+import sys
+
+GRIDS: dict = {}      # scheme name -> grid class
+RECORDS: dict = {}    # record type -> the module defining the grid's operator functions
+COMPILED: list = []   # record types the compiled right-hand side covers
+
+
+class Grid:
+    """Base of the grid classes (the interface is :mod:`continuum.grid`'s docstring)."""
+
+    scheme = ""
+
+    def __init_subclass__(cls, *, scheme: str, record, compiled: bool = False, **kw):
+        super().__init_subclass__(**kw)
+        cls.scheme = scheme
+        GRIDS[scheme] = cls
+        RECORDS[record] = sys.modules[cls.__module__]
+        if compiled and record not in COMPILED:
+            COMPILED.append(record)
