@@ -229,7 +229,7 @@ def run_ensemble(case, out_dir, *, stages=None, workers=None, progress=True,
                  ranks: int | None = None, lmp: str | None = None,
                  mpiexec: str | None = None, repeats: int | None = None,
                  steady_from=None, indices=None, dask: str | None = None) -> EnsembleResult:
-    """Run the ensemble of ``dem.repeats`` repeats (read by compare.ensemble).
+    """Run the ensemble of ``dem.repeats`` repeats (read by compare.cg.ensemble_profiles).
 
     ``steady_from``: an ensemble directory whose steady states the repeats start from;
     ``indices``: run only these repeats (e.g. damaged ones); ``dask``: see the module.

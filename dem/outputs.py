@@ -4,7 +4,7 @@ Dump columns (``dump custom`` of :mod:`dem.deck`): ``id type radius mass x y vx 
 c_stress[1] c_stress[2] c_stress[4]``; per-atom stress is stress x area with the sign of -virial, its
 kinetic part about u = V0 y/H. Positions are as LAMMPS holds them: an atom not yet remapped
 (LAMMPS remaps at neighbour-list rebuilds) can lie a little outside [0, H). The frames are
-read by ``compare/`` (:func:`compare.dump_reader.read_dump`, which also wraps such atoms with
+read by ``compare/`` (:func:`compare.cg.dump_reader.read_dump`, which also wraps such atoms with
 the Lees–Edwards velocity shift when binning); here only :func:`dump_steps` scans the
 ``ITEM: TIMESTEP`` lines. ``series.csv`` (written by :func:`write_series_csv`) has one row
 per averaging interval of the shearing stages:
@@ -66,9 +66,6 @@ def series_rows(dat: np.ndarray, *, stage: str, t0_step: int, dt: float, n_atoms
                      "I": shear_rate / np.sqrt(p / density) if p > 0 else float("nan"),
                      "pxx": pxx, "pyy": pyy, "pxy": pxy})
     return rows
-
-
-SLAB_FIELDS = ("phi", "u", "w", "sxx", "syy", "sxy")
 
 
 def read_slabs(path: str | Path, *, length: float, height: float,

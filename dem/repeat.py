@@ -155,7 +155,7 @@ def _collect(case, rdir: Path, meta: dict) -> dict:
         meta["steady"] = v.to_dict()
     # Frames are not parsed here: LAMMPS stops on a lost atom (``thermo_modify lost error``
     # in every stage of the deck), and a non-finite stress shows in the series. The frames
-    # themselves are checked by compare (compare.smoke.check_chain).
+    # themselves are checked by compare (compare.jobs.chain_check.check_chain).
     if any(not np.isfinite([r["pressure"], r["shear_stress"]]).all() for r in rows):
         problems.append("non-finite pressure or shear stress in the series")
     return {"problems": problems}

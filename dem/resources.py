@@ -7,7 +7,7 @@ window and transient output times) at :data:`DUMP_BYTES_PER_ATOM` per atom line,
 restarts at :data:`RESTART_BYTES_PER_ATOM`, and :data:`REPEAT_BYTES` of logs and series.
 Memory: :data:`LAMMPS_BYTES_PER_ATOM` per atom of each repeat running at once (``workers``)
 plus reading one transient dump back (:data:`READ_FACTOR` times its size: the text, its
-lines and the arrays; :mod:`compare.integrity`). The constants are upper bounds measured on
+lines and the arrays; :mod:`compare.cg.integrity`). The constants are upper bounds measured on
 the packaged cases (a 100-disk repeat writes 134 bytes per atom line and 140-210 bytes per
 atom per restart).
 """

@@ -7,7 +7,7 @@ given the case's sine field (5.7) for one time unit, on 2 MPI ranks
 ``series.csv``: finite pressure, shear stress and kinetic energy, mean steady shear stress
 > 0. The checks on the frames (all atoms, finite per-atom stress, linear steady mean u
 profile, the [initial] field in the first transient frame) use compare's reader and
-coarse-graining: :func:`compare.smoke.check_chain`.
+coarse-graining: :func:`compare.jobs.chain_check.check_chain`.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ t = 5.5-9.1 in 10 repeats, a strain of 0.2-0.3; mu settles within a strain of ab
 the default ``dem.steady_time`` = 70 with the verdict over its last 25 leaves a margin. This
 per-repeat verdict is a first check; the ensemble's drift tests (the window's halves and the
 window against the one before it, t-tests over the repeats) are in
-:mod:`compare.rheometry`. The verdict is taken over the last ``dem.steady_window``:
+:mod:`compare.stats.rheometry`. The verdict is taken over the last ``dem.steady_window``:
 
 * the window is cut into two halves, each into ``blocks`` blocks of block-averaged rows;
 * for the pressure, the shear stress and the fluctuation kinetic energy, Welch's t-test of
