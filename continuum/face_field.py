@@ -24,7 +24,7 @@ import scipy.sparse as sp
 from continuum.fd import FDRecord
 from continuum.grid import grid_from_case
 from continuum.model import ShearCellModel
-from continuum.rheology import chi, rheology_from_case, stress_power
+from continuum.rheology import rheology_from_case
 
 _CSTEP = 1e-30
 _GROUP = 5         # columns 5 positions apart share no row (a column reaches +-1.5)
@@ -61,14 +61,14 @@ class FaceFieldModel:
 
     rheology = ""                   # the continuum.rheology name this model runs
     field = ""                      # the extra field's name (Solution.extra key)
+    extra_fields: tuple = ()        # (field,), set per instance
+    integrators = ("scipy",)
+    band_order = bandwidth = None
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
         if cls.rheology:
             MODELS[cls.rheology] = cls
-    extra_fields: tuple = ()
-    integrators = ("scipy",)
-    band_order = bandwidth = None
 
     def __init__(self, grid, rheology, u_top: float = 1.0):
         if not isinstance(grid.params, FDRecord):
@@ -115,7 +115,6 @@ class FaceFieldModel:
         """F at the faces of the initial fields (its local equilibrium)."""
         raise NotImplementedError
 
-    # -- state ----------------------------------------------------------------------------------
     def initial_state(self, field):
         z = self.grid.z
         phi, u, w = field.phi(z), field.u(z), field.w(z)
@@ -182,24 +181,12 @@ class FaceFieldModel:
 
     # -- diagnostics ------------------------------------------------------------------------
     def diagnostics(self, y):
-        """As :meth:`ShearCellModel.diagnostics` with this model's stresses, plus the
-        smallest value of the extra field (``<field>_min``)."""
-        ys = np.atleast_2d(y)
-        low = f"{self.field}_min"
-        keys = ("w_max", "mass", "dissipation", "chi_max", low)
-        out = {k: [] for k in keys}
-        g = self.grid
-        for yy in ys:
-            phi, u, w = self.unpack(yy)
-            F = yy[self.nb:]
-            phis, uz, wz = g.at_stress_points(phi, u, w)
-            T, S = self.face_stresses(phis, uz, wz, F)
-            out["w_max"].append(np.max(np.abs(w)))
-            out["mass"].append(phi @ g.weights)
-            out["dissipation"].append(stress_power(T, S, uz, wz) @ g.stress_weights)
-            out["chi_max"].append(np.max(chi(self.rheo.mat, phis, uz, wz)))
-            out[low].append(F.min())
-        res = {k: np.array(v) for k, v in out.items()}
-        if np.ndim(y) == 1:
-            return {k: float(v[0]) for k, v in res.items()}
-        return res
+        """:meth:`ShearCellModel.diagnostics` with this model's stresses, plus the smallest
+        value of the extra field (``<field>_min``); floats, or arrays for stacked states."""
+        y = np.asarray(y)
+        F = y[..., self.nb:]
+        out = self.base.diagnostics(y[..., :self.nb],
+                                    lambda phis, uz, wz: self.face_stresses(phis, uz, wz, F))
+        low = F.min(axis=-1)
+        out[f"{self.field}_min"] = float(low) if np.ndim(low) == 0 else low
+        return out

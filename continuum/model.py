@@ -165,16 +165,22 @@ class ShearCellModel:
         return self._jac.sparsity()
 
     # -- diagnostics ------------------------------------------------------------------------
-    def diagnostics(self, y):
-        """|w|max, mass (3.11), dissipation (B 3) integrated over z, max chi (A 18) of the
-        state ``y``: floats, or arrays (nt,) for states stacked as ``y`` (nt, size)."""
-        g = self.grid
+    def stacked_fields(self, y):
+        """(phi, u, w) on all nodes of the unknowns ``y`` (size,) or stacked (nt, size)."""
         Y = np.empty(np.shape(y)[:-1] + (3 * self.n,))
         Y[...] = self._full.reshape(-1)          # the wall values
         Y[..., self.unknown] = y
-        phi, u, w = np.moveaxis(Y.reshape(Y.shape[:-1] + (3, self.n)), -2, 0)
+        return np.moveaxis(Y.reshape(Y.shape[:-1] + (3, self.n)), -2, 0)
+
+    def diagnostics(self, y, stresses=None):
+        """|w|max, mass (3.11), dissipation (B 3) integrated over z, max chi (A 18) of the
+        state ``y``: floats, or arrays (nt,) for states stacked as ``y`` (nt, size).
+        ``stresses(phis, u_z, w_z) -> (T, S)``: the stresses at the stress points (default
+        the rheology's flux functions; a model with an extra field passes its own)."""
+        g = self.grid
+        phi, u, w = self.stacked_fields(y)
         phis, uz, wz = g.at_stress_points(phi, u, w)
-        T, S = self.rheo.stresses(phis, uz, wz)
+        T, S = (stresses or self.rheo.stresses)(phis, uz, wz)
         out = {
             "w_max": np.max(np.abs(w), axis=-1),
             "mass": phi @ g.weights,
