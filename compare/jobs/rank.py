@@ -48,19 +48,17 @@ def kolmogorov_fit(kolmo_dir, material: dict):
     from compare.jobs.kolmogorov import measure
     from compare.stats.nonlocal_calibration import fit_fluidity
     from continuum.rheology import Material
-    from icidr.case import load_case
+    from icidr.case import Case, validate
 
     d = Path(kolmo_dir)
     summary = d / "summary.json"
     if not summary.exists():
         raise FileNotFoundError(f"--kolmogorov {d}: no summary.json (not an icidr "
                                 "kolmogorov output)")
-    import tempfile
+    import tomllib
 
-    with tempfile.TemporaryDirectory() as tmp:       # the stored run's own case
-        f = Path(tmp) / "kolmogorov.toml"
-        f.write_text(json.loads(summary.read_text())["case"])
-        kcase = load_case(f)
+    # the stored run's own case, read as every stored result's case is (continuum.io)
+    kcase = Case(validate(tomllib.loads(json.loads(summary.read_text())["case"])), str(summary))
     reps = sorted((d / "dem").glob("repeat_*"))
     m = measure(kcase, reps)
     return fit_fluidity(m, Material(**material), kcase.cell.H), m, kcase
