@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from continuum.fd import FDRecord
+from continuum.grids.fd import FDRecord
 from continuum.grid import grid_from_case
 from continuum.model import ShearCellModel
 from continuum.rheology import rheology_from_case

@@ -22,44 +22,48 @@ where stresses live and their quadrature) and
 
 The wall conditions are not the grid's: :class:`Walls` declares which (field, wall) node
 values are fixed and to what (the shear cell: u and w at both walls, (3.9); phi free).
-Adding a discretisation: a module with the grid class (a :class:`continuum.grid_registry.Grid`
-subclass naming its scheme, record and whether it compiles: it registers itself in
-:data:`GRIDS` and :data:`RECORDS`) and its Jacobian assembler, its import below, and the
-choice in the case schema (``continuum.scheme``; a test checks they agree).
+Adding a discretisation: a module in :mod:`continuum.grids` with the grid class (a
+:class:`continuum.grid_registry.Grid` subclass naming its scheme, record, doc and whether it
+compiles: it registers itself in :data:`GRIDS` and :data:`RECORDS`, and the case schema's
+choices of ``continuum.scheme`` come from there) and its Jacobian assembler.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from continuum import chebyshev, fd  # noqa: F401  (their grid classes register themselves)
+import continuum.grids  # noqa: F401  (the package's grid classes register themselves)
 from continuum.grid_registry import GRIDS, RECORDS
 
 # The right-hand side's operators as functions of a grid's record (``grid.params``, a
 # namedtuple whose type names the grid): what :func:`continuum.rates.rates` calls, in
 # Python or compiled (:mod:`continuum.jit`). A grid module defines each of OPERATORS.
 OPERATORS = ("to_stress_points", "gradient", "div", "mass_flux", "nodal_from_gradient")
-BY_RECORD = {op: {rec: getattr(mod, op) for rec, mod in RECORDS.items()} for op in OPERATORS}
+
+
+def by_record(op: str) -> dict:
+    """{record type: the grid module's function ``op``} of every registered grid."""
+    return {rec: getattr(mod, op) for rec, mod in RECORDS.items()}
 
 
 def to_stress_points(phi, g):
-    return BY_RECORD["to_stress_points"][type(g)](phi, g)
+    return RECORDS[type(g)].to_stress_points(phi, g)
 
 
 def gradient(f, g):
-    return BY_RECORD["gradient"][type(g)](f, g)
+    return RECORDS[type(g)].gradient(f, g)
 
 
 def div(F, g):
-    return BY_RECORD["div"][type(g)](F, g)
+    return RECORDS[type(g)].div(F, g)
 
 
 def mass_flux(phi, w, g):
-    return BY_RECORD["mass_flux"][type(g)](phi, w, g)
+    return RECORDS[type(g)].mass_flux(phi, w, g)
 
 
 def nodal_from_gradient(w, Z, g):
-    return BY_RECORD["nodal_from_gradient"][type(g)](w, Z, g)
+    return RECORDS[type(g)].nodal_from_gradient(w, Z, g)
 
 
 def grid_from_case(case):

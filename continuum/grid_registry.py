@@ -2,12 +2,16 @@
 :class:`Grid` with its scheme name, its parameter record type and whether the compiled
 right-hand side (:mod:`continuum.jit`) covers it, and is registered by that::
 
-    class FDGrid(Grid, scheme="fd", record=FDRecord, compiled=True): ...
+    class FDGrid(Grid, scheme="fd", record=FDRecord, compiled=True,
+                 doc="finite differences, flux form"): ...
 
 :mod:`continuum.grid` reads :data:`GRIDS` (scheme -> class) and :data:`RECORDS` (record type
 -> the grid's module, whose functions are the right-hand side's operators);
-:mod:`continuum.jit` reads :data:`COMPILED`. This module imports nothing of continuum, so
-the grid modules can import it without a cycle.
+:mod:`continuum.jit` reads :data:`COMPILED`; the case schema's choices of
+``continuum.scheme`` are :func:`continuum.grids.scheme_choices` (the ``icidr.choices``
+entry point of pyproject.toml, as the core cannot import continuum). A grid defined
+outside :mod:`continuum.grids` registers when its module is imported. This
+module imports nothing of continuum, so the grid modules can import it without a cycle.
 """
 
 from __future__ import annotations
@@ -23,11 +27,14 @@ class Grid:
     """Base of the grid classes (the interface is :mod:`continuum.grid`'s docstring)."""
 
     scheme = ""
+    doc = ""
 
-    def __init_subclass__(cls, *, scheme: str, record, compiled: bool = False, **kw):
+    def __init_subclass__(cls, *, scheme: str, record, compiled: bool = False, doc: str = "",
+                          **kw):
         super().__init_subclass__(**kw)
-        cls.scheme = scheme
+        cls.scheme, cls.doc = scheme, doc
         GRIDS[scheme] = cls
         RECORDS[record] = sys.modules[cls.__module__]
         if compiled and record not in COMPILED:
             COMPILED.append(record)
+

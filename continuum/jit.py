@@ -26,6 +26,7 @@ from pathlib import Path
 
 from continuum import grid  # noqa: F401  (the grids register themselves)
 from continuum.grid_registry import COMPILED
+from icidr import forms
 _state: dict = {}
 compile_seconds: dict[str, float] = {}      # first-call time of each compiled signature
 
@@ -94,14 +95,13 @@ def _register():
     from numba.extending import register_jitable
 
     from continuum import grid, rates, rheology
-    from icidr import forms
 
     _jitable(rheology._icidr_sqrt_pressure, register_jitable)
     _overload_by_record(forms.mu_of, forms.MU_BY_RECORD)
     _overload_by_record(forms.psi_of, forms.PSI_BY_RECORD)
     _overload_by_record(rheology.stresses_of, rheology.FLUX_BY_RECORD)
     for op in grid.OPERATORS:
-        _overload_by_record(getattr(grid, op), grid.BY_RECORD[op])
+        _overload_by_record(getattr(grid, op), grid.by_record(op))
     _jitable(rates.transport_rates, register_jitable)
     _jitable(rates.rates, register_jitable)
     _state["registered"] = True
@@ -131,11 +131,15 @@ def _dispatcher(fn):
     return kernel
 
 
-def compiled(fn, grid_record):
+def compiled(fn, grid_record, model_record=()):
     """``fn`` (:func:`continuum.rates.rhs_into`, :func:`continuum.rates.domain_margins`)
     compiled for grids of ``grid_record``'s type, or ``fn`` itself (numpy) when numba is
-    absent, off, or the grid not compiled."""
+    absent, off, the grid not compiled, or a form in ``model_record`` (the rheology's
+    record of form records) registered from outside :mod:`icidr.forms`
+    (:func:`icidr.forms.register_form`: its source is not on the cache's list)."""
     if not isinstance(grid_record, tuple(COMPILED)) or not enabled():
+        return fn
+    if any(type(r) in forms.EXTERNAL_RECORDS for r in model_record):
         return fn
     return _dispatcher(fn)
 

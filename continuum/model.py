@@ -14,8 +14,8 @@ points), Div (stress points -> nodes), the phi flux and the nodal advection. The
 The Jacobian is assembled by the chain rule from those operators and the exact
 (complex-step) derivatives of T and S, e.g. d(T_z/phi)/du = diag(1/phi) Div diag(dT/du_z) G,
 by the grid's own assembler (``grid.jacobian_assembler``): FD from its 27 diagonals, CSC or
-the node-major band for CVODE (:class:`continuum.fd.FDJacobian`); Chebyshev dense
-(:class:`continuum.chebyshev.ChebyshevJacobian`). :meth:`jacobian_operators` is the generic
+the node-major band for CVODE (:class:`continuum.grids.fd.FDJacobian`); Chebyshev dense
+(:class:`continuum.grids.chebyshev.ChebyshevJacobian`). :meth:`jacobian_operators` is the generic
 operator-algebra version both are tested against. The upwind choice is frozen at the
 current state (the exact derivative away from w = 0).
 """
@@ -43,8 +43,8 @@ class ShearCellModel:
         self.size = self.unknown.size
         self._full = self.walls.full(np.zeros(self.size))   # (phi, u, w) on all nodes
         self._jac = grid.jacobian_assembler(self)
-        self._rhs_into = jit.compiled(rhs_into, grid.params)
-        self.domain_margins = jit.compiled(domain_margins, grid.params)
+        self._rhs_into = jit.compiled(rhs_into, grid.params, rheology.params)
+        self.domain_margins = jit.compiled(domain_margins, grid.params, rheology.params)
         if self._rhs_into is not rhs_into:        # compile (or load) now, not mid-run
             y = np.full(self.size, 0.5)
             y.flags.writeable = False

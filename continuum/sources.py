@@ -2,7 +2,8 @@
 
 Both caches that depend on code key on it: the ``.nc`` profiles cache (:mod:`continuum.io`,
 attribute ``code``) and the numba cache (:func:`continuum.jit.cache_dir`). It is
-``continuum/*.py`` but the modules that do not change a solution (:data:`NOT_NUMERICS`),
+``continuum/*.py`` and ``continuum/grids/*.py`` but the modules that do not change a
+solution (:data:`NOT_NUMERICS`),
 plus the core modules the right-hand side and the initial state read: ``icidr/forms.py``
 (mu(I), Phi(I)) and ``icidr/initial.py`` (the initial fields). A new numerics module in
 ``continuum/`` is on the list by default; a new core module the solver reads goes into
@@ -23,7 +24,9 @@ CORE_NUMERICS = ("forms.py", "initial.py")  # in icidr/
 def numerics_files(root: Path | None = None) -> list[Path]:
     """The sources (module doc), sorted, under the project ``root`` (default this one)."""
     root = Path(root) if root is not None else Path(__file__).resolve().parents[1]
-    files = sorted(p for p in (root / "continuum").glob("*.py") if p.name not in NOT_NUMERICS)
+    top = root / "continuum"
+    files = sorted(p for p in top.glob("*.py") if p.name not in NOT_NUMERICS)
+    files += sorted((top / "grids").glob("*.py"))
     return files + [root / "icidr" / name for name in CORE_NUMERICS]
 
 

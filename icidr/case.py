@@ -19,7 +19,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import tomli_w
 
-from icidr import forms
+from icidr import forms, plugins
 
 
 class CaseError(ValueError):
@@ -34,10 +34,44 @@ class Key:
     kind: type | tuple[type, ...]
     doc: str
     ref: str = ""
-    choices: tuple | None = None
+    choices: Any = None  # a tuple, a live registry (dict) or a Registered
     check: Callable[[Any], bool] | None = None
     allowed: str = ""  # words for what ``check`` allows, for the error message
     list_of: type | None = None  # for kind=list: type of the elements
+
+    def text(self) -> str:
+        """Its documentation, with a part's registered choices (:class:`Registered`)."""
+        if not isinstance(self.choices, Registered):
+            return self.doc
+        return self.doc + ": " + "; ".join(f"'{n}' ({what})"
+                                           for n, what in self.choices.described().items())
+
+
+class Registered:
+    """The allowed values of a key that a part keeps in a registry (e.g. the grids of
+    ``continuum.scheme``): read on first use from the part's ``icidr.choices`` entry point
+    of the key's name (:mod:`icidr.plugins`), a function returning ``{value: what it is}``.
+    Behaves as the tuple of choices (``in``, iteration)."""
+
+    def __init__(self, key: str):
+        self.key = key
+        self._declared = None  # the part's function, found once
+
+    def described(self) -> dict[str, str]:
+        if self._declared is None:
+            found = plugins.load(plugins.CHOICES, self.key)
+            if not found:
+                raise CaseError(f"{self.key}: no installed part declares its choices (entry "
+                                f"point {self.key!r} of {plugins.CHOICES!r}; pip install "
+                                "-e .)")
+            self._declared = found[0][1]
+        return dict(self._declared())
+
+    def __contains__(self, value) -> bool:
+        return value in self.described()
+
+    def __iter__(self):
+        return iter(self.described())
 
 
 def _pos(x) -> bool:
@@ -64,7 +98,7 @@ def _material_section() -> dict[str, Key]:
             what, registry, default, ref = forms.FORM_KEYS[k]
             doc = f"functional form of {what}: " + "; ".join(
                 f"'{n}' {f.doc}" for n, f in registry.items())
-            out[k] = Key(default, str, doc, ref, choices=tuple(registry))
+            out[k] = Key(default, str, doc, ref, choices=registry)  # the live registry
         else:
             p = forms.PARAMS[k]
             out[k] = Key(p.default, FLOAT, p.doc, p.ref, check=p.check, allowed=p.allowed)
@@ -91,8 +125,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "rheology": Key("icidr", str, " or ".join(f"'{n}' ({d})" for n, d in
                                                   forms.RHEOLOGIES.items()),
                         "sec. 3, sec. 5", choices=tuple(forms.RHEOLOGIES)),
-        "scheme": Key("fd", str, "'fd' (finite differences, flux form) or 'chebyshev' "
-                      "(Gauss-Lobatto collocation)", "sec. 3.2", choices=("fd", "chebyshev")),
+        "scheme": Key("fd", str, "discretisation in z", "sec. 3.2",
+                      choices=Registered("continuum.scheme")),
         "transport": Key("upwind", str, "discretisation of w phi_z and w u_z, w w_z in FD: "
                          "'upwind' (first order, the paper's) or 'centred' (second order)",
                          "sec. 3.2", choices=("upwind", "centred")),
@@ -487,6 +521,6 @@ def keys_markdown() -> str:
     rows = ["| key | default | meaning | paper |", "|---|---|---|---|"]
     for section, keys in SCHEMA.items():
         for k, key in keys.items():
-            rows.append(f"| `{section}.{k}` | `{_toml_literal(key.default)}` | {key.doc} | "
+            rows.append(f"| `{section}.{k}` | `{_toml_literal(key.default)}` | {key.text()} | "
                         f"{key.ref} |")
     return "\n".join(rows)

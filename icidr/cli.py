@@ -19,12 +19,10 @@ import signal
 import sys
 import traceback
 import warnings
-from importlib import metadata
-
-from icidr import environment, errors, locks
+from icidr import environment, errors, locks, plugins
 from icidr.case import CaseError, keys_markdown
 
-COMMANDS = "icidr.commands"  # entry-point group of the parts' register(subparsers)
+COMMANDS = plugins.COMMANDS  # entry-point group of the parts' register(subparsers)
 ORDER = ("continuum", "dem", "compare")  # their commands' order in --help; others after
 
 
@@ -51,18 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
 def part_commands() -> list:
     """The ``register`` functions of the entry points in :data:`COMMANDS` (:data:`ORDER`
     first, the others by name); one whose module is not importable (a part not installed)
-    is skipped."""
-    eps = sorted(metadata.entry_points(group=COMMANDS),
-                 key=lambda ep: (ORDER.index(ep.name) if ep.name in ORDER else len(ORDER),
-                                 ep.name))
-    found = []
-    for ep in eps:
-        try:
-            found.append(ep.load())
-        except ModuleNotFoundError as e:  # the part itself missing, not one of its imports
-            if e.name is None or not (ep.module + ".").startswith(e.name + "."):
-                raise
-    return found
+    is skipped (:func:`icidr.plugins.load`)."""
+    found = sorted(plugins.load(COMMANDS),
+                   key=lambda p: (ORDER.index(p[0]) if p[0] in ORDER else len(ORDER), p[0]))
+    return [register for _, register in found]
 
 
 def _terminate_as_interrupt(signum, frame):

@@ -28,6 +28,7 @@ This module is part of the neutral core: it imports numpy only.
 
 from __future__ import annotations
 
+import sys
 from collections import namedtuple
 from dataclasses import dataclass
 from typing import Callable
@@ -198,19 +199,45 @@ for _forms in (MU_FORMS, PHI_FORMS):
 
 
 # -- parameter records: the form chosen by the record's type ----------------------------------
-def _record_types(kind: str, registry: dict[str, Form]) -> None:
-    """Form.params_type, also a module attribute of its own name (so it pickles: the
-    compiled right-hand side's disk cache keys on these types)."""
-    for name, form in registry.items():
-        t = namedtuple(f"{kind}_{name}_record", form.params, module=__name__)
-        globals()[t.__name__] = t
-        object.__setattr__(form, "params_type", t)
+def _add_record_type(kind: str, name: str, form: Form, module: str = __name__) -> None:
+    """Form.params_type, also an attribute of its own name in ``module`` (so it pickles: the
+    compiled right-hand side's disk cache keys on these types); the form becomes the one
+    :func:`mu_of` / :func:`psi_of` pick for that record type."""
+    t = namedtuple(f"{kind}_{name}_record", form.params, module=module)
+    setattr(sys.modules[module], t.__name__, t)
+    object.__setattr__(form, "params_type", t)
+    if kind == "mu":
+        MU_BY_RECORD[t] = form.f
+    else:
+        PSI_BY_RECORD[t] = form.inverse
 
 
-_record_types("mu", MU_FORMS)
-_record_types("phi", PHI_FORMS)
-MU_BY_RECORD = {f.params_type: f.f for f in MU_FORMS.values()}
-PSI_BY_RECORD = {f.params_type: f.inverse for f in PHI_FORMS.values()}
+MU_BY_RECORD: dict = {}
+PSI_BY_RECORD: dict = {}
+for _kind, _forms in (("mu", MU_FORMS), ("phi", PHI_FORMS)):
+    for _name, _form in _forms.items():
+        _add_record_type(_kind, _name, _form)
+EXTERNAL_RECORDS: set = set()  # record types of forms registered from other modules
+
+
+def register_form(key: str, name: str, form: Form) -> None:
+    """Add a form from another module (``key``: 'mu_form' or 'phi_form'): the case accepts
+    ``material.<key> = name`` from then on. Its parameters must be rows of :data:`PARAMS`
+    (a new parameter is a row here). Such a form runs on the numpy right-hand side: the
+    compiled one (:mod:`continuum.jit`) covers the forms of this module only, whose source
+    its cache keys on."""
+    if key not in FORM_KEYS:
+        raise ValueError(f"register_form: key {key!r}: allowed are {', '.join(FORM_KEYS)}")
+    missing = set(form.params) - set(PARAMS)
+    if missing:
+        raise ValueError(f"register_form: {name!r} reads {sorted(missing)}, which are not "
+                         "parameters of icidr.forms.PARAMS (a new one is a Param row there)")
+    if key == "phi_form" and form.inverse is None:
+        raise ValueError(f"register_form: the Phi form {name!r} needs its inverse Psi(phi)")
+    kind = key.split("_")[0]
+    _add_record_type(kind, name, form, form.f.__module__)
+    FORM_KEYS[key][1][name] = form
+    EXTERNAL_RECORDS.add(form.params_type)
 
 
 def record(registry: dict[str, Form], name: str, p):

@@ -67,7 +67,7 @@ def test_every_key_is_declared_consistently():
                 assert all(isinstance(x, key.list_of) for x in key.default), name
             if key.choices:
                 assert key.default in key.choices, name
-                assert all(f"'{c}'" in key.doc or str(c) in key.doc for c in key.choices), name
+                assert all(f"'{c}'" in key.text() or str(c) in key.text() for c in key.choices), name
             if key.check is not None:
                 assert key.check(key.default), name
                 assert key.allowed, f"{name}: a check without the words of what it allows"

@@ -165,7 +165,7 @@ def test_both_code_caches_key_on_one_list_that_includes_the_forms(tmp_path):
     names = {p.relative_to(tmp_path).as_posix() for p in numerics_files(tmp_path)}
     assert {"icidr/forms.py", "icidr/initial.py", "continuum/model.py"} <= names
     before = numerics_hash(tmp_path)
-    for f in ("icidr/forms.py", "continuum/fd.py", "icidr/initial.py"):
+    for f in ("icidr/forms.py", "continuum/grids/fd.py", "icidr/initial.py"):
         p = tmp_path / f
         p.write_text(p.read_text() + "\n# edited\n")
         assert numerics_hash(tmp_path) != before, f

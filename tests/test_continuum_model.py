@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from continuum.chebyshev import ChebyshevGrid
+from continuum.grids.chebyshev import ChebyshevGrid
 from continuum.model import ShearCellModel
 from icidr.case import load_case
 from icidr.initial import InitialField

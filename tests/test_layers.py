@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from icidr import cli
+from icidr import cli, plugins
 
 ROOT = Path(__file__).resolve().parents[1]
 PARTS = ("continuum", "dem", "compare")
@@ -28,10 +28,27 @@ INNER = {"compare/cg": ("compare.stats", "compare.jobs", "compare.cli"),
          "compare/stats": ("compare.jobs", "compare.cli")}
 
 
-def imports(path: Path, names: bool = False) -> list[tuple[int, str | None]]:
+def _dotted(path: Path, root: Path) -> str:
+    """The module name of ``path`` (a package's ``__init__`` is the package)."""
+    parts = path.relative_to(root).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _own_submodules(node) -> bool:
+    """``import_module(f"{__name__}.{...}")`` in a package's ``__init__``: the package's
+    own modules (a discovery loop, e.g. continuum/grids/), followable by this scan."""
+    arg = node.args[0] if node.args else None
+    return (isinstance(arg, ast.JoinedStr) and len(arg.values) >= 2
+            and isinstance(arg.values[0], ast.FormattedValue)
+            and getattr(arg.values[0].value, "id", "") == "__name__"
+            and getattr(arg.values[1], "value", "").startswith("."))
+
+
+def imports(path: Path, names: bool = False, root: Path = ROOT) -> list[tuple[int, str | None]]:
     """(line, module) of every import in ``path``; module None for an import_module or
-    __import__ call whose name is not a string constant (a dynamic import); ``names``:
-    also ``module.name`` of each name a ``from module import name`` imports."""
+    __import__ call whose name is not a string constant (a dynamic import) unless it is
+    the package's own discovery of its modules (``pkg.*``); ``names``: also
+    ``module.name`` of each name a ``from module import name`` imports."""
     found = []
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
@@ -44,7 +61,11 @@ def imports(path: Path, names: bool = False) -> list[tuple[int, str | None]]:
                 getattr(node.func, "attr", None) == "import_module"
                 or getattr(node.func, "id", None) in ("import_module", "__import__")):
             arg = node.args[0] if node.args else None
-            found.append((node.lineno, arg.value if isinstance(arg, ast.Constant) else None))
+            if path.name == "__init__.py" and _own_submodules(node):
+                found.append((node.lineno, _dotted(path, root) + ".*"))
+            else:
+                found.append((node.lineno, arg.value if isinstance(arg, ast.Constant)
+                              else None))
     return found
 
 
@@ -163,7 +184,7 @@ def test_a_part_not_installed_is_skipped_a_broken_one_is_not(monkeypatch, tmp_pa
     EP = metadata.EntryPoint
     eps = [EP("dem", "dem.cli:register", cli.COMMANDS),
            EP("extra", "icidr_no_such_part.cli:register", cli.COMMANDS)]
-    monkeypatch.setattr(cli.metadata, "entry_points", lambda group: eps)
+    monkeypatch.setattr(plugins.metadata, "entry_points", lambda group: eps)
     assert [f.__module__ for f in cli.part_commands()] == ["dem.cli"]
     sub = cli.build_parser()._subparsers._group_actions[0]
     assert "dem" in sub.choices and "validate" not in sub.choices and "keys" in sub.choices
@@ -181,14 +202,16 @@ KNOWN_CYCLES: list = []  # none (the continuum jit <-> model cycle went with con
 
 
 def module_graph(package: str, root: Path = None) -> dict[str, set[str]]:
-    """{module: the modules of ``package`` it imports} (``from pkg import sub`` is an import
-    of the submodule ``pkg.sub``; ``pkg`` alone is the package's ``__init__``)."""
+    """{module: the modules of ``package`` (its subpackages included) it imports} (``from
+    pkg import sub`` is an import of the submodule ``pkg.sub``; ``pkg`` alone is the
+    package's ``__init__``; a package's discovery of its own modules, ``pkg.*``, imports
+    each of them)."""
     root = ROOT if root is None else root
-    files = sorted((root / package).glob("*.py"))
-    mods = {package if f.stem == "__init__" else f"{package}.{f.stem}" for f in files}
+    files = sorted((root / package).rglob("*.py"))
+    mods = {_dotted(f, root) for f in files}
     graph = {}
     for f in files:
-        me = package if f.stem == "__init__" else f"{package}.{f.stem}"
+        me = _dotted(f, root)
         edges = set()
         for node in ast.walk(ast.parse(f.read_text(), str(f))):
             if isinstance(node, ast.Import):
@@ -196,6 +219,9 @@ def module_graph(package: str, root: Path = None) -> dict[str, set[str]]:
             elif isinstance(node, ast.ImportFrom) and node.module:
                 subs = {f"{node.module}.{a.name}" for a in node.names} & mods
                 edges |= subs or {node.module}
+        for _, mod in imports(f, root=root):
+            if mod and mod.endswith(".*"):
+                edges |= {m for m in mods if m.rpartition(".")[0] == mod[:-2]}
         graph[me] = {m for m in edges if m in mods and m != me}
     return graph
 
@@ -248,3 +274,22 @@ def test_the_cycle_check_sees_imports_in_functions(tmp_path):
     (pkg / "c.py").write_text("import pkg.a\n")
     (pkg / "d.py").write_text("import pkg.c\n")
     assert cycles(module_graph("pkg", tmp_path)) == [{"pkg.a", "pkg.b", "pkg.c"}]
+
+
+def test_the_cycle_check_follows_subpackages_and_a_discovery_loop(tmp_path):
+    """A subpackage's modules count, and ``import_module(f"{__name__}.{name}")`` in its
+    ``__init__`` (continuum/grids/) imports each of its modules: a cycle through it is found,
+    and such a loop is no dynamic import for the layer rule."""
+    sub = tmp_path / "pkg" / "grids"
+    sub.mkdir(parents=True)
+    (tmp_path / "pkg" / "__init__.py").write_text("")
+    (tmp_path / "pkg" / "registry.py").write_text("def f():\n    import pkg.grids\n")
+    (sub / "__init__.py").write_text(
+        "import importlib, pkgutil\n"
+        "M = [importlib.import_module(f'{__name__}.{m.name}') for m in "
+        "pkgutil.iter_modules(__path__)]\n")
+    (sub / "one.py").write_text("from pkg import registry\n")
+    assert cycles(module_graph("pkg", tmp_path)) == [{"pkg.registry", "pkg.grids",
+                                                      "pkg.grids.one"}]
+    assert [m for _, m in imports(sub / "__init__.py", root=tmp_path)] == [
+        "importlib", "pkgutil", "pkg.grids.*"]

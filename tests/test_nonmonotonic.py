@@ -31,8 +31,8 @@ def slope(mat, I, h=1e-6):
 
 def test_schema_takes_its_choices_from_the_registry():
     m, c = SCHEMA["material"], SCHEMA["continuum"]
-    assert m["mu_form"].choices == tuple(forms.MU_FORMS)
-    assert m["phi_form"].choices == tuple(forms.PHI_FORMS)
+    assert m["mu_form"].choices is forms.MU_FORMS  # the live registry
+    assert m["phi_form"].choices is forms.PHI_FORMS  # the live registry
     assert c["rheology"].choices == tuple(forms.RHEOLOGIES)
     assert set(forms.PARAMS) <= set(m)
     with pytest.raises(CaseError, match=r"material.mu_form = 'wiggly'.*'monotonic'"):

@@ -77,7 +77,8 @@ def nodal_from_gradient(w, Z, g):
     return out
 
 
-class FDGrid(Grid, scheme="fd", record=FDRecord, compiled=True):
+class FDGrid(Grid, scheme="fd", record=FDRecord, compiled=True,
+             doc="finite differences, flux form"):
     """Uniform nodes with faces between them; the interface of :mod:`continuum.grid`."""
 
     dense = False

@@ -11,7 +11,7 @@ weights q (exact for polynomials of degree <= N-1), ``q^T D f = f(H) - f(0)``, s
 discrete mass ``q^T phi`` is conserved to round-off because w = 0 at the walls. The
 advective terms ``w u_z``, ``w w_z`` are collocated as ``w * (D u)``.
 
-The same class interface as :class:`continuum.fd.FDGrid`; the operators are dense.
+The same class interface as :class:`continuum.grids.fd.FDGrid`; the operators are dense.
 """
 
 from __future__ import annotations
@@ -81,7 +81,8 @@ def mass_flux(phi, w, g):
     return phi * w
 
 
-class ChebyshevGrid(Grid, scheme="chebyshev", record=ChebyshevRecord):
+class ChebyshevGrid(Grid, scheme="chebyshev", record=ChebyshevRecord,
+                    doc="Gauss-Lobatto collocation"):
     """Gauss-Lobatto collocation; the interface of :mod:`continuum.grid`."""
 
     dense = True
