@@ -31,15 +31,6 @@ _GROUP = 5         # columns 5 positions apart share no row (a column reaches +-
 _REACH = 2.0
 
 
-def face_laplacian(g, h):
-    """g_zz at the faces, g_z = 0 at both walls (ghost faces mirror the first ones)."""
-    out = np.empty_like(g)
-    out[1:-1] = g[2:] - 2 * g[1:-1] + g[:-2]
-    out[0] = g[1] - g[0]
-    out[-1] = g[-2] - g[-1]
-    return out / (h * h)
-
-
 def face_divergence(kappa, F, h):
     """(kappa F_z)_z at the faces: fluxes at the interior nodes between faces, none at the
     walls; ``kappa`` at the interior nodes (N - 2)."""
@@ -86,6 +77,18 @@ class FaceFieldModel:
     @classmethod
     def from_case(cls, case):
         return cls(grid_from_case(case), rheology_from_case(case))
+
+    periodic = False   # its equations also run on the periodic grid (the forced cell)
+
+    @classmethod
+    def equations(cls, grid, rheology) -> "FaceFieldModel":
+        """The model's field equations alone (:meth:`face_rates`, :meth:`face_stresses`,
+        :meth:`initial_face` on ``grid``), without the shear cell's walls, state and
+        Jacobian: for another geometry (:class:`continuum.forced_cell.ForcedCellModel`)."""
+        eq = cls.__new__(cls)
+        eq.grid, eq.rheo, eq.n = grid, rheology, grid.n
+        eq.read_parameters(rheology.mat)
+        return eq
 
     # -- state ------------------------------------------------------------------------------
     def full(self, y, dtype=None):

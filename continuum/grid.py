@@ -66,6 +66,11 @@ def nodal_from_gradient(w, Z, g):
     return RECORDS[type(g)].nodal_from_gradient(w, Z, g)
 
 
+def face_laplacian(f, g):
+    """f_zz of a field at the faces (a model's extra field; FD and periodic grids)."""
+    return RECORDS[type(g)].face_laplacian(f, g)
+
+
 def grid_from_case(case):
     c = case.continuum
     return GRIDS[c.scheme](case.cell.H, c.nz, c.transport)

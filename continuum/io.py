@@ -121,8 +121,11 @@ def write_profiles(solution: Solution, path) -> None:
                     var(f"{k}_last", ("z",), s.last_state[k], "", f"{k} at t_end (last good state)")
             if s.extra:       # a non-local model's extra fields at the faces (z_face)
                 f.extra_fields = ",".join(s.extra)
-                f.createDimension("z_face", len(s.z) - 1)
-                var("z_face", ("z_face",), 0.5 * (s.z[1:] + s.z[:-1]), "d", "face heights")
+                faces = 0.5 * (s.z[1:] + s.z[:-1])
+                if next(iter(s.extra.values())).shape[-1] == len(s.z):   # a periodic grid
+                    faces = s.z + 0.5 * (s.z[1] - s.z[0])
+                f.createDimension("z_face", len(faces))
+                var("z_face", ("z_face",), faces, "d", "face heights")
                 for k, v in s.extra.items():
                     var(k, ("t", "z_face"), v, "", f"extra field {k} at the faces")
             f.data_sha256 = _file_hash(f)[1]

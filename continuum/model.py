@@ -177,14 +177,19 @@ class ShearCellModel:
         state ``y``: floats, or arrays (nt,) for states stacked as ``y`` (nt, size).
         ``stresses(phis, u_z, w_z) -> (T, S)``: the stresses at the stress points (default
         the rheology's flux functions; a model with an extra field passes its own)."""
-        g = self.grid
-        phi, u, w = self.stacked_fields(y)
-        phis, uz, wz = g.at_stress_points(phi, u, w)
-        T, S = (stresses or self.rheo.stresses)(phis, uz, wz)
-        out = {
-            "w_max": np.max(np.abs(w), axis=-1),
-            "mass": phi @ g.weights,
-            "dissipation": stress_power(T, S, uz, wz) @ g.stress_weights,
-            "chi_max": np.max(chi(self.rheo.mat, phis, uz, wz), axis=-1),
-        }
-        return {k: float(v) if np.ndim(v) == 0 else v for k, v in out.items()}
+        return field_diagnostics(self.grid, self.rheo, *self.stacked_fields(y), stresses)
+
+
+def field_diagnostics(g, rheo, phi, u, w, stresses=None):
+    """|w|max, mass (3.11), dissipation (B 3) integrated over z, max chi (A 18) of the fields
+    (phi, u, w) on the nodes of grid ``g`` (stacked along leading axes: arrays), the
+    stresses ``stresses(phis, u_z, w_z)`` (default ``rheo``'s flux functions)."""
+    phis, uz, wz = g.at_stress_points(phi, u, w)
+    T, S = (stresses or rheo.stresses)(phis, uz, wz)
+    out = {
+        "w_max": np.max(np.abs(w), axis=-1),
+        "mass": phi @ g.weights,
+        "dissipation": stress_power(T, S, uz, wz) @ g.stress_weights,
+        "chi_max": np.max(chi(rheo.mat, phis, uz, wz), axis=-1),
+    }
+    return {k: float(v) if np.ndim(v) == 0 else v for k, v in out.items()}

@@ -44,8 +44,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
-from continuum.face_field import FaceFieldModel, face_laplacian
-from continuum.grid import gradient, to_stress_points
+from continuum.face_field import FaceFieldModel
+from continuum.grid import face_laplacian, gradient, to_stress_points
 from continuum.rates import transport_rates
 from continuum.rheology import _icidr_sqrt_pressure
 from icidr import forms
@@ -75,7 +75,7 @@ def fluidity_rates(Y, gf, grec, q, A, T0):
     T, S = fluidity_stresses(p, u_z, w_z, gf)
     R = transport_rates(Y, Z, T, S, grec)
     rate = np.sqrt(u_z * u_z + w_z * w_z)
-    G = np.sqrt(p) / T0 * (A * A * face_laplacian(gf, grec.h) + rate - rate / g_loc * gf)
+    G = np.sqrt(p) / T0 * (A * A * face_laplacian(gf, grec) + rate - rate / g_loc * gf)
     return R, G
 
 
@@ -84,6 +84,7 @@ class FluidityModel(FaceFieldModel):
 
     rheology = "fluidity"
     field = "g"
+    periodic = True
 
     def read_parameters(self, mat) -> None:
         self.A, self.T0 = float(mat.fluidity_A), float(mat.fluidity_T0)

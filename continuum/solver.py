@@ -19,6 +19,8 @@ import numpy as np
 
 from continuum import fluctuation_energy, nonlocal_fluidity  # noqa: F401  (register models)
 from continuum.face_field import MODELS
+from continuum.forced_cell import ForcedCellModel
+from continuum.grid import GRIDS
 from continuum.integrators import STEPPERS, resolve
 from continuum.model import ShearCellModel
 from continuum.trackers import BlowUp, Diagnostics, Outputs, Progress, Run
@@ -48,7 +50,10 @@ class Solution:
 def model_from_case(case):
     """The model of ``continuum.rheology`` built from the case: a registered model with an
     extra field (:data:`continuum.face_field.MODELS`: the non-local fluidity, the
-    fluctuation energy) or :class:`ShearCellModel` for a local rheology."""
+    fluctuation energy) or :class:`ShearCellModel` for a local rheology; on the periodic
+    grid the forced cell (:class:`continuum.forced_cell.ForcedCellModel`)."""
+    if getattr(GRIDS[case.continuum.scheme], "periodic", False):
+        return ForcedCellModel.from_case(case)
     return MODELS.get(case.continuum.rheology, ShearCellModel).from_case(case)
 
 

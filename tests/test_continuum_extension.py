@@ -47,7 +47,10 @@ def test_a_tracker_can_stop_a_run():
     assert list(sol.t) == [0.0, 0.5, 1.0] and sol.t_end == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize("scheme", list(GRIDS))
+WALLED = [s for s, g in GRIDS.items() if not getattr(g, "periodic", False)]  # shear cell's
+
+
+@pytest.mark.parametrize("scheme", WALLED)
 def test_grid_interpolation_is_the_schemes_own(scheme):
     """FD: exact for linear functions (piecewise linear); Chebyshev: exact for polynomials
     of degree < n (the collocation polynomial)."""
@@ -98,7 +101,18 @@ def test_walls_declared_per_field_and_wall_round_trip():
         Walls(n, u_top=1.0)                       # the shear cell is Walls.shear_cell
 
 
-@pytest.mark.parametrize("scheme", list(GRIDS))
+def test_periodic_interpolation_wraps():
+    """The periodic grid: node values at the nodes, the mean of the last and the first
+    node half a cell past the last (z = H - h/2), period H."""
+    g = GRIDS["periodic"](30.0, 12)
+    vals = np.random.default_rng(1).random((2, 12))
+    out = g.interpolate(vals, np.array([0.0, g.z[5], 30.0 - g.h / 2, 30.0 + g.z[3]]))
+    assert np.allclose(out[:, 0], vals[:, 0]) and np.allclose(out[:, 1], vals[:, 5])
+    assert np.allclose(out[:, 2], 0.5 * (vals[:, -1] + vals[:, 0]))
+    assert np.allclose(out[:, 3], vals[:, 3])
+
+
+@pytest.mark.parametrize("scheme", WALLED)
 def test_pack_unpack_round_trip(scheme):
     m = ShearCellModel.from_case(small(f"continuum.scheme={scheme}"))
     y = np.random.default_rng(0).random(m.size)

@@ -77,6 +77,16 @@ def nodal_from_gradient(w, Z, g):
     return out
 
 
+def face_laplacian(f, g):
+    """f_zz at the faces, f_z = 0 at both walls (ghost faces mirror the first ones: the
+    walls are symmetry planes where a scalar is even)."""
+    out = np.empty_like(f)
+    out[1:-1] = f[2:] - 2 * f[1:-1] + f[:-2]
+    out[0] = f[1] - f[0]
+    out[-1] = f[-2] - f[-1]
+    return out / (g.h * g.h)
+
+
 class FDGrid(Grid, scheme="fd", record=FDRecord, compiled=True,
              doc="finite differences, flux form"):
     """Uniform nodes with faces between them; the interface of :mod:`continuum.grid`."""
