@@ -106,16 +106,17 @@ def _kolmogorov(args) -> int:
                         "fit --out` directory)")
     out = writable_dir(args.out or "icidr_kolmogorov")
     with errors.run_failures():
-        s = run_kolmogorov(case, out, fit_dir=args.fit, progress=_progress(args, "kolmogorov"),
-                           workers=args.workers, repeats=args.repeats, dask=args.dask)
-    fb, cr = s["force_balance"], s["creep"]
+        res = run_kolmogorov(case, out, fit_dir=args.fit,
+                             progress=_progress(args, "kolmogorov"), workers=args.workers,
+                             repeats=args.repeats, dask=args.dask)
+    fb, cr = res.force_balance, res.creep
     fb_text = (f"chi^2 = {fb['chi2']:.1f}/{fb['dof']} (p = {fb['p_value']:.3f})" if fb else
                "not tested (fewer than 3 repeats)")
-    print(f"icidr kolmogorov: {'steady' if s['steady'] else 'DRIFTS'}; force balance "
+    print(f"icidr kolmogorov: {'steady' if res.steady else 'DRIFTS'}; force balance "
           f"{fb_text}; creep where |tau|/p < mu_s: "
           + (f"{cr['rate']:.5f} +- {cr['rate_se']:.5f} ({cr['bins']} bins)" if cr["bins"]
              else "no sub-yield bins") + f"\nicidr kolmogorov: report in {out / 'report.md'}")
-    return job_exit("icidr kolmogorov", s, errors.OK)
+    return job_exit("icidr kolmogorov", res, errors.OK)
 
 
 def _invert(args) -> int:
@@ -144,14 +145,14 @@ def _rank(args) -> int:
             print(f"icidr rank: {opt} {d}: not a directory", file=sys.stderr)
             return errors.BAD_INPUT
     with errors.run_failures():
-        s = run_rank(case, out, fit_dir=args.fit, kolmo_dir=args.kolmogorov,
-                     map_dir=args.map, invert=not args.no_invert, progress=not args.quiet,
-                     workers=args.workers, repeats=args.repeats, dask=args.dask)
-    best = min((r for r in s["rows"] if not r["in_sample"]), key=lambda r: r["statistic"])
-    print(f"icidr rank: {len(s['rows'])} rows; lowest T out of sample: {best['model']} "
+        res = run_rank(case, out, fit_dir=args.fit, kolmo_dir=args.kolmogorov,
+                       map_dir=args.map, invert=not args.no_invert, progress=not args.quiet,
+                       workers=args.workers, repeats=args.repeats, dask=args.dask)
+    best = res.lowest_out_of_sample()
+    print(f"icidr rank: {len(res.rows)} rows; lowest T out of sample: {best['model']} "
           f"({best['source']}, {best['state']}) T = {best['statistic']:.1f}, "
           f"{best['verdict']}\nicidr rank: table in {out / 'models.md'}")
-    return job_exit("icidr rank", s, errors.OK)
+    return job_exit("icidr rank", res, errors.OK)
 
 
 def _loop(args) -> int:
@@ -161,13 +162,13 @@ def _loop(args) -> int:
     case = case_from_args(args)
     out = writable_dir(args.out or "icidr_loop")
     with errors.run_failures():
-        s = run_loop(case, out, progress=_progress(args, "loop"), workers=args.workers,
-                     repeats=args.repeats, dask=args.dask)
-    for lab, st in s["statistics"].items():
-        print(f"icidr loop: {lab}: {s['paper_criterion'][lab]}; statistical verdict "
+        res = run_loop(case, out, progress=_progress(args, "loop"), workers=args.workers,
+                       repeats=args.repeats, dask=args.dask)
+    for lab, st in res.statistics.items():
+        print(f"icidr loop: {lab}: {res.paper_criterion[lab]}; statistical verdict "
               f"{vd.verdict_line(st)}")
     print(f"icidr loop: report in {out / 'loop.md'}")
-    return job_exit("icidr loop", s, errors.OK)
+    return job_exit("icidr loop", res, errors.OK)
 
 
 def _paper(args) -> int:
@@ -204,10 +205,10 @@ def _beyond(args) -> int:
         raise CaseError(f"--parts {args.parts!r}: allowed are {', '.join(PARTS)}")
     out = writable_dir(args.out or "icidr_beyond")
     with errors.run_failures():
-        s = run_beyond(out, parts=parts, progress=_progress(args, "beyond"),
-                       workers=args.workers, fit_dir=args.fit, dask=args.dask)
+        res = run_beyond(out, parts=parts, progress=_progress(args, "beyond"),
+                         workers=args.workers, fit_dir=args.fit, dask=args.dask)
     print(f"icidr beyond: report in {out / 'report.md'}")
-    return job_exit("icidr beyond", s, errors.OK)
+    return job_exit("icidr beyond", res, errors.OK)
 
 
 def _map(args) -> int:
@@ -228,10 +229,10 @@ def _map(args) -> int:
                      "steady.restart)"))
     out = writable_dir(args.out or "icidr_map")
     with errors.run_failures():
-        s = run_map(case, out, only=only, steady_from=args.steady_from,
-                    progress=_progress(args, "map"), workers=args.workers, dask=args.dask)
+        res = run_map(case, out, only=only, steady_from=args.steady_from,
+                      progress=_progress(args, "map"), workers=args.workers, dask=args.dask)
     print(f"icidr map: table in {out / 'map.md'}")
-    return job_exit("icidr map", s, errors.OK)
+    return job_exit("icidr map", res, errors.OK)
 
 
 def _smoke(args) -> int:

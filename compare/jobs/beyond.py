@@ -20,7 +20,7 @@ reused):
 from __future__ import annotations
 
 import json
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +31,27 @@ from compare.cg.ensemble_profiles import repeat_frames, repeat_profiles
 from compare.jobs.job import TRANSIENT, Progress, ensemble
 from compare.stats.relative_error import bin_average
 from icidr.provenance import atomic_path, versions, write_text_atomic
+
+
+@dataclass(frozen=True)
+class BeyondResult:
+    """What ``icidr beyond`` found (:func:`run_beyond`); ``summary``: summary.json as
+    written (part name -> that part's summary, also in ``<part>/summary.json``), every key
+    of it. A part not run is None."""
+
+    out: Path
+    precision: dict | None  # repeats, se_phi_cv_max_t_ge_1, mean_sq_residual_se_t_ge_1, ...
+    slow: dict | None  # rate_dem ± rate_dem_se, rate_icidr_run, rate_quasi_static, ...
+    residual: dict | None  # rows: the k = 1 residual modes per DEM and material
+    repeats_failed: list  # <part>/dem/<repeat> of the failed and damaged repeats
+    failures: dict  # <part>/dem/<repeat> -> its first problem
+    summary: dict
+
+    @classmethod
+    def from_summary(cls, out, summary: dict) -> "BeyondResult":
+        bad = {k: v for part in summary.values() for k, v in part.get("failures", {}).items()}
+        return cls(Path(out), summary.get("precision"), summary.get("slow"),
+                   summary.get("residual"), list(bad), bad, summary)
 
 
 def phi_control_variate(runs: list[Profiles], phi0: float) -> dict:
@@ -399,8 +420,9 @@ PARTS = {"precision": ("fig8_precision", precision), "slow": ("fig8_slow", slow)
 
 
 def run_beyond(out_dir, *, parts=("precision", "slow"), progress=True, workers=None,
-               cases=None, fit_dir=None, dask=None) -> dict:
-    """Run the parts (module doc) into ``out_dir/<part>/``; report.md, summary.json."""
+               cases=None, fit_dir=None, dask=None) -> BeyondResult:
+    """Run the parts (module doc) into ``out_dir/<part>/``; report.md, summary.json;
+    -> :class:`BeyondResult`."""
     from icidr.case import load_case, packaged_case
 
     say = Progress.of(progress, "beyond")
@@ -415,11 +437,11 @@ def run_beyond(out_dir, *, parts=("precision", "slow"), progress=True, workers=N
                                  **kw)
         write_text_atomic(out / name / "summary.json", json.dumps(summary[name], indent=1))
         lines += [f"## {name} (case `{case_name}`)", "", *body]
-    bad = {k: v for name in parts for k, v in summary[name].get("failures", {}).items()}
-    if bad:
-        lines += ["## Failed and damaged repeats (left out)", "", *(f"- {v}" for v in
-                                                                  bad.values()), ""]
+    result = BeyondResult.from_summary(out, summary)
+    if result.failures:
+        lines += ["## Failed and damaged repeats (left out)", "",
+                  *(f"- {v}" for v in result.failures.values()), ""]
     lines += ["Versions: " + ", ".join(f"{k} {v}" for k, v in versions().items()), ""]
     write_text_atomic(out / "report.md", "\n".join(lines))
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
-    return {**summary, "repeats_failed": list(bad), "failures": bad}
+    return result

@@ -52,6 +52,33 @@ PROFILE_COLUMNS = ("z", "phi", "phi_se", "u", "u_se", "Tg", "Tg_se", "p", "p_se"
                    "tau_se", "shear_rate", "shear_rate_se")
 
 
+@dataclass(frozen=True)
+class KolmogorovResult:
+    """What ``icidr kolmogorov`` found (:func:`run_kolmogorov`); ``summary``: summary.json
+    as written, every key of it."""
+
+    out: Path
+    steady: bool  # the drift tests of ``icidr fit`` pass (Bonferroni)
+    force_balance: dict | None  # chi2, dof, p_value, tau_bar, tau_bar_se (None: < 3 repeats)
+    force_balance_with_acceleration: dict | None  # the same with the measured d(rho u)/dt
+    creep: dict  # bins, rate, rate_se, ... where the DEM's |tau|/p < mu_s
+    local: dict  # the local prediction's p, tau_bar, plug_fraction
+    drift_p: dict  # drift test -> p-value
+    repeats_ok: int
+    repeats_failed: list  # names of the failed and damaged repeats
+    failures: dict  # repeat name -> its first problem
+    complete: bool  # COMPLETE written (no repeat failed)
+    summary: dict
+
+    @classmethod
+    def from_summary(cls, out, summary: dict, complete: bool = False) -> "KolmogorovResult":
+        return cls(Path(out), bool(summary["steady"]), summary.get("force_balance"),
+                   summary.get("force_balance_with_acceleration"), dict(summary["creep"]),
+                   dict(summary["local"]), dict(summary.get("drift_p", {})),
+                   int(summary.get("repeats_ok", 0)), list(summary.get("repeats_failed", [])),
+                   dict(summary.get("failures", {})), complete, summary)
+
+
 # ---------------------------------------------------------------- force balance
 
 def balance_profile(phi, h: float, F: float, k: float, rho: float = 1.0) -> np.ndarray:
@@ -443,9 +470,10 @@ def report(case, m: Measured, loc: Local, bal: BalanceTest, cr: dict, mat, sourc
 
 
 def run_kolmogorov(case, out_dir, *, fit_dir=None, progress=True, workers=None,
-                   repeats=None, dask=None) -> dict:
+                   repeats=None, dask=None) -> KolmogorovResult:
     """Ensemble (prepare, steady with the forcing), profiles, force balance, local
-    prediction; profiles.csv, profiles.png, report.md, summary.json, COMPLETE."""
+    prediction; profiles.csv, profiles.png, report.md, summary.json, COMPLETE;
+    -> :class:`KolmogorovResult`."""
     from compare.cg.integrity import steady_series_damage
     from compare.jobs.job import STEADY, Progress, complete, ensemble
 
@@ -503,6 +531,6 @@ def run_kolmogorov(case, out_dir, *, fit_dir=None, progress=True, workers=None,
                "timings_s": timings,
                "case": case.to_toml()}
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float))
-    complete(out, None, "icidr kolmogorov", problems=failed)
+    done = complete(out, None, "icidr kolmogorov", problems=failed)
     say(f"report {out / 'report.md'}")
-    return summary
+    return KolmogorovResult.from_summary(out, summary, done)

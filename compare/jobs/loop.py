@@ -13,9 +13,35 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from compare.stats.forward import PARAMS
+
+
+@dataclass(frozen=True)
+class LoopResult:
+    """What ``icidr loop`` found (:func:`run_loop`); ``summary``: loop.json as written, every
+    key of it (the loop writes no COMPLETE of its own: the directory's is validate's)."""
+
+    out: Path
+    fitted_material: dict  # mu_s, mu_d, I0, phi_c, a of the steady fit
+    fit_params: dict | None  # the fit's Table 1 values (None: not constrained)
+    statistics: dict  # material label -> its statistical test (T, p_value, verdict, ...)
+    paper_criterion: dict  # material label -> the paper's criterion line (None: no run)
+    errors: dict  # material label -> why iCIDR did not run or was not evaluated
+    validate_verdict: str  # icidr validate's paper criterion for the case's material
+    repeats_failed: list  # names of the failed and damaged repeats (fit/... and transient)
+    failures: dict  # repeat name -> its first problem
+    summary: dict
+
+    @classmethod
+    def from_summary(cls, out, summary: dict) -> "LoopResult":
+        return cls(Path(out), dict(summary["fitted_material"]), summary.get("fit_params"),
+                   dict(summary["statistics"]), dict(summary["paper_criterion"]),
+                   dict(summary.get("errors", {})), summary["validate_verdict"],
+                   list(summary.get("repeats_failed", [])), dict(summary.get("failures", {})),
+                   summary)
 
 
 def icidr_rows(case, out: Path, fitted: dict, nz: int) -> dict:
@@ -114,8 +140,8 @@ def fit_and_transient_failures(fit_summary: dict, transient_failures: dict,
 
 
 def run_loop(case, out_dir, *, progress=True, workers=None, repeats=None,
-             fit_summary=None, dask=None) -> dict:
-    """``icidr loop`` (module doc): loop.md, loop.json, fitted/; -> the summary.
+             fit_summary=None, dask=None) -> LoopResult:
+    """``icidr loop`` (module doc): loop.md, loop.json, fitted/; -> :class:`LoopResult`.
     ``fit_summary``: an ``icidr fit`` summary to use instead of running the fit."""
     from compare.jobs.job import TRANSIENT, Progress, ensemble
     from compare.jobs.table1 import run_fit
@@ -160,4 +186,4 @@ def run_loop(case, out_dir, *, progress=True, workers=None, repeats=None,
                **fit_and_transient_failures(fit_summary, transient.failures, unfinished)}
     write_text_atomic(out / "loop.json", json.dumps(summary, indent=1, default=float))
     say(f"report: {out / 'loop.md'}")
-    return summary
+    return LoopResult.from_summary(out, summary)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +41,33 @@ CSV_COLUMNS = ("state", "model", "source", "parameters", "statistic", "statistic
                "delta_statistic", "delta_statistic_sd", "p_value", "verdict", "T_phi",
                "T_u", "T_w", "in_sample")
 T0_SENSITIVITY = (0.003, 0.1)
+
+
+@dataclass(frozen=True)
+class RankResult:
+    """What ``icidr rank`` found (:func:`run_rank`); ``summary``: models.json as written,
+    every key of it (rank writes no COMPLETE: the directory's is validate's)."""
+
+    out: Path
+    rows: list  # one dict a model row and state (the columns of models.csv, and "label")
+    global_test: dict  # model row label -> its global test over the map states ({}: no --map)
+    local: dict  # the local parameters mu_s, mu_d, I0, phi_c, a every row shares
+    local_source: str
+    kolmogorov_fit: dict | None  # A, A_se, ... of the forced cell (None: no --kolmogorov)
+    repeats_failed: list  # names of the failed and damaged repeats
+    failures: dict  # repeat name -> its first problem
+    summary: dict
+
+    @classmethod
+    def from_summary(cls, out, summary: dict) -> "RankResult":
+        return cls(Path(out), list(summary["rows"]), dict(summary.get("global_test", {})),
+                   dict(summary["local"]), summary["local_source"],
+                   summary.get("kolmogorov_fit"), list(summary.get("repeats_failed", [])),
+                   dict(summary.get("failures", {})), summary)
+
+    def lowest_out_of_sample(self) -> dict:
+        """The row of lowest statistic T among those whose parameters saw no transient."""
+        return min((r for r in self.rows if not r["in_sample"]), key=lambda r: r["statistic"])
 
 
 def kolmogorov_fit(kolmo_dir, material: dict):
@@ -218,8 +246,8 @@ def _figure(path, data, preds: dict, kfit, kmeas):
 
 
 def run_rank(case, out_dir, *, fit_dir=None, kolmo_dir=None, map_dir=None, invert=True,
-             progress=True, workers=None, repeats=None, dask=None) -> dict:
-    """The ranking (module doc); returns the summary written to models.json."""
+             progress=True, workers=None, repeats=None, dask=None) -> RankResult:
+    """The ranking (module doc); -> :class:`RankResult` (its ``summary`` is models.json)."""
     progress = Progress.of(progress, "rank")
     from compare.jobs.invert import checked_transient_data, steady_fit_material
     from compare.stats.verdict import compare_materials
@@ -275,7 +303,7 @@ def run_rank(case, out_dir, *, fit_dir=None, kolmo_dir=None, map_dir=None, inver
                "case": case.to_toml()}
     write_text_atomic(out / "models.json", json.dumps(summary, indent=1, default=float))
     progress(f"report {out / 'models.md'}")
-    return summary
+    return RankResult.from_summary(out, summary)
 
 
 def _map(base, map_dir: Path, local, A, T0s, tlaw, progress, dask=None):

@@ -24,6 +24,7 @@ never reject: the smallest p is 0.00195). Outputs: ``map.md``,
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +35,29 @@ PHI0 = (0.76, 0.78, 0.80)
 AMPLITUDES = {"half": (0.08, 0.05), "paper": (0.16, 0.1)}
 TALL = {"cell.H": 60.0, "dem.n_particles": 1800, "continuum.t_end": 80.0,
         "continuum.output_times": [0.0, 2.0, 4.0, 8.0, 12.0, 20.0, 40.0, 80.0]}
+
+
+@dataclass(frozen=True)
+class MapResult:
+    """What ``icidr map`` found (:func:`run_map`); ``summary``: summary.json as written,
+    every key of it (the map writes no COMPLETE of its own: each state's is validate's)."""
+
+    out: Path
+    states: list  # one dict a state: its statistical verdict, p_value, statistic, ...
+    global_test: dict  # the global test over the states: verdict, statistic, p_value, ...
+    repeats_failed: list  # <state>/<repeat> of the failed and damaged repeats
+    failures: dict  # <state>/<repeat> -> its first problem
+    summary: dict
+
+    @property
+    def global_verdict(self) -> str:
+        return self.global_test["verdict"]
+
+    @classmethod
+    def from_summary(cls, out, summary: dict) -> "MapResult":
+        return cls(Path(out), list(summary["states"]), dict(summary["global_test"]),
+                   list(summary.get("repeats_failed", [])), dict(summary.get("failures", {})),
+                   summary)
 
 
 def states(base) -> dict:
@@ -62,7 +86,9 @@ def _row(name, case, s) -> dict:
 
 
 def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, workers=None,
-            dask=None) -> dict:
+            dask=None) -> MapResult:
+    """Every state (``only``: these) as an ``icidr validate`` run in ``out_dir/<state>/``,
+    the global test, map.md, map.csv, map.png, summary.json; -> :class:`MapResult`."""
     from compare.jobs.job import Progress
     from compare.jobs.validate import validate
 
@@ -91,10 +117,10 @@ def run_map(base, out_dir, *, only=None, steady_from=None, progress=True, worker
         bool(bad) + [f"- {v}\n" for v in bad.values()]))
     write_text_atomic(out / "map.csv", csv(rows))
     figure(rows, out / "map.png")
-    write_text_atomic(out / "summary.json", json.dumps(
-        {"states": rows, "global_test": glob, "repeats_failed": list(bad), "failures": bad},
-        indent=1, default=float))
-    return {"states": rows, "global_test": glob, "repeats_failed": list(bad), "failures": bad}
+    summary = {"states": rows, "global_test": glob, "repeats_failed": list(bad),
+               "failures": bad}
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=float))
+    return MapResult.from_summary(out, summary)
 
 
 def global_result(dirs, base) -> dict:
