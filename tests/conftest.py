@@ -50,3 +50,40 @@ def small_validate(tmp_path_factory):
     assert rc in (0, 1)
     assert is_complete(out)
     return out
+
+
+VERDICTS = {"consistent", "inconsistent", "too few repeats"}  # compare.stats.consistency
+
+
+def returned_by(monkeypatch, module: str, name: str) -> list:
+    """Record what the job ``module.name`` returns (e.g. to its command): the list fills
+    with one result a finished call."""
+    import importlib
+
+    mod = importlib.import_module(module)
+    job = getattr(mod, name)
+    got = []
+
+    def recorded(*args, **kwargs):
+        got.append(job(*args, **kwargs))
+        return got[-1]
+
+    monkeypatch.setattr(mod, name, recorded)
+    return got
+
+
+def fields_as_stored(result, stored: dict) -> set:
+    """Assert that every field of a job's result object named like a key of its stored
+    summary file holds that key's value (compared as JSON: NaN equals NaN) and that
+    ``result.summary`` has the stored keys; -> the names compared."""
+    import dataclasses
+    import json
+
+    def js(x):
+        return json.dumps(x, default=float, sort_keys=True)
+
+    assert set(result.summary) == set(stored)
+    names = {f.name for f in dataclasses.fields(result)} & set(stored)
+    for n in names:
+        assert js(getattr(result, n)) == js(stored[n]), n
+    return names

@@ -52,14 +52,16 @@ def test_beyond_chain_on_a_tiny_case(tmp_path):
     case = load_case(None, TINY)
     s = run_beyond(tmp_path, parts=("precision", "slow"), progress=False, workers=2,
                    cases={"precision": case, "slow": case})
-    pr = s["precision"]
+    assert s.residual is None and s.repeats_failed == [] and set(s.summary) == {"precision",
+                                                                                 "slow"}
+    pr = s.precision
     assert pr["repeats"] == 3 and np.isfinite(pr["se_phi_cv_max_t_ge_1"])
     assert {"phi", "u", "w", "expected frac |t|>3"} <= set(pr["x_strip_max_z"])
     assert all(np.isfinite(v) for v in pr["mean_sq_residual_se_t_ge_1"].values())
     sl = run_beyond(tmp_path, parts=("slow",), progress=False,
-                    cases={"slow": case})["slow"]
+                    cases={"slow": case}).slow
     rs = run_beyond(tmp_path / "r", parts=("residual",), progress=False, workers=2,
-                    cases={"residual": case})["residual"]
+                    cases={"residual": case}).residual
     assert [r["dem"] for r in rs["rows"]] == ["N = 250", "N = 250, half amplitude",
                                               "N = 1000"]
     assert all(np.isfinite(r["modes"]["u"][-1]["sin"]) for r in rs["rows"])
@@ -79,8 +81,8 @@ def test_validation_map_on_a_tiny_case_reuses_steady_states(tmp_path):
     measure(base, tmp_path / "fit", progress=False, workers=2)  # the steady runs of a fit
     s = run_map(base, tmp_path / "map", only={"phi0_0.78_half", "phi0_0.80_paper"},
                 steady_from=tmp_path / "fit", progress=False, workers=2)
-    assert [r["state"] for r in s["states"]] == ["phi0_0.78_half", "phi0_0.80_paper"]
-    for r in s["states"]:
+    assert [r["state"] for r in s.states] == ["phi0_0.78_half", "phi0_0.80_paper"]
+    for r in s.states:
         assert np.isfinite(r["worst_relative_error"]) and r["repeats"] == 3
     run = json.loads((tmp_path / "map" / "phi0_0.78_half" / "dem" / "repeat_000" /
                       "run.json").read_text())
@@ -89,10 +91,10 @@ def test_validation_map_on_a_tiny_case_reuses_steady_states(tmp_path):
     assert (tmp_path / "map" / "map.png").exists() and "phi0_0.78_half" in \
         (tmp_path / "map" / "map.md").read_text()
     # the global test sums the states' T (repeat k flipped in both together)
-    g = s["global_test"]
+    g = s.global_test
     assert g["n_states"] == 2 and g["repeats"] == ["repeat_000", "repeat_001", "repeat_002"]
-    assert g["statistic"] == pytest.approx(sum(r["statistic"] for r in s["states"]), rel=1e-9)
-    assert g["verdict"] == "too few repeats" and g["n_patterns"] == 8
+    assert g["statistic"] == pytest.approx(sum(r["statistic"] for r in s.states), rel=1e-9)
+    assert g["verdict"] == s.global_verdict == "too few repeats" and g["n_patterns"] == 8
 
 
 def test_residual_modes_recover_a_known_coherent_departure():

@@ -8,7 +8,7 @@ from compare.jobs.kolmogorov import (PROFILE_COLUMNS, Measured, balance_profile,
                                 force_balance, local_prediction, profiles_csv)
 from continuum.rheology import Material
 from icidr.case import load_case, packaged_case
-from conftest import SMALL_DEM, TINY_DEM, as_sets
+from conftest import SMALL_DEM, TINY_DEM, as_sets, fields_as_stored, returned_by
 
 H, NB = 30.0, 15
 K = 2 * np.pi / H
@@ -112,10 +112,14 @@ TINY = as_sets({**TINY_DEM, "dem.repeats": 3, "dem.steady_time": 6.0,
                 "forcing.amplitude": 0.1})
 
 
-def test_icidr_kolmogorov_end_to_end_at_tiny_size(tmp_path, capsys):
+def test_icidr_kolmogorov_end_to_end_at_tiny_size(tmp_path, capsys, monkeypatch):
+    import json
+
+    from compare.jobs.kolmogorov import KolmogorovResult
     from icidr.cli import main as icidr_main
     from icidr.provenance import is_complete
 
+    got = returned_by(monkeypatch, "compare.jobs.kolmogorov", "run_kolmogorov")
     out = tmp_path / "k"
     args = ["kolmogorov", "--out", str(out), "--quiet", "--workers", "1"]
     for s in TINY:
@@ -126,9 +130,19 @@ def test_icidr_kolmogorov_end_to_end_at_tiny_size(tmp_path, capsys):
         assert (out / f).exists(), f
     head = (out / "profiles.csv").read_text().splitlines()[0].split(",")
     assert head == list(PROFILE_COLUMNS)
-    s = __import__("json").loads((out / "summary.json").read_text())
+    s = json.loads((out / "summary.json").read_text())
     assert s["repeats_ok"] == 3 and s["force_balance"]["dof"] == 2  # 3 bins
     assert "force balance chi^2" in capsys.readouterr().out
+    # the typed result the command read: the summary's values, COMPLETE written
+    res = got[0]
+    assert isinstance(res, KolmogorovResult) and res.out == out and res.complete is True
+    assert fields_as_stored(res, s) == {
+        "steady", "force_balance", "force_balance_with_acceleration", "creep", "local",
+        "drift_p", "repeats_ok", "repeats_failed", "failures"}
+    assert isinstance(res.steady, bool) and res.repeats_ok == 3 and res.repeats_failed == []
+    assert res.force_balance["dof"] == 2 and np.isfinite(res.force_balance["chi2"])
+    assert 0 <= res.force_balance["p_value"] <= 1 and np.isfinite(res.local["p"])
+    assert set(res.drift_p) and all(0 <= p <= 1 for p in res.drift_p.values())
     # an unforced case is refused in one line, before any run
     assert icidr_main(args[:-2] + ["--set", "forcing.amplitude=0.0"]) == 2
 

@@ -4,16 +4,18 @@ repeats: no LAMMPS rerun)."""
 import csv
 import json
 
-from conftest import SMALL, copy_run, validate
+import numpy as np
+from conftest import SMALL, VERDICTS, copy_run, fields_as_stored, returned_by, validate
 
-from compare.jobs.rank import CSV_COLUMNS
+from compare.jobs.rank import CSV_COLUMNS, RankResult
 from icidr.cli import main as icidr_main
 from icidr.provenance import is_complete
 
 THREE = [s for s in SMALL if not s.startswith("dem.repeats")] + ["dem.repeats=3"]
 
 
-def test_icidr_rank_on_stored_repeats(tmp_path):
+def test_icidr_rank_on_stored_repeats(tmp_path, monkeypatch):
+    got = returned_by(monkeypatch, "compare.jobs.rank", "run_rank")
     d = tmp_path / "v"
     assert validate(d, "--set", "dem.repeats=3") in (0, 1)
     before = (d / "summary.json").read_bytes()
@@ -32,6 +34,21 @@ def test_icidr_rank_on_stored_repeats(tmp_path):
     assert abs(v["rows"][0]["statistic"] - val["statistic"]) < 1e-6 * abs(val["statistic"])
     # a non-local row differs from iCIDR (the comparison can tell models apart)
     assert any(abs(float(r["delta_statistic"])) > 0 for r in rows[1:])
+    # the typed result the command read: models.json's values
+    res = got[0]
+    assert isinstance(res, RankResult) and res.out == d
+    assert fields_as_stored(res, v) == {"rows", "global_test", "local", "local_source",
+                                        "kolmogorov_fit", "repeats_failed", "failures"}
+    assert res.kolmogorov_fit is None and res.global_test == {} and res.repeats_failed == []
+    assert res.local_source == "the case's [material]" and len(res.rows) == 7
+    assert all(r["verdict"] in VERDICTS and np.isfinite(r["statistic"]) for r in res.rows)
+    best = res.lowest_out_of_sample()
+    assert best["statistic"] == min(r["statistic"] for r in res.rows)
+    # an in-sample row of lower T is never the out-of-sample answer
+    fitted = dict(best, in_sample=True, statistic=best["statistic"] - 1.0)
+    other = RankResult.from_summary(d, dict(v, rows=v["rows"] + [fitted]))
+    assert other.lowest_out_of_sample()["in_sample"] is False
+    assert other.lowest_out_of_sample()["statistic"] == best["statistic"]
 
 
 def test_icidr_rank_refuses_a_missing_directory(small_validate, tmp_path, capsys):

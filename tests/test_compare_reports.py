@@ -228,13 +228,14 @@ def test_loop_puts_table_1_and_the_fitted_material_side_by_side(tmp_path):
                  fit_summary={"material": fitted, "params": fitted})
     md = (tmp_path / "loop.md").read_text()
     assert "Table 1 (case)" in md and "fitted (steady DEM)" in md and "| a | 0.314 | 0.25 |" in md
-    assert set(s["statistics"]) == {"Table 1 (case)", "fitted (steady DEM)"}
-    assert all(v["verdict"] == "too few repeats" for v in s["statistics"].values())
+    assert set(s.statistics) == {"Table 1 (case)", "fitted (steady DEM)"}
+    assert all(v["verdict"] == "too few repeats" for v in s.statistics.values())
+    assert s.fitted_material["a"] == 0.25 and s.errors == {}
     assert (tmp_path / "fitted" / "icidr_nz41.nc").exists()
     bad = dict(fitted, phi_c=0.7)  # below phi0 = 0.78: iCIDR cannot run it
     s = run_loop(case, tmp_path, progress=False, workers=1,
                  fit_summary={"material": bad, "params": bad})
-    assert "fitted (steady DEM)" in s["errors"]
+    assert "fitted (steady DEM)" in s.errors and s.paper_criterion["fitted (steady DEM)"] is None
     assert "not evaluated" in (tmp_path / "loop.md").read_text()
 
 

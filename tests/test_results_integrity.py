@@ -21,7 +21,7 @@ from icidr.case import load_case, packaged_case
 from icidr.cli import main as icidr_main
 from icidr.provenance import COMPLETE, is_complete
 
-from conftest import SMALL, copy_run, validate
+from conftest import SMALL, VERDICTS, copy_run, fields_as_stored, returned_by, validate
 from test_reliability import one_line
 
 CASE = load_case(packaged_case("fig8_validate"), SMALL)
@@ -281,8 +281,11 @@ def _small(command, *argv):
     return icidr_main(args + list(argv))
 
 
-def test_map_exits_3_naming_the_first_damage(base, tmp_path, capsys):
+def test_map_exits_3_naming_the_first_damage(base, tmp_path, capsys, monkeypatch):
     """Item 4: before, `icidr map` exited 0 with no message (map.md said "repeats 1")."""
+    from compare.jobs.validation_map import MapResult
+
+    got = returned_by(monkeypatch, "compare.jobs.validation_map", "run_map")
     out = tmp_path / "map"
     shutil.copytree(base, out / "phi0_0.78_paper")  # the state is the small case itself
     _truncate(out / "phi0_0.78_paper/dem/repeat_001")
@@ -293,6 +296,20 @@ def test_map_exits_3_naming_the_first_damage(base, tmp_path, capsys):
     assert ("icidr map: failed: 1 repeat(s) failed or damaged (phi0_0.78_paper/repeat_001)"
             f", the result is on the others; first: phi0_0.78_paper/{FIRST}") in err
     assert f"phi0_0.78_paper/{FIRST}" in (out / "map.md").read_text()
+    # the typed result the command read its exit code from: summary.json's values
+    res = got[0]
+    stored = json.loads((out / "summary.json").read_text())
+    assert isinstance(res, MapResult) and res.out == out
+    assert fields_as_stored(res, stored) == {"states", "global_test", "repeats_failed",
+                                             "failures"}
+    assert res.repeats_failed == ["phi0_0.78_paper/repeat_001"]
+    assert res.failures["phi0_0.78_paper/repeat_001"].startswith(f"phi0_0.78_paper/{FIRST}")
+    (st,) = res.states
+    assert st["state"] == "phi0_0.78_paper" and st["repeats"] == 1
+    assert st["statistical_verdict"] in VERDICTS | {"n/a"}
+    assert np.isfinite(st["worst_relative_error"])
+    assert res.global_verdict == stored["global_test"]["verdict"]
+    assert res.global_verdict in VERDICTS | {"not computed"}
 
 
 def test_loop_exits_3_for_a_damaged_transient_or_fit_repeat(base, tmp_path, capsys,
@@ -308,34 +325,57 @@ def test_loop_exits_3_for_a_damaged_transient_or_fit_repeat(base, tmp_path, caps
     monkeypatch.setattr(compare.jobs.table1, "run_fit", lambda case, out, **k:
                         compare.jobs.table1.FitResult.from_summary(out, dict(fit)))
     monkeypatch.setattr(compare.cg.integrity, "unfinished_fit_repeats", lambda *a: [])
+    from compare.jobs.loop import LoopResult
+
+    got = returned_by(monkeypatch, "compare.jobs.loop", "run_loop")
     d = copy_run(base, tmp_path)
     assert _small("loop", "fig8_validate", "--out", str(d)) == 0  # intact: a result
+    res = got[-1]  # the typed result the command read: loop.json's values
+    stored = json.loads((d / "loop.json").read_text())
+    assert isinstance(res, LoopResult) and res.out == d
+    assert fields_as_stored(res, stored) == {
+        "fitted_material", "fit_params", "statistics", "paper_criterion", "errors",
+        "validate_verdict", "repeats_failed", "failures"}
+    assert res.repeats_failed == [] and res.errors == {}
+    assert set(res.statistics) == set(res.paper_criterion) == {"Table 1 (case)",
+                                                                "fitted (steady DEM)"}
+    assert all(st["verdict"] in VERDICTS for st in res.statistics.values())
+    assert res.validate_verdict == json.loads((d / "summary.json").read_text())["verdict"]
     fit["damaged_repeats"] = ["phi0_0.7800/repeat_001/series.csv: line 70: 10 of 13 columns"]
     capsys.readouterr()
     assert _small("loop", "fig8_validate", "--out", str(d)) == 3
     assert ("icidr loop: failed: 1 repeat(s) failed or damaged (fit/phi0_0.7800/repeat_001)"
             ", the result is on the others; first: fit/phi0_0.7800/repeat_001/series.csv: "
             "line 70") in capsys.readouterr().err
+    assert got[-1].repeats_failed == ["fit/phi0_0.7800/repeat_001"]
     del fit["damaged_repeats"]
     _truncate(d / "dem/repeat_001")
     assert _small("loop", "fig8_validate", "--out", str(d)) == 3
     assert f"(repeat_001), the result is on the others; first: {FIRST}" in \
         capsys.readouterr().err
+    assert got[-1].repeats_failed == ["repeat_001"]
+    assert got[-1].failures["repeat_001"].startswith(FIRST)
 
 
 def test_beyonds_dem_path_runs_the_damage_check(base, tmp_path):
     """Item 4: before, a truncated dump ended `icidr beyond` with "internal error:
     ValueError: all input arrays must have the same shape"; now it is named and left out,
     and the exit rule gives 3."""
-    from compare.jobs.beyond import run_beyond
+    from compare.jobs.beyond import BeyondResult, run_beyond
     from compare.cli import job_exit
 
     shutil.copytree(base / "dem", tmp_path / "slow" / "dem")
     _truncate(tmp_path / "slow/dem/repeat_001")
     s = run_beyond(tmp_path, parts=("slow",), progress=False, cases={"slow": CASE})
-    assert s["repeats_failed"] == ["slow/dem/repeat_001"]
-    assert s["failures"]["slow/dem/repeat_001"].startswith(FIRST)
-    assert s["slow"]["repeats"] == 1
+    assert isinstance(s, BeyondResult) and s.out == tmp_path
+    assert s.repeats_failed == ["slow/dem/repeat_001"]
+    assert s.failures["slow/dem/repeat_001"].startswith(FIRST)
+    assert s.slow["repeats"] == 1 and s.precision is None and s.residual is None
+    stored = json.loads((tmp_path / "summary.json").read_text())
+    assert fields_as_stored(s, stored) == {"slow"}
+    # the failures come from the parts' summaries: the same from the stored file
+    again = BeyondResult.from_summary(tmp_path, stored)
+    assert again.failures == s.failures and again.repeats_failed == s.repeats_failed
     assert FIRST in (tmp_path / "report.md").read_text()
     assert job_exit("icidr beyond", s, 0) == 3
 
