@@ -31,17 +31,6 @@ _GROUP = 5         # columns 5 positions apart share no row (a column reaches +-
 _REACH = 2.0
 
 
-def face_divergence(kappa, F, h):
-    """(kappa F_z)_z at the faces: fluxes at the interior nodes between faces, none at the
-    walls; ``kappa`` at the interior nodes (N - 2)."""
-    q = kappa * (F[1:] - F[:-1]) / h
-    out = np.empty_like(F)
-    out[1:-1] = q[1:] - q[:-1]
-    out[0] = q[0]
-    out[-1] = -q[-1]
-    return out / h
-
-
 MODELS: dict = {}   # continuum.rheology name -> its model class (registered by subclassing)
 
 
@@ -66,7 +55,7 @@ class FaceFieldModel:
             raise ValueError(f"continuum.rheology = {rheology.name!r} needs continuum.scheme "
                              f"= 'fd' (got a {type(grid).__name__})")
         self.base = ShearCellModel(grid, rheology, u_top)
-        self.grid, self.rheo, self.n = grid, rheology, grid.n
+        self.grid, self.rheo, self.n, self.u_top = grid, rheology, grid.n, float(u_top)
         self.extra_fields = (self.field,)
         self.read_parameters(rheology.mat)
         self.nb = self.base.size
@@ -86,7 +75,7 @@ class FaceFieldModel:
         :meth:`initial_face` on ``grid``), without the shear cell's walls, state and
         Jacobian: for another geometry (:class:`continuum.forced_cell.ForcedCellModel`)."""
         eq = cls.__new__(cls)
-        eq.grid, eq.rheo, eq.n = grid, rheology, grid.n
+        eq.grid, eq.rheo, eq.n, eq.u_top = grid, rheology, grid.n, 1.0
         eq.read_parameters(rheology.mat)
         return eq
 

@@ -39,8 +39,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from continuum.face_field import FaceFieldModel, face_divergence
-from continuum.grid import gradient, to_stress_points
+from continuum.face_field import FaceFieldModel
+from continuum.grid import (between_faces, face_centred_difference, face_divergence,
+                            face_pair_mean, gradient, to_stress_points)
 from continuum.rates import transport_rates
 from continuum.rheology import _icidr_sqrt_pressure
 from icidr import forms
@@ -66,14 +67,10 @@ def temperature_rates(Y, F, grec, q, c, alpha, K, lam):
     R = transport_rates(Y, Z, T, S, grec)
     W = T * u_z + S * w_z
     Gamma = M * Psi * p * s + 3 * w_z * p
-    h = grec.h
-    kappa = K * Y[0][1:-1] * np.sqrt(0.5 * (F[1:] + F[:-1]))
-    wf = 0.5 * (Y[2][1:] + Y[2][:-1])
-    Fz = np.empty_like(F)
-    Fz[1:-1] = F[2:] - F[:-2]
-    Fz[0] = F[1] - F[0]
-    Fz[-1] = F[-1] - F[-2]
-    G = (face_divergence(kappa, F, h) + W - Gamma) / (lam * phis) - wf * Fz / (2 * h)
+    kappa = K * between_faces(Y[0], grec) * np.sqrt(face_pair_mean(F, grec))
+    wf = to_stress_points(Y[2], grec)
+    Fz = face_centred_difference(F, grec)
+    G = (face_divergence(kappa, F, grec) + W - Gamma) / (lam * phis) - wf * Fz / (2 * grec.h)
     return R, G
 
 
@@ -89,6 +86,7 @@ class TemperatureModel(FaceFieldModel):
 
     rheology = "temperature"
     field = "Tg"
+    periodic = True
 
     def read_parameters(self, mat) -> None:
         self.c, self.alpha = float(mat.temperature_c), float(mat.temperature_alpha)
@@ -108,6 +106,6 @@ class TemperatureModel(FaceFieldModel):
         (``dem.keep_fluctuations``), so its temperature starts at the steady one, not at
         the local equilibrium of the perturbed velocities."""
         phis = self.grid.to_stress_points(phi)
-        mean = np.full_like(phis, self.base.u_top / self.grid.H)
+        mean = np.full_like(phis, self.u_top / self.grid.H)
         return local_temperature(phis, mean, np.zeros_like(phis), self.rheo.params,
                                  self.c, self.alpha)

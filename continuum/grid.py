@@ -66,9 +66,30 @@ def nodal_from_gradient(w, Z, g):
     return RECORDS[type(g)].nodal_from_gradient(w, Z, g)
 
 
+# A model's extra field at the faces (continuum.face_field): FD and periodic grids.
 def face_laplacian(f, g):
-    """f_zz of a field at the faces (a model's extra field; FD and periodic grids)."""
+    """f_zz at the faces."""
     return RECORDS[type(g)].face_laplacian(f, g)
+
+
+def face_divergence(kappa, F, g):
+    """(kappa F_z)_z at the faces, kappa at the points between faces."""
+    return RECORDS[type(g)].face_divergence(kappa, F, g)
+
+
+def between_faces(f, g):
+    """Node values at the points between faces."""
+    return RECORDS[type(g)].between_faces(f, g)
+
+
+def face_pair_mean(F, g):
+    """The mean of the two faces about each point between faces."""
+    return RECORDS[type(g)].face_pair_mean(F, g)
+
+
+def face_centred_difference(F, g):
+    """F_{k+1} - F_{k-1} at the faces (one-sided at walls), not divided by the spacing."""
+    return RECORDS[type(g)].face_centred_difference(F, g)
 
 
 def grid_from_case(case):

@@ -26,7 +26,7 @@ def _model(**over):
     return c, m, m.initial_state(InitialField.from_case(c))
 
 
-@pytest.mark.parametrize("rheology", ["icidr", "fluidity"])
+@pytest.mark.parametrize("rheology", ["icidr", "fluidity", "temperature"])
 def test_uniform_shear_is_an_exact_steady_state_without_force(rheology):
     """F = 0: u = z/H, phi = phi0, w = 0 (and g = g_loc) is a discrete steady state of the
     periodic cell to round-off; with F > 0 it is not (the force acts)."""
@@ -36,11 +36,12 @@ def test_uniform_shear_is_an_exact_steady_state_without_force(rheology):
     assert np.abs(m.rhs(0.0, y0)[m.n:2 * m.n]).max() > 1e-3
 
 
-@pytest.mark.parametrize("nz", [60, 61])
-def test_complex_step_jacobian_matches_finite_differences(nz):
+@pytest.mark.parametrize("nz, rheology", [(60, "fluidity"), (61, "fluidity"),
+                                          (61, "temperature")])
+def test_complex_step_jacobian_matches_finite_differences(nz, rheology):
     """The ring colouring (N a multiple of 5 or not) gives the whole Jacobian, wrap-around
-    entries included."""
-    _, m, y0 = _model(continuum__rheology="fluidity", continuum__nz=nz)
+    entries included (the temperature model with conduction: its widest stencil)."""
+    _, m, y0 = _model(continuum__rheology=rheology, continuum__nz=nz, material__temperature_K=1.0)
     y = y0 + 1e-3 * np.sin(np.arange(y0.size))
     J = m.jacobian(0.0, y).toarray()
     eps = 1e-6
@@ -110,6 +111,11 @@ def test_transient_forced_cell_conserves_mass_and_writes_its_fields(tmp_path):
     np.testing.assert_array_equal(back.extra["g"], sol.extra["g"])
 
 
-def test_a_model_not_written_for_the_periodic_grid_is_refused():
+def test_a_model_not_written_for_the_periodic_grid_is_refused(monkeypatch):
+    """A registered model whose equations are written for the shear cell only
+    (``periodic = False``) is refused on the periodic grid by name."""
+    from continuum.face_field import MODELS
+
+    monkeypatch.setattr(MODELS["temperature"], "periodic", False)
     with pytest.raises(CaseError, match=r"continuum.rheology = 'temperature'.*'fluidity'"):
         model_from_case(_case(continuum__rheology="temperature"))

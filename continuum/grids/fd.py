@@ -87,6 +87,37 @@ def face_laplacian(f, g):
     return out / (g.h * g.h)
 
 
+def face_divergence(kappa, F, g):
+    """(kappa F_z)_z at the faces: fluxes at the interior nodes between faces, none at the
+    walls; ``kappa`` at the interior nodes (N - 2, :func:`between_faces`)."""
+    q = kappa * (F[1:] - F[:-1]) / g.h
+    out = np.empty_like(F)
+    out[1:-1] = q[1:] - q[:-1]
+    out[0] = q[0]
+    out[-1] = -q[-1]
+    return out / g.h
+
+
+def between_faces(f, g):
+    """Node values at the points between faces (the interior nodes, N - 2)."""
+    return f[1:-1]
+
+
+def face_pair_mean(F, g):
+    """The mean of the two faces on either side of each interior node (N - 2)."""
+    return 0.5 * (F[1:] + F[:-1])
+
+
+def face_centred_difference(F, g):
+    """F_{k+1} - F_{k-1} at the faces (one-sided, F_{k+1} - F_k, at the two wall faces),
+    not divided by the spacing."""
+    Fz = np.empty_like(F)
+    Fz[1:-1] = F[2:] - F[:-2]
+    Fz[0] = F[1] - F[0]
+    Fz[-1] = F[-1] - F[-2]
+    return Fz
+
+
 class FDGrid(Grid, scheme="fd", record=FDRecord, compiled=True,
              doc="finite differences, flux form"):
     """Uniform nodes with faces between them; the interface of :mod:`continuum.grid`."""

@@ -72,6 +72,29 @@ def face_laplacian(f, g):
     return (_up(f) - 2 * f + _down(f)) / (g.h * g.h)
 
 
+def face_divergence(kappa, F, g):
+    """(kappa F_z)_z at the faces: the flux at node i between faces i-1/2 and i+1/2,
+    ``kappa`` at the nodes (:func:`between_faces`)."""
+    q = kappa * (F - _down(F)) / g.h
+    return (_up(q) - q) / g.h
+
+
+def between_faces(f, g):
+    """Node values at the points between faces (every node: node i between face i-1/2 and
+    i+1/2)."""
+    return f
+
+
+def face_pair_mean(F, g):
+    """The mean of the faces on either side of each node."""
+    return 0.5 * (F + _down(F))
+
+
+def face_centred_difference(F, g):
+    """F_{k+1} - F_{k-1} at the faces, not divided by the spacing."""
+    return _up(F) - _down(F)
+
+
 class PeriodicGrid(Grid, scheme="periodic", record=PeriodicRecord,
                    doc="finite differences on the periodic Lees-Edwards cell, no walls: "
                    "the forced cell of [forcing]"):
