@@ -99,7 +99,9 @@ def cmd_stability(args) -> int:
     from continuum.stability import stability_table
 
     case = case_from_args(args)
-    tab = stability_table(case)
+    name = case.continuum.rheology
+    extra = name not in ("muI", "icidr")          # a model with an extra field
+    tab = stability_table(case, ("muI", "icidr") + ((name,) if extra else ()))
     chi, Lm, Li = tab["chi"], tab["Lambda_muI"], tab["Lambda_icidr"]
     gi = tab["growth_icidr"].max(axis=1)
     ill = chi > 0
@@ -109,11 +111,22 @@ def cmd_stability(args) -> int:
     print(f"iCIDR: Lambda = Re lambda/xi^2 at xi = 1e4 at most {Li.max():.2g} (~0: bounded "
           f"growth); max Re lambda over xi in [{tab['xi'][0]:g}, {tab['xi'][-1]:g}]: "
           f"{gi.max():.3g}")
+    if extra:
+        Le, ge = tab[f"Lambda_{name}"], tab[f"growth_{name}"]
+        at = {x: ge[:, np.argmin(np.abs(tab["xi"] - x))].max() for x in (1e3, 1e4)}
+        fields = tab[f"fields_{name}"]
+        print(f"{name} ({len(fields)} fields: {', '.join(fields)}): Lambda at xi = 1e4 at "
+              f"most {Le.max():.2g}; max Re lambda over xi in [{tab['xi'][0]:g}, "
+              f"{tab['xi'][-1]:g}]: {ge.max():.3g} (at xi = 1e3: {at[1e3]:.4g}, "
+              f"1e4: {at[1e4]:.4g})")
     if args.out:
         out = writable_dir(args.out)
         rows = [{"z": float(z), "chi": float(a), "Lambda_muI": float(b),
                  "Lambda_icidr": float(c), "max_growth_icidr": float(d)}
                 for z, a, b, c, d in zip(tab["z"], chi, Lm, Li, gi)]
+        if extra:
+            for r, a, b in zip(rows, tab[f"Lambda_{name}"], tab[f"growth_{name}"].max(axis=1)):
+                r.update({f"Lambda_{name}": float(a), f"max_growth_{name}": float(b)})
         write_text_atomic(out / "stability.csv", _csv(rows))
         print(f"wrote {out / 'stability.csv'}")
     return 0

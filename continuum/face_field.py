@@ -75,17 +75,30 @@ class FaceFieldModel:
             raise ValueError(f"continuum.rheology = {rheology.name!r} needs continuum.scheme "
                              f"= 'fd' (got a {type(grid).__name__})")
         self.base = ShearCellModel(grid, rheology, u_top)
-        self.grid, self.rheo, self.n = grid, rheology, grid.n
-        self.extra_fields = (self.field,)
-        self.read_parameters(rheology.mat)
+        self._bind(grid, rheology)
         self.nb = self.base.size
         self.size = self.nb + grid.n - 1
         self.unknown = self.base.unknown
         self._groups, self._rows = self._colouring()
 
+    def _bind(self, grid, rheology) -> None:
+        self.grid, self.rheo, self.n = grid, rheology, grid.n
+        self.extra_fields = (self.field,)
+        self.read_parameters(rheology.mat)
+
     @classmethod
     def from_case(cls, case):
         return cls(grid_from_case(case), rheology_from_case(case))
+
+    @classmethod
+    def rates_only(cls, grid, rheology):
+        """The model's pointwise part on ``grid`` (an FD grid): :meth:`face_rates`,
+        :meth:`face_stresses`, :meth:`local_face`, without the solver's machinery (no base
+        model, walls, Jacobian colouring or compiled kernel). What
+        :mod:`continuum.stability` linearises on its local patches."""
+        self = cls.__new__(cls)
+        self._bind(grid, rheology)
+        return self
 
     # -- state ------------------------------------------------------------------------------
     def full(self, y, dtype=None):
@@ -113,6 +126,12 @@ class FaceFieldModel:
 
     def initial_face(self, phi, u, w):
         """F at the faces of the initial fields (its local equilibrium)."""
+        raise NotImplementedError
+
+    def local_face(self, phis, u_z, w_z):
+        """F in local equilibrium with (phi, u_z, w_z) at the faces: its uniform steady value,
+        where F's rate vanishes for uniform fields (the base state of
+        :func:`continuum.stability.patch_symbol`)."""
         raise NotImplementedError
 
     def initial_state(self, field):

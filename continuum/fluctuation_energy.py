@@ -102,6 +102,10 @@ class TemperatureModel(FaceFieldModel):
         return temperature_stresses(phis, u_z, w_z, F, self.rheo.params, self.c,
                                     self.alpha)[4:]
 
+    def local_face(self, phis, u_z, w_z):
+        """Tg = c Psi^alpha p_iCIDR (5.6), where W = Gamma (module doc)."""
+        return local_temperature(phis, u_z, w_z, self.rheo.params, self.c, self.alpha)
+
     def initial_face(self, phi, u, w):
         """Tg of the steady shear the perturbation is put on (mean shear u_top/H, w = 0):
         the DEM keeps its steady fluctuations when the initial velocity field is imposed
@@ -109,5 +113,4 @@ class TemperatureModel(FaceFieldModel):
         the local equilibrium of the perturbed velocities."""
         phis = self.grid.to_stress_points(phi)
         mean = np.full_like(phis, self.base.u_top / self.grid.H)
-        return local_temperature(phis, mean, np.zeros_like(phis), self.rheo.params,
-                                 self.c, self.alpha)
+        return self.local_face(phis, mean, np.zeros_like(phis))

@@ -95,7 +95,11 @@ class FluidityModel(FaceFieldModel):
         return fluidity_stresses(local_state(phis, u_z, w_z, self.rheo.params)[0], u_z, w_z, F)
 
     def initial_face(self, phi, u, w):
-        return local_state(*self.grid.at_stress_points(phi, u, w), self.rheo.params)[1]
+        return self.local_face(*self.grid.at_stress_points(phi, u, w))
+
+    def local_face(self, phis, u_z, w_z):
+        """g_loc = Psi sqrt(p)/M (module doc)."""
+        return local_state(phis, u_z, w_z, self.rheo.params)[1]
 
 
 def steady_fluidity(tau, p, mat, A: float, h: float, *, tol: float = 1e-12,

@@ -14,6 +14,27 @@ i.e. a_1 = T_phi/phi, a_2 = S_phi/phi, Gamma = [[T_uz, T_wz], [S_uz, S_wz]]/phi 
 here from the rheology's own flux functions and their exact derivatives
 (:meth:`continuum.rheology.Rheology.flux_derivatives`), not from the printed (A 10).
 The model is ill-posed where Re lambda ~ Lambda xi^2 with Lambda > 0.
+
+**Models with an extra field** (``continuum.rheology = "fluidity"``, ``"temperature"``,
+:mod:`continuum.face_field`): their fourth field F (g, Tg) carries its own spatial
+operators (g_zz; (kappa Tg_z)_z and w Tg_z), written only in the model's discrete
+:meth:`~continuum.face_field.FaceFieldModel.face_rates`, so a pointwise symbol would need a
+second, hand-made copy of them. :func:`patch_symbol` instead linearises the model's own
+right-hand side (the one the solver integrates) on Fourier modes: about the uniform state
+(phi, u_z, w_z uniform, w = w0 + w_z (z - z0), F = its local equilibrium
+:meth:`~continuum.face_field.FaceFieldModel.local_face`, g = g_loc, Tg = c Psi^alpha p of
+(5.6)), on a patch of nodes of spacing h = eta/xi (centred stencils), the response at the
+patch's centre to exp(i xi z) in each field, by the complex step (exact derivatives, as for
+the flux derivatives above). A translation-invariant stencil applied to a Fourier mode returns
+the mode times its discrete symbol, which is the continuous one with xi replaced by
+sin(eta)/h, 2 sin(eta/2)/h (both xi (1 + O(eta^2))); at eta = 1e-3 the eigenvalues agree
+with (A 4) to ~1e-7 (tests/test_continuum_stability.py), with no grid and no xi range limit.
+The lower-order terms that (A 4) leaves out of the conservation-law rows (the advective
+-w_z phi', -u_z w', -w_z w': the symbol at xi = 0 of those rows) are taken off, so that for
+a local rheology the patch symbol IS (A 4) (``lower_order=True`` keeps them); the extra
+field's row is kept whole: its relaxation (zeroth order) is part of its principal part.
+Many base states are done in one evaluation: patches side by side, each centre seeing only
+its own patch.
 """
 
 from __future__ import annotations
@@ -21,6 +42,10 @@ from __future__ import annotations
 import numpy as np
 
 from continuum.rheology import Material, Rheology
+
+PATCH, CENTRE = 9, 4    # nodes per patch; the stencils of node and face 4 stay inside it
+ETA = 1e-3              # xi h on the patch (module doc)
+_CSTEP = 1e-30
 
 
 def symbol(rheo: Rheology, phi, u_z, w_z, xi, w=0.0):
@@ -52,7 +77,10 @@ def growth_rate(rheo: Rheology, phi, u_z, w_z, xi, w=0.0):
     return np.linalg.eigvals(symbol(rheo, phi, u_z, w_z, xi, w)).real.max(axis=-1)
 
 
-def leading_coefficient(rheo: Rheology, phi, u_z, w_z, xi_large: float = 1e4):
+XI_LARGE = 1e4     # where Lambda = Re lambda/xi^2 is read
+
+
+def leading_coefficient(rheo: Rheology, phi, u_z, w_z, xi_large: float = XI_LARGE):
     """Lambda = lim Re lambda/xi^2, estimated at ``xi_large`` (Lambda > 0: ill-posed)."""
     return growth_rate(rheo, phi, u_z, w_z, np.array([xi_large]))[..., 0] / xi_large ** 2
 
@@ -70,8 +98,87 @@ def lambda_plus_mu_i(mat: Material, phi, u_z, w_z):
     return 0.5 * (-tr + np.sqrt(tr * tr - 4 * det))
 
 
+class PatchModel:
+    """A model's right-hand side as :func:`patch_symbol` evaluates it: ``fields`` (3 for a
+    local rheology, 4 with an extra field), :meth:`rates` on a grid and the extra field's
+    local equilibrium, for ``continuum.rheology`` = ``name`` with the material ``mat``."""
+
+    def __init__(self, name: str, mat: Material):
+        from continuum.rheology import RHEOLOGIES
+        from continuum.solver import MODELS
+
+        self.name, self.rheo = name, RHEOLOGIES[name](mat)
+        self.face_model = MODELS.get(name)
+        self.fields = 3 if self.face_model is None else 4
+
+    def rates(self, grid, Y, F):
+        """(node rates (3, N), F's rate or None): :func:`continuum.rates.rates` for a local
+        rheology, the model's own ``face_rates`` otherwise."""
+        if self.face_model is None:
+            from continuum.rates import rates
+
+            return rates(Y, grid.params, self.rheo.params), None
+        return self.face_model.rates_only(grid, self.rheo).face_rates(Y, F)
+
+    def local_face(self, grid, phis, u_z, w_z):
+        return self.face_model.rates_only(grid, self.rheo).local_face(phis, u_z, w_z)
+
+
+def patch_symbol(model: PatchModel, phi, u_z, w_z, xi, w=0.0, *, eta: float = ETA,
+                 lower_order: bool = False):
+    """The symbol (n_states, n_xi, f, f) of ``model`` (f = ``model.fields``, order phi, u, w,
+    F) about the uniform states (phi, u_z, w_z, w) (1-D arrays, broadcast), from the model's
+    own right-hand side on patches of spacing eta/xi (module doc). For a local rheology it is
+    (A 4) to O(eta^2)."""
+    from continuum.fd import FDGrid
+
+    phi, u_z, w_z, w = (np.ravel(a) for a in np.broadcast_arrays(
+        *(np.asarray(x, dtype=float) for x in (phi, u_z, w_z, w))))
+    xi = np.atleast_1d(np.asarray(xi, dtype=float))
+    B, nf, P = phi.size, model.fields, PATCH
+    out = np.empty((B, xi.size, nf, nf), dtype=complex)
+    node = np.arange(B) * P + CENTRE                   # each patch's centre node and face
+    off = np.arange(P) - CENTRE                        # node offsets from the centre (in h)
+    for k, x in enumerate(xi):
+        h = eta / x
+        grid = FDGrid((P * B - 1) * h, P * B, "centred")
+        zl = np.tile(off * h, B)
+        zf = np.tile((off + 0.5) * h, B)[:-1]
+        Y = np.stack((np.repeat(phi, P), np.repeat(u_z, P) * zl,
+                      np.repeat(w, P) + np.repeat(w_z, P) * zl))
+        F = (np.repeat(model.local_face(grid, phi, u_z, w_z), P)[:-1] if nf == 4
+             else np.zeros(P * B - 1))
+        phase = np.array([1.0, 1.0, 1.0, np.exp(0.5j * eta)])[:nf, None]
+
+        def response(f, v):
+            """J v at the centres (nf, B), v (real) the perturbation of field f."""
+            Yc, Fc = Y.astype(complex), F.astype(complex)
+            if f < 3:
+                Yc[f] += 1j * _CSTEP * v
+            else:
+                Fc += 1j * _CSTEP * v
+            R, G = model.rates(grid, Yc, Fc)
+            rows = [R[i, node] for i in range(3)] + ([G[node]] if nf == 4 else [])
+            return np.array(rows).imag / _CSTEP
+
+        for f in range(nf):
+            mode = np.exp(1j * x * (zl if f < 3 else zf))
+            col = (response(f, mode.real) + 1j * response(f, mode.imag)) / phase
+            if not lower_order:                          # (A 4)'s conservation-law rows
+                col[:3] -= response(f, np.ones_like(mode.real))[:3]
+            out[:, k, :, f] = col.T
+    return out
+
+
+def patch_growth_rate(model: PatchModel, phi, u_z, w_z, xi, w=0.0, **kw):
+    """max Re lambda(xi) over the eigenvalues of :func:`patch_symbol`; (n_states, n_xi)."""
+    return np.linalg.eigvals(patch_symbol(model, phi, u_z, w_z, xi, w, **kw)).real.max(axis=-1)
+
+
 def stability_table(case, rheologies=("muI", "icidr"), xi=None, state=None):
-    """chi and Lambda (and max Re lambda over ``xi``) per model, on the case's initial field
+    """chi and Lambda (and max Re lambda over ``xi``) per model (:func:`growth_rate` of (A 4)
+    for a local rheology, :func:`patch_growth_rate` for one with an extra field, its F in
+    local equilibrium), on the case's initial field
     or on ``state = (phi, u, w)`` given on the nodes of the case's grid (e.g. a run's
     profiles at one output time).
 
@@ -91,9 +198,16 @@ def stability_table(case, rheologies=("muI", "icidr"), xi=None, state=None):
     out = {"z": g.stress_z, "chi": chi(mat, phis, uz, wz), "xi": xi,
            "phi": phis, "u_z": uz, "w_z": wz, "I": mat.Psi(phis)}
     for name in rheologies:
-        r = RHEOLOGIES[name](mat)
-        out[f"Lambda_{name}"] = leading_coefficient(r, phis, uz, wz)
-        out[f"growth_{name}"] = growth_rate(r, phis, uz, wz, xi)   # (n_points, n_xi)
+        model = PatchModel(name, mat)
+        if model.fields == 3:
+            r = RHEOLOGIES[name](mat)
+            out[f"Lambda_{name}"] = leading_coefficient(r, phis, uz, wz)
+            out[f"growth_{name}"] = growth_rate(r, phis, uz, wz, xi)   # (n_points, n_xi)
+            continue
+        big = patch_growth_rate(model, phis, uz, wz, np.append(xi, XI_LARGE))
+        out[f"Lambda_{name}"] = big[:, -1] / XI_LARGE ** 2
+        out[f"fields_{name}"] = ("phi", "u", "w", model.face_model.field)
+        out[f"growth_{name}"] = big[:, :-1]
     return out
 
 
