@@ -21,9 +21,11 @@ at fixed stress ratio (the reading of Kamrin & Koval's steady model, mu given by
 momentum balance) the same equation linearises to the cooperativity length
 xi = A d/sqrt(|mu - mu_s|), which diverges at the yield point as Bouzid et al. (2013)
 measured. The equation is linear in g, so g stays positive (g_loc > 0, g_zz of a minimum
->= 0). The bound on the growth rate of the coupled system grows like 1/T0 (docs/nonlocal.md):
-iCIDR's mu_loc = M(phi) does not depend on the shear rate, so at fixed stress the local
-relaxation is marginal; the model is well-posed for T0 > 0, not uniformly as T0 -> 0.
+>= 0). Well-posed for T0 > 0 (:func:`continuum.stability.patch_symbol`, docs/nonlocal.md):
+about a uniform state max Re lambda(xi) is bounded as xi -> inf; with A > 0 the bound is
+that of (phi, u, w) with g frozen (its A^2 xi^2 term), independent of A and T0; with A = 0
+it tends to iCIDR's as T0 -> 0. The discrete spectra at a non-uniform state grow like 1/T0
+(a lower-order effect of the base's A^2 g_zz/T0).
 
 The stresses are tau_xz = p u_z/g, sigma_zz = -p + p w_z/g, with p iCIDR's (5.1, corrected
 5.6): the compressibility (5.3)-(5.6) is iCIDR's unchanged, only the friction becomes

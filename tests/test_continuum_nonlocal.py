@@ -81,8 +81,7 @@ def test_growth_rate_bounded_under_refinement_where_mu_i_is_ill_posed():
     discrete Jacobian saturates for the fluidity model while mu(I)'s grows like Nz^2
     (measured 0.9, 21, 148, 723 at Nz = 26, 51, 101, 201). Measured for A = 0.7: 1.47,
     1.56 at Nz = 201, 401 with T0 = 0.1; 7.88, 8.82 with T0 = 0.01 -- bounded for T0 > 0,
-    the bound growing like 1/T0 (iCIDR's mu_loc = M(phi) does not depend on the shear
-    rate, so at fixed stress the fluidity's local relaxation is marginal)."""
+    the discrete bound at this state growing like 1/T0 through lower-order terms (below)."""
     def growth(rheology, nz, **over):
         c = FIG8.replace({"continuum.nz": nz, "continuum.rheology": rheology,
                           "initial.kind": "gaussian_w", **over})
@@ -96,6 +95,14 @@ def test_growth_rate_bounded_under_refinement_where_mu_i_is_ill_posed():
     mu = [growth("muI", nz) for nz in (101, 201)]
     assert mu[1] > 3 * mu[0] > 300                        # ill-posed: ~ Nz^2
     assert fl[1] < 1.15 * fl[0] and fl[1] < 2.0           # well-posed: saturates
+    # the 1/T0 is a lower-order effect of this non-uniform base (its g_t = sqrt(p) A^2 g_zz/T0
+    # is 36 and 361): at A = 0 the discrete bound hardly moves with T0 (measured 0.393,
+    # 0.443 at T0 = 0.1, 0.01), and the symbol's xi -> inf bound is T0-independent
+    # (tests/test_continuum_stability.py)
+    fast = growth("fluidity", 201, **{**nl, "material.fluidity_T0": 0.01})
+    local = [growth("fluidity", 201, **{"material.fluidity_A": 0.0, "material.fluidity_T0": T0})
+             for T0 in (0.1, 0.01)]
+    assert fast > 4 * fl[0] and local[1] < 1.3 * local[0] < 0.7
     # the temperature model (measured 0.009, 0.072, 0.122, 0.146 at Nz = 51..401, K = 1)
     te = [growth("temperature", nz, **{"material.temperature_K": 1.0}) for nz in (201, 401)]
     assert te[1] < 1.3 * te[0] and te[1] < 0.5
