@@ -163,7 +163,8 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_converge)
 
     p = sub.add_parser("stability", help="numerical linear stability (appendix A) of a "
-                       "case's initial field for mu(I),Phi(I) and iCIDR")
+                       "case's initial field for mu(I),Phi(I), iCIDR and the case's "
+                       "non-local model (continuum.rheology = fluidity, temperature)")
     add_case_args(p, optional=True, default="fig7_icidr")
     p.set_defaults(func=cmd_stability)
 
