@@ -34,7 +34,9 @@ The lower-order terms that (A 4) leaves out of the conservation-law rows (the ad
 a local rheology the patch symbol IS (A 4) (``lower_order=True`` keeps them); the extra
 field's row is kept whole: its relaxation (zeroth order) is part of its principal part.
 Many base states are done in one evaluation: patches side by side, each centre seeing only
-its own patch.
+its own patch. (The discrete Jacobian of the walled cell at increasing Nz, the other route,
+reaches xi = 1e4 only at h ~ 1e-4, Nz ~ 3e5 for H = 30; it is used instead as the check: about
+the uniform shear (3.10) its eigenvalues converge like h^2 to this symbol's at xi = k pi/H.)
 """
 
 from __future__ import annotations
@@ -130,7 +132,7 @@ def patch_symbol(model: PatchModel, phi, u_z, w_z, xi, w=0.0, *, eta: float = ET
     F) about the uniform states (phi, u_z, w_z, w) (1-D arrays, broadcast), from the model's
     own right-hand side on patches of spacing eta/xi (module doc). For a local rheology it is
     (A 4) to O(eta^2)."""
-    from continuum.fd import FDGrid
+    from continuum.grid import GRIDS
 
     phi, u_z, w_z, w = (np.ravel(a) for a in np.broadcast_arrays(
         *(np.asarray(x, dtype=float) for x in (phi, u_z, w_z, w))))
@@ -141,7 +143,7 @@ def patch_symbol(model: PatchModel, phi, u_z, w_z, xi, w=0.0, *, eta: float = ET
     off = np.arange(P) - CENTRE                        # node offsets from the centre (in h)
     for k, x in enumerate(xi):
         h = eta / x
-        grid = FDGrid((P * B - 1) * h, P * B, "centred")
+        grid = GRIDS["fd"]((P * B - 1) * h, P * B, "centred")
         zl = np.tile(off * h, B)
         zf = np.tile((off + 0.5) * h, B)[:-1]
         Y = np.stack((np.repeat(phi, P), np.repeat(u_z, P) * zl,
