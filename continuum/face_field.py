@@ -55,13 +55,16 @@ class FaceFieldModel:
             raise ValueError(f"continuum.rheology = {rheology.name!r} needs continuum.scheme "
                              f"= 'fd' (got a {type(grid).__name__})")
         self.base = ShearCellModel(grid, rheology, u_top)
-        self.grid, self.rheo, self.n, self.u_top = grid, rheology, grid.n, float(u_top)
-        self.extra_fields = (self.field,)
-        self.read_parameters(rheology.mat)
+        self._bind(grid, rheology, u_top)
         self.nb = self.base.size
         self.size = self.nb + grid.n - 1
         self.unknown = self.base.unknown
         self._groups, self._rows = self._colouring()
+
+    def _bind(self, grid, rheology, u_top: float = 1.0) -> None:
+        self.grid, self.rheo, self.n, self.u_top = grid, rheology, grid.n, float(u_top)
+        self.extra_fields = (self.field,)
+        self.read_parameters(rheology.mat)
 
     @classmethod
     def from_case(cls, case):
@@ -71,13 +74,14 @@ class FaceFieldModel:
 
     @classmethod
     def equations(cls, grid, rheology) -> "FaceFieldModel":
-        """The model's field equations alone (:meth:`face_rates`, :meth:`face_stresses`,
-        :meth:`initial_face` on ``grid``), without the shear cell's walls, state and
-        Jacobian: for another geometry (:class:`continuum.forced_cell.ForcedCellModel`)."""
-        eq = cls.__new__(cls)
-        eq.grid, eq.rheo, eq.n, eq.u_top = grid, rheology, grid.n, 1.0
-        eq.read_parameters(rheology.mat)
-        return eq
+        """The model's field equations alone on ``grid`` (:meth:`face_rates`,
+        :meth:`face_stresses`, :meth:`initial_face`, :meth:`local_face`), without the shear
+        cell's walls, state, Jacobian colouring or compiled kernel: what another geometry
+        (:class:`continuum.forced_cell.ForcedCellModel`) runs and what
+        :mod:`continuum.stability` linearises on its local patches."""
+        self = cls.__new__(cls)
+        self._bind(grid, rheology)
+        return self
 
     # -- state ------------------------------------------------------------------------------
     def full(self, y, dtype=None):
@@ -105,6 +109,12 @@ class FaceFieldModel:
 
     def initial_face(self, phi, u, w):
         """F at the faces of the initial fields (its local equilibrium)."""
+        raise NotImplementedError
+
+    def local_face(self, phis, u_z, w_z):
+        """F in local equilibrium with (phi, u_z, w_z) at the faces: its uniform steady value,
+        where F's rate vanishes for uniform fields (the base state of
+        :func:`continuum.stability.patch_symbol`)."""
         raise NotImplementedError
 
     def initial_state(self, field):
