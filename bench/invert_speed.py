@@ -37,7 +37,7 @@ def main():
           f"{fm.case.continuum.t_end:g}): {one:.2f} s CPU")
     for n_boot in (0, a.bootstrap):
         w0, c0 = time.perf_counter(), time.process_time()
-        s = run_invert(case, a.out, n_boot=n_boot, progress=False)
+        s = run_invert(case, a.out, n_boot=n_boot, progress=False).summary
         wall, cpu = time.perf_counter() - w0, time.process_time() - c0
         label = "invert (Fisher + jackknife errors)" if not n_boot else \
             f"invert --bootstrap {n_boot}"

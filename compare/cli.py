@@ -119,19 +119,24 @@ def _kolmogorov(args) -> int:
 
 
 def _invert(args) -> int:
-    from compare.jobs.invert import run_invert
+    from compare.jobs.invert import check_model, run_invert
 
+    free = [x.strip() for x in args.free.split(",") if x.strip()] if args.free else None
+    check_model(args.model, free)  # before the case: a bad --model is one line, exit 2
     case = case_from_args(args)
     out = writable_dir(args.out or "icidr_validate")
     with errors.run_failures():
-        s = run_invert(case, out, fit_dir=args.fit, n_boot=args.bootstrap, also=args.also,
-                       progress=_progress(args, "invert"), workers=args.workers,
-                       repeats=args.repeats, dask=args.dask)
-    print(f"icidr invert: {s['statistical_verdict']} at the inverted material (T = "
-          f"{s['statistic']:.1f}, p = {s['p_value']:.4f}); not constrained: "
-          f"{', '.join(s['not_constrained']) or 'none'}\nicidr invert: report in "
-          f"{out / 'invert.md'}")
-    return job_exit("icidr invert", s, errors.OK)
+        res = run_invert(case, out, model=args.model, free=free, fit_dir=args.fit,
+                         n_boot=args.bootstrap, also=args.also,
+                         progress=_progress(args, "invert"), workers=args.workers,
+                         repeats=args.repeats, dask=args.dask)
+    fitted = ", ".join(f"{k} = {v:.4g} +- {res.errors[k]:.2g}" for k, v in res.inverted.items()
+                       if k not in res.not_constrained)
+    print(f"icidr invert: {res.statistical_verdict} at the inverted {res.model} parameters (T = "
+          f"{res.statistic:.1f}, p = {res.p_value:.4f}); {fitted or 'none constrained'}; not "
+          f"constrained: {', '.join(res.not_constrained) or 'none'}\nicidr invert: report in "
+          f"{out / ('invert.md' if res.model == 'icidr' else f'invert_{res.model}.md')}")
+    return job_exit("icidr invert", res, errors.OK)
 
 
 def _rank(args) -> int:
@@ -299,6 +304,12 @@ def _invert_parser(sub) -> None:
                    "material is the 'steady fit' column")
     i.add_argument("--also", action="append", default=[], metavar="K=V[,K=V]",
                    help="another material to test, Table 1 with these changes, e.g. a=0.2")
+    i.add_argument("--model", default="icidr", metavar="NAME", help="icidr (default: its "
+                   "local parameters) or a non-local model (fluidity, temperature): its own "
+                   "parameters fitted, the local ones held at the steady fit (--fit)")
+    i.add_argument("--free", default=None, metavar="K[,K]", help="the --model's parameters "
+                   "fitted (default fluidity_A; temperature_inertia), e.g. "
+                   "fluidity_A,fluidity_T0")
     i.set_defaults(func=_invert)
 
 

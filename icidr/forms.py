@@ -44,6 +44,7 @@ class Param:
     ref: str = ""
     check: Callable[[float], bool] | None = None
     allowed: str = ""
+    bounds: tuple[float, float] | None = None  # the range `icidr invert --model` searches
 
 
 @dataclass(frozen=True)
@@ -148,12 +149,12 @@ PARAMS: dict[str, Param] = {
                         "length xi = A d/sqrt(|mu - mu_s|); 0 is iCIDR with a relaxing "
                         "fluidity", "Kamrin & Koval 2012; Henann & Kamrin 2013 (A = 0.48, "
                         "glass beads); README 'Which physics does the DEM need?'",
-                        _nonneg, ">= 0"),
+                        _nonneg, ">= 0", (0.0, 3.0)),
     "fluidity_T0": Param(0.01, "fluidity relaxation time of rheology = 'fluidity' in inertial "
                          "times d sqrt(rho_*/p): t_g = T0 d sqrt(rho_*/p); T0 -> 0 is the "
                          "quasi-static steady model",
                          "Kamrin & Henann 2015 (dynamic form); README 'Which physics does "
-                         "the DEM need?'", _pos, "> 0"),
+                         "the DEM need?'", _pos, "> 0", (1e-4, 1.0)),
     "temperature_c": Param(0.45, "prefactor c of the steady temperature law Tg rho_*/p = "
                            "c I^alpha of rheology = 'temperature' (its equation of state "
                            "p = Tg/(c Psi^alpha))", "icidr fit (temperature_law, 10 "
@@ -164,10 +165,12 @@ PARAMS: dict[str, Param] = {
     "temperature_K": Param(0.0, "conductivity kappa = K rho_* phi d sqrt(Tg) of the "
                            "fluctuation energy (rheology = 'temperature'): its non-local "
                            "strength", "Jenkins & Berzi 2010 (kappa ~ d sqrt(T)); README "
-                           "'Which physics does the DEM need?'", _nonneg, ">= 0"),
+                           "'Which physics does the DEM need?'", _nonneg, ">= 0",
+                           (0.0, 10.0)),
     "temperature_inertia": Param(1.0, "factor lambda of rho_* phi DTg/Dt (1: the physical "
                                  "fluctuation energy; -> 0: iCIDR's instantaneous balance)",
-                                 "README 'Which physics does the DEM need?'", _pos, "> 0"),
+                                 "README 'Which physics does the DEM need?'", _pos, "> 0",
+                                 (0.01, 3.0)),
 }
 
 

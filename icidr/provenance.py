@@ -90,20 +90,22 @@ def is_complete(out_dir: str | os.PathLike) -> bool:
     return (Path(out_dir) / COMPLETE).is_file()
 
 
-def finish_results(out_dir: str | os.PathLike, files, command: str = "") -> None:
-    """Write ``out_dir/COMPLETE`` last: what was written (size, SHA-256) and when."""
+def finish_results(out_dir: str | os.PathLike, files, command: str = "",
+                   mark: str = COMPLETE) -> None:
+    """Write ``out_dir/COMPLETE`` (or ``mark``) last: what was written (size, SHA-256) and
+    when."""
     out = Path(out_dir)
     rows = {}
     for f in files:
         p = Path(f)
         p = p if p.is_absolute() else out / p
-        if p.is_file() and not p.name.startswith(".") and p.name != COMPLETE:
+        if p.is_file() and not p.name.startswith(".") and p.name not in (COMPLETE, mark):
             h = hashlib.sha256()
             with open(p, "rb") as fh:
                 for chunk in iter(lambda: fh.read(1 << 20), b""):
                     h.update(chunk)
             rel = os.path.relpath(p, out)
             rows[rel] = {"bytes": p.stat().st_size, "sha256": h.hexdigest()}
-    write_text_atomic(out / COMPLETE, json.dumps(
+    write_text_atomic(out / mark, json.dumps(
         {"command": command, "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
          "files": rows, "versions": versions()}, indent=1) + "\n")

@@ -1,13 +1,101 @@
 """``icidr invert``: the material fitted to the transient DEM with iCIDR as the forward model
 (:mod:`compare.stats.inversion`), beside the case's, the steady fit's and other materials;
-invert.md, invert.json, material_inverted.toml."""
+invert.md, invert.json, material_inverted.toml.
+
+``--model NAME`` (a registered non-local model, :func:`compare.stats.forward.models`): the
+second route of issue 20. The local parameters stay at the steady fit (``--fit DIR``, else
+the case's [material]; the temperature model's law c, alpha from the fit's
+``temperature_law``) and the model's own parameters (``--free``, default
+:data:`compare.stats.forward.FREE_DEFAULT`) are fitted to the transient by the same
+Gauss-Newton and jackknife; the table compares iCIDR at those local parameters, the model at
+the case's values and at the fitted ones. Files invert_NAME.md, invert_NAME.json,
+material_inverted_NAME.toml; each run's own mark ``COMPLETE_invert[_NAME]`` (the
+directory's ``COMPLETE`` is validate's)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 
-from compare.stats.forward import BOUNDS, PARAMS
+from compare.stats.forward import BOUNDS, FREE_DEFAULT, PARAMS, model_parameters, models
 from compare.stats.inversion import Inversion, bootstrap_refits, invert_data
+
+ICIDR_REFERENCE = "iCIDR (steady fit)"
+
+
+@dataclass
+class InvertResult:
+    """What ``icidr invert`` found (:func:`run_invert`); ``summary``: invert[_NAME].json as
+    written, every key of it."""
+
+    out: Path
+    model: str  # "icidr" (the local parameters) or the non-local model fitted
+    inverted: dict  # parameter -> best fit
+    errors: dict  # parameter -> jackknife SE
+    not_constrained: list
+    statistical_verdict: str  # at the inverted material
+    statistic: float
+    statistic_sd: float
+    p_value: float  # not adjusted for the fitted parameters
+    delta_statistic: float  # T - T(first column: Table 1, or iCIDR at the steady fit)
+    delta_statistic_sd: float
+    converged: bool
+    repeats_failed: list  # names of the failed and damaged repeats
+    failures: dict  # repeat name -> its first problem
+    complete: bool  # its COMPLETE mark written (no repeat failed)
+    summary: dict
+
+    @classmethod
+    def from_summary(cls, out, summary: dict, complete: bool = False) -> "InvertResult":
+        best = summary["statistics"]["transient inversion"]
+        return cls(Path(out), summary.get("model", "icidr"), dict(summary["inverted"]),
+                   dict(summary["inverted_errors_jackknife"]),
+                   list(summary["not_constrained"]), summary["statistical_verdict"],
+                   summary["statistic"], summary["statistic_sd"], summary["p_value"],
+                   best["delta_statistic"], best["delta_statistic_sd"],
+                   bool(summary["converged"]), list(summary.get("repeats_failed", [])),
+                   dict(summary.get("failures", {})), complete, summary)
+
+
+def output_names(model: str = "icidr") -> tuple:
+    """(report, summary, material, mark) file names of ``icidr invert --model model``."""
+    tag = "" if model == "icidr" else f"_{model}"
+    return (f"invert{tag}.md", f"invert{tag}.json", f"material_inverted{tag}.toml",
+            f"COMPLETE_invert{tag}")
+
+
+def check_model(model: str, free=None) -> tuple:
+    """The parameters ``--model model`` fits (``free``, default FREE_DEFAULT or all of
+    iCIDR's); CaseError naming --model or --free, the value and what is allowed."""
+    from icidr.case import CaseError
+
+    allowed = models()
+    if model not in allowed:
+        raise CaseError(f"--model {model!r}: not a model icidr invert fits; allowed: "
+                        f"{', '.join(allowed)}")
+    can = model_parameters(model)
+    names = tuple(free) if free else FREE_DEFAULT.get(model, can)
+    bad = [n for n in names if n not in can]
+    if bad or len(set(names)) != len(names):
+        raise CaseError(f"--free {','.join(names)!r}: --model {model} fits "
+                        f"{', '.join(can)} (each once)")
+    return names
+
+
+def forward_model(case, data, model: str = "icidr", free=None, fixed=None):
+    """The :class:`compare.stats.forward.ForwardModel` of ``--model model``: the case as is
+    for iCIDR, else ``continuum.rheology = model`` with the ``fixed`` [material] values and
+    the ``free`` parameters (:func:`check_model`) as its names."""
+    from compare.stats.forward import ForwardModel
+
+    if model == "icidr":
+        return ForwardModel(case, data)
+    c = case.replace({"continuum.rheology": model,
+                      **{f"material.{k}": float(v) for k, v in (fixed or {}).items()}})
+    return ForwardModel(c, data, names=check_model(model, free))
+
 
 def transient_data(case, out_dir, *, progress=True, workers=None, repeats=None, dask=None):
     """The case's DEM ensemble (run, or reused from ``out_dir/dem`` as ``icidr validate``
@@ -49,8 +137,8 @@ def steady_fit_material(fit_dir):
     return {k: float(s["material"][k]) for k in PARAMS}, s
 
 
-def parse_also(items) -> dict:
-    """``["a=0.2", "mu_s=0.2,mu_d=0.5"]`` -> {label: {name: value}}."""
+def parse_also(items, allowed=PARAMS) -> dict:
+    """``["a=0.2", "mu_s=0.2,mu_d=0.5"]`` -> {label: {name: value}} (names in ``allowed``)."""
     from icidr.case import CaseError
 
     out = {}
@@ -59,9 +147,9 @@ def parse_also(items) -> dict:
         for part in text.split(","):
             k, _, v = part.partition("=")
             k = k.strip()
-            if k not in PARAMS:
+            if k not in allowed:
                 raise CaseError(f"--also {text!r}: unknown parameter {k!r}; allowed: "
-                                f"{', '.join(PARAMS)}")
+                                f"{', '.join(allowed)}")
             try:
                 d[k] = float(v)
             except ValueError:
@@ -99,25 +187,31 @@ def comparison_table(names, columns: dict, stats: dict, alpha) -> list[str]:
     return rows
 
 
-def materials(names, theta_case, theta_inverted, steady, also) -> dict:
+def materials(names, theta_case, theta_inverted, steady, also, model: str = "icidr") -> dict:
     """{label: {parameter: value}}: the case's Table 1, the steady fit (if any), the
-    transient inversion and each ``--also`` variant of Table 1, in that order."""
-    mats = {"Table 1 (case)": dict(zip(names, theta_case))}
-    if steady is not None:
+    transient inversion and each ``--also`` variant of Table 1, in that order. A non-local
+    ``model``: iCIDR at the steady fit (no parameter of its own: :data:`ICIDR_REFERENCE`),
+    the model at the case's values, the inversion, the ``--also`` variants of the case's."""
+    first = "Table 1 (case)" if model == "icidr" else f"{model} (case's [material])"
+    mats = {} if model == "icidr" else {ICIDR_REFERENCE: {}}
+    mats[first] = dict(zip(names, theta_case))
+    if steady is not None and model == "icidr":
         mats["steady fit"] = {k: float(steady[k]) for k in names}
     mats["transient inversion"] = dict(zip(names, theta_inverted))
-    for lab, over in parse_also(also).items():
-        mats[lab] = {**mats["Table 1 (case)"], **over}
+    for lab, over in parse_also(also, names).items():
+        mats[lab] = {**mats[first], **over}
     return mats
 
 
-def _predictions(model, mats: dict):
-    """iCIDR at each material; a material iCIDR cannot run (blow-up, bad case) goes into
-    ``failed`` {label: error}, a row of the report, not a crash."""
+def _predictions(model, mats: dict, others=None):
+    """The forward ``model`` at each material (``others`` {label: forward model} for the
+    columns of another model: the iCIDR reference); a material it cannot run (blow-up, bad
+    case) goes into ``failed`` {label: error}, a row of the report, not a crash."""
     preds, failed = {}, {}
     for lab, m in mats.items():
+        fm = (others or {}).get(lab, model)
         try:
-            preds[lab] = model([m[k] for k in model.names])
+            preds[lab] = fm([m[k] for k in fm.names])
         except Exception as e:
             failed[lab] = repr(e)
     return preds, failed
@@ -146,7 +240,7 @@ def material_columns(names, mats: dict, inv: Inversion, steady_summary) -> dict:
                         f", bootstrap ± {boot_sd[n]:.4f})" if n in boot_sd else ")")
                 cols[lab][n] = txt
         else:
-            cols[lab] = {n: f"{mat[n]:g}" for n in names}
+            cols[lab] = {n: f"{mat[n]:g}" for n in names if n in mat}
     return cols
 
 
@@ -171,13 +265,21 @@ def _interval_and_correlation_rows(inv: Inversion, names) -> list[str]:
 
 
 def invert_markdown(data, model, inv: Inversion, table, stats: dict, failed: dict,
-                    work: dict) -> str:
+                    work: dict, rheology: str = "icidr", fixed=None) -> str:
     """invert.md: the comparison table, the error method, intervals, correlations, the
-    verdict at the inverted material and the work done (``work``: solves and seconds)."""
+    verdict at the inverted material and the work done (``work``: solves and seconds);
+    ``rheology``: the model fitted, ``fixed``: its [material] values held (a non-local
+    model's local parameters)."""
     from compare.stats import verdict as vd
     names = model.names
     at_inv = vd.per_field_markdown(stats["transient inversion"])
-    lines = ["# icidr invert: the material from the transient DEM (iCIDR as forward model)", "",
+    title = ("# icidr invert: the material from the transient DEM (iCIDR as forward model)"
+             if rheology == "icidr" else
+             f"# icidr invert --model {rheology}: its parameters from the transient DEM")
+    held = ([] if not fixed else
+            [f"Fitted: {', '.join(names)} of continuum.rheology = {rheology!r}; held: "
+             + ", ".join(f"{k} = {v:.4g}" for k, v in fixed.items()) + ".", ""])
+    lines = [title, "", *held,
              f"{data.n} DEM repeats, {data.flat().shape[1]} values (phi, u, w at t = "
              f"{', '.join(f'{t:g}' for t in data.t_case)}; the DEM bins). Objective: the "
              "consistency statistic T itself (generalised least squares with the repeats' "
@@ -186,8 +288,8 @@ def invert_markdown(data, model, inv: Inversion, table, stats: dict, failed: dic
              "", *table, "",
              "Inversion errors: **linearised** delete-one jackknife over the repeats (covariance "
              "re-estimated each time, but the refits are linear about the best fit, with its "
-             "Jacobian: no iCIDR solve per deletion; where the mu_d-I0 valley is curved these "
-             "intervals are approximate), Student t_{R-1}, 68.3 % intervals; 'not constrained' "
+             "Jacobian: no solve per deletion; where the objective is curved (iCIDR's mu_d-I0 "
+             "valley) these intervals are approximate), Student t_{R-1}, 68.3 % intervals; 'not constrained' "
              "by the rule of "
              "`compare.stats.profile` (interval does not close inside the bounds, or best fit on a "
              "bound), applied to the quadratic (Gauss-Newton, linearised) chi^2 around the best "
@@ -198,10 +300,10 @@ def invert_markdown(data, model, inv: Inversion, table, stats: dict, failed: dic
              "", "At the inverted material. " + at_inv[0], *at_inv[1:],
              "", *vd.explanation(stats["transient inversion"]), "",
              f"Gauss-Newton: {inv.n_iter} iterations, converged: {inv.converged}; "
-             f"{work['n_fit']} iCIDR solves (nz = {model.case.continuum.nz}) in "
+             f"{work['n_fit']} {rheology} solves (nz = {model.case.continuum.nz}) in "
              f"{work['t_fit']:.1f} s wall. The p-value at the inverted material is not "
-             "adjusted for the 5 fitted parameters (the material was chosen to minimise T on "
-             "these repeats, so it is smaller than a fresh test would give)"
+             f"adjusted for the {len(names)} fitted parameter(s) (the material was chosen to "
+             "minimise T on these repeats, so it is smaller than a fresh test would give)"
              + (f"; bootstrap {work['n_boot']} refits ({len(inv.bootstrap)} succeeded) "
                 f"{model.n_solves - work['n_fit']} solves in {work['t_boot']:.1f} s"
                 if work["n_boot"] else "") + "."]
@@ -258,14 +360,35 @@ def _require_repeats(case, asked: int, *, usable: int | None = None, where=None)
                         f"invert needs compare.min_repeats = {need}")
 
 
-def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
-               workers=None, repeats=None, fit_material=None, dask=None) -> dict:
-    """``icidr invert``: write invert.md, invert.json, material_inverted.toml; -> summary."""
+def steady_local(case, fit_dir=None, fit_material=None):
+    """(the steady fit's [material] or None, its summary or None, the local parameters
+    {PARAMS: value} (the fit's, else the case's), the temperature law {temperature_c,
+    temperature_alpha} (the fit's ``temperature_law``, else the case's), where they come
+    from)."""
+    steady, summary = fit_material, None
+    if steady is None and fit_dir is not None:
+        steady, summary = steady_fit_material(fit_dir)
+    m = case.material
+    local = {k: float(steady[k] if steady is not None else getattr(m, k)) for k in PARAMS}
+    law = (summary or {}).get("temperature_law") or {}
+    tlaw = ({"temperature_c": float(law["c"]), "temperature_alpha": float(law["alpha"])}
+            if "c" in law and "alpha" in law else
+            {"temperature_c": float(m.temperature_c),
+             "temperature_alpha": float(m.temperature_alpha)})
+    source = (f"the steady fit {str(fit_dir)!r}" if fit_dir is not None else
+              "the steady fit" if steady is not None else "the case's [material]")
+    return steady, summary, local, tlaw, source
+
+
+def run_invert(case, out_dir, *, model="icidr", free=None, fit_dir=None, n_boot=0, also=(),
+               progress=True, workers=None, repeats=None, fit_material=None,
+               dask=None) -> InvertResult:
+    """``icidr invert [--model NAME]``: write invert[_NAME].md, invert[_NAME].json,
+    material_inverted[_NAME].toml and the mark COMPLETE_invert[_NAME] (module doc)."""
     import json
     import time
-    from pathlib import Path
 
-    from compare.jobs.job import Progress
+    from compare.jobs.job import Progress, complete
     from compare.stats import verdict as vd
     from compare.stats.forward import ForwardModel
     from icidr.case import to_toml
@@ -273,46 +396,60 @@ def run_invert(case, out_dir, *, fit_dir=None, n_boot=0, also=(), progress=True,
 
     say = Progress.of(progress, "invert")
     out = Path(out_dir)
+    check_model(model, free)
     _require_repeats(case, repeats or case.dem.repeats)
+    names_out = output_names(model)
     out.mkdir(parents=True, exist_ok=True)
+    (out / names_out[3]).unlink(missing_ok=True)
     t_all = time.perf_counter()
+    steady, steady_summary, local, tlaw, source = steady_local(case, fit_dir, fit_material)
     data, bad = checked_transient_data(case, out, progress=say, workers=workers,
                                        repeats=repeats, dask=dask)
     _require_repeats(case, repeats or case.dem.repeats, usable=data.n, where=out / "dem")
-    model = ForwardModel(case, data)
-    theta1 = model.theta()
-    say(f"{data.n} repeats, {data.flat().shape[1]} values; Gauss-Newton from the case's "
-        "[material]")
+    fixed, others = None, None
+    if model != "icidr":
+        fixed = {**local, **(tlaw if model == "temperature" else {})}
+        others = {ICIDR_REFERENCE: ForwardModel(case.replace(  # no parameter of its own
+            {"continuum.rheology": "icidr", **{f"material.{k}": v for k, v in local.items()}}),
+            data, names=())}
+    fm = forward_model(case, data, model, free, fixed)
+    theta1 = fm.theta()
+    say(f"{data.n} repeats, {data.flat().shape[1]} values; Gauss-Newton on "
+        f"{', '.join(fm.names)} from the case's [material]"
+        + (f", local parameters from {source}" if fixed else ""))
     t0 = time.perf_counter()
-    inv = invert_data(data, model, theta1)
-    work = {"t_fit": time.perf_counter() - t0, "n_fit": model.n_solves, "t_boot": 0.0,
+    inv = invert_data(data, fm, theta1)
+    work = {"t_fit": time.perf_counter() - t0, "n_fit": fm.n_solves, "t_boot": 0.0,
             "n_boot": n_boot}
     if n_boot:
         t0 = time.perf_counter()
-        inv.bootstrap = bootstrap_refits(data, model, inv, n_boot)
+        inv.bootstrap = bootstrap_refits(data, fm, inv, n_boot)
         work["t_boot"] = time.perf_counter() - t0
-    steady, steady_summary = fit_material, None
-    if steady is None and fit_dir is not None:
-        steady, steady_summary = steady_fit_material(fit_dir)
-    mats = materials(model.names, theta1, inv.theta, steady, also)
-    preds, failed = _predictions(model, mats)
+    mats = materials(fm.names, theta1, inv.theta, steady, also, model)
+    preds, failed = _predictions(fm, mats, others)
     stats = vd.compare_materials(data, preds, case)
-    cols = {k: v for k, v in material_columns(model.names, mats, inv, steady_summary).items()
+    cols = {k: v for k, v in material_columns(fm.names, mats, inv, steady_summary).items()
             if k in stats}
-    table = comparison_table(model.names, cols, {k: stats[k] for k in cols}, case.compare.alpha)
-    write_text_atomic(out / "invert.md", invert_markdown(data, model, inv, table, stats, failed,
-                                                         work) + "".join(
+    table = comparison_table(fm.names, cols, {k: stats[k] for k in cols}, case.compare.alpha)
+    write_text_atomic(out / names_out[0], invert_markdown(
+        data, fm, inv, table, stats, failed, work, model, fixed) + "".join(
         ["\n## Failed and damaged repeats (left out)\n\n"] * bool(bad) +
         [f"- {why}\n" for why in bad.values()]))
-    summary = invert_summary(case, model, mats, stats, inv, failed,
+    summary = invert_summary(case, fm, mats, stats, inv, failed,
                              {**work, "t_total": time.perf_counter() - t_all})
-    summary.update({"repeats_failed": list(bad), "failures": bad})
-    write_text_atomic(out / "material_inverted.toml",
-                      "# Fitted by `icidr invert` to the transient DEM (iCIDR forward model).\n"
+    summary.update({"model": model, "fixed": fixed or {}, "fixed_source": source if fixed
+                    else None, "repeats_failed": list(bad), "failures": bad})
+    material = {**(fixed or {}), **summary["inverted"]}
+    write_text_atomic(out / names_out[2],
+                      f"# Fitted by `icidr invert --model {model}` to the transient DEM "
+                      f"({model} forward model"
+                      + (f", continuum.rheology = {model!r}" if fixed else "") + ").\n"
                       "# Parameters reported 'not constrained' are best-fit values without "
-                      "meaning.\n" + to_toml({"material": summary["inverted"]}))
+                      "meaning.\n" + to_toml({"material": material}))
     for k in stats:
         stats[k].pop("residuals_se", None)
-    write_text_atomic(out / "invert.json", json.dumps(summary, indent=1, default=float))
-    say(f"report: {out / 'invert.md'}")
-    return summary
+    write_text_atomic(out / names_out[1], json.dumps(summary, indent=1, default=float))
+    done = complete(out, names_out[:3], "icidr invert" + (f" --model {model}" if fixed else ""),
+                    problems=bad, mark=names_out[3])
+    say(f"report: {out / names_out[0]}")
+    return InvertResult.from_summary(out, summary, done)

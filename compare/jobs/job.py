@@ -79,13 +79,14 @@ def ensemble(case, dem_dir, stages=TRANSIENT, *, workers=None, progress=True, re
                         indices=indices, dask=dask)
 
 
-def complete(out_dir, files, command: str, problems=()) -> bool:
+def complete(out_dir, files, command: str, problems=(), mark: str = "COMPLETE") -> bool:
     """``out_dir/COMPLETE`` last, listing ``files`` (``None``: every file of ``out_dir``),
     when there are no ``problems`` (failed or damaged repeats: the result is then on the
-    others and the set incomplete); -> whether it was written."""
+    others and the set incomplete); -> whether it was written. ``mark``: another name for
+    a result written beside another job's (``icidr invert`` in validate's directory)."""
     if problems:
         return False
     out = Path(out_dir)
     finish_results(out, [p for p in out.iterdir() if p.is_file()] if files is None else files,
-                   command)
+                   command, mark=mark)
     return True

@@ -8,7 +8,8 @@ fit_fluidity`, A ± jackknife SE; else the case's ``material.fluidity_A``). No p
 an out-of-sample row has seen a transient. The fluidity relaxation time T0 is not set by a
 steady cell: the row uses the case's ``material.fluidity_T0`` and two more rows show the
 answer's sensitivity to it. One in-sample row, labelled so, fits A to the Figure 8 repeats
-themselves (T minimised over A at that T0; the second route of issue 20).
+themselves (T minimised over A at that T0 by the path of ``icidr invert --model fluidity``;
+the second route of issue 20).
 
 The fluctuation-energy model's rows take its equation of state (c, alpha) from the steady
 fit's temperature law (``temperature_law`` of the fit's summary) with no conduction and the
@@ -92,20 +93,18 @@ def _rows(case, data, local: dict, A: float, T0s, tlaw: dict, *, invert_A: bool,
             "temperature", "steady fit (Tg law)" + tag,
             {**local, **tlaw, "temperature_K": K, "temperature_inertia": lam},
             temperature(K, lam))
-    if invert_A:
-        from compare.stats.consistency import consistency_test
-        from scipy.optimize import minimize_scalar
+    if invert_A:  # the path of `icidr invert --model fluidity` (Gauss-Newton on T)
+        from compare.jobs.invert import forward_model
+        from compare.stats.inversion import invert_data
 
-        Y = data.flat()
-
-        def T(a):
-            return consistency_test(Y - fluid(a, T0s[0]).ravel()[None], alpha=case.compare.alpha,
-                                    min_repeats=case.compare.min_repeats).statistic
-        progress("in-sample A (T minimised over A in [0, 3])")
-        r = minimize_scalar(T, bounds=(0.0, 3.0), method="bounded", options={"xatol": 0.02})
-        rows["fluidity in sample"] = ("fluidity", "steady fit + A fitted to this transient",
-                                      {**local, "fluidity_A": float(r.x),
-                                       "fluidity_T0": T0s[0]}, fluid(r.x, T0s[0]))
+        progress("in-sample A (icidr invert --model fluidity: T minimised over A)")
+        fa = forward_model(base, data, "fluidity", ("fluidity_A",), {"fluidity_T0": T0s[0]})
+        inv = invert_data(data, fa, [A], profile=False)
+        a = float(inv.theta[0])
+        rows["fluidity in sample"] = ("fluidity", "steady fit + A fitted to this transient "
+                                      f"(± {inv.honest.errors['fluidity_A']:.2g} jackknife)",
+                                      {**local, "fluidity_A": a, "fluidity_T0": T0s[0]},
+                                      fa([a]))
     return rows
 
 

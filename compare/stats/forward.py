@@ -21,15 +21,43 @@ from dataclasses import dataclass
 import numpy as np
 
 from compare.cg.coarse_grain import match_times
+from icidr.forms import PARAMS as MATERIAL_PARAMS, RHEOLOGIES
 from compare.stats.relative_error import bin_average
 
 PARAMS = ("mu_s", "mu_d", "I0", "phi_c", "a")
 FIELDS = ("phi", "u", "w")
-# central-difference steps (absolute)
-STEPS = {"mu_s": 1e-3, "mu_d": 2e-3, "I0": 1e-3, "phi_c": 2e-4, "a": 1e-3}
-# bounds of the inversion (the case's cross checks need mu_d >= mu_s, phi_c > phi)
+# central-difference steps (absolute); the non-local models' parameters (icidr invert --model)
+STEPS = {"mu_s": 1e-3, "mu_d": 2e-3, "I0": 1e-3, "phi_c": 2e-4, "a": 1e-3,
+         "fluidity_A": 0.02, "fluidity_T0": 1e-3, "temperature_K": 0.05,
+         "temperature_inertia": 0.01}
+# bounds of the inversion (the case's cross checks need mu_d >= mu_s, phi_c > phi); a
+# non-local model's parameters: their Param.bounds (icidr/forms.py), inside the allowed range
 BOUNDS = {"mu_s": (0.05, 0.45), "mu_d": (0.45, 3.0), "I0": (0.005, 3.0),
-          "phi_c": (0.79, 0.90), "a": (0.02, 2.0)}
+          "phi_c": (0.79, 0.90), "a": (0.02, 2.0),
+          **{k: p.bounds for k, p in MATERIAL_PARAMS.items() if p.bounds is not None}}
+# what `icidr invert --model NAME` fits by default (docs/nonlocal.md, "The second route"):
+# the amplitude A (T0 is nearly degenerate with it on one transient), the inertia lambda
+# (K changes Figure 8's T by < 0.1 SD between 0 and 1: not identifiable)
+FREE_DEFAULT = {"fluidity": ("fluidity_A",), "temperature": ("temperature_inertia",)}
+
+
+def models() -> tuple:
+    """The models ``icidr invert --model`` accepts: iCIDR (the local parameters) and every
+    registered non-local model (:data:`continuum.face_field.MODELS`)."""
+    import continuum.solver  # noqa: F401  (registers the face-field models)
+    from continuum.face_field import MODELS
+
+    return ("icidr", *(m for m in RHEOLOGIES if m in MODELS))
+
+
+def model_parameters(model: str) -> tuple:
+    """The parameters ``icidr invert --model`` may fit: PARAMS for iCIDR, else the model's
+    own [material] keys (``<model>_*`` of :data:`icidr.forms.PARAMS`) that have ``bounds``
+    (the temperature law's c, alpha come from the steady fit and have none)."""
+    if model == "icidr":
+        return PARAMS
+    return tuple(k for k, p in MATERIAL_PARAMS.items()
+                 if k.startswith(model + "_") and p.bounds is not None)
 
 
 class BlowUp(RuntimeError):
