@@ -166,3 +166,22 @@ def test_run_invert_returns_an_invert_result_like_its_summary(four_repeats, tmp_
     assert res.not_constrained == again.not_constrained
     assert set(res.inverted) == {"mu_s", "mu_d", "I0", "phi_c", "a"}
     assert json.loads((d / "COMPLETE_invert").read_text())["command"] == "icidr invert"
+
+
+@pytest.mark.slow
+def test_rank_in_sample_row_is_invert_model_fluidity(four_repeats, tmp_path, monkeypatch):
+    """One code path: `icidr rank`'s in-sample A is `icidr invert --model fluidity`'s on the
+    same repeats, local parameters and T0 (both start at the case's A)."""
+    import compare.jobs.invert
+    from compare.jobs.invert import run_invert
+    from compare.jobs.rank import run_rank
+    from icidr.case import load_case, packaged_case
+
+    d = copy_run(four_repeats, tmp_path)
+    monkeypatch.setattr(compare.jobs.invert, "_require_repeats", lambda *a, **k: None)
+    case = load_case(packaged_case("fig8_validate"), [*SMALL, "dem.repeats=4"])
+    res = run_invert(case, d, model="fluidity", progress=False, workers=1)
+    rows = run_rank(case, d, progress=False, workers=1)["rows"]
+    row = next(r for r in rows if r["in_sample"])
+    assert f"fluidity_A={res.inverted['fluidity_A']:.4g};" in row["parameters"]
+    assert row["statistic"] == pytest.approx(res.statistic, rel=1e-9)

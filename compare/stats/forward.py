@@ -36,8 +36,9 @@ BOUNDS = {"mu_s": (0.05, 0.45), "mu_d": (0.45, 3.0), "I0": (0.005, 3.0),
           "phi_c": (0.79, 0.90), "a": (0.02, 2.0),
           **{k: p.bounds for k, p in MATERIAL_PARAMS.items() if p.bounds is not None}}
 # what `icidr invert --model NAME` fits by default (docs/nonlocal.md, "The second route"):
-# the amplitude A (T0 is nearly degenerate with it on one transient), the inertia lambda
-# (K changes Figure 8's T by < 0.1 SD between 0 and 1: not identifiable)
+# the amplitude A (Figure 8 runs T0 to its lower bound, the quasi-static limit, and leaves A
+# the one constrained parameter), the inertia lambda (the parameter that moves T: 3648 at
+# lambda = 1, 1450 at its bound; K alone moves it < 0.1 SD between 0 and 1)
 FREE_DEFAULT = {"fluidity": ("fluidity_A",), "temperature": ("temperature_inertia",)}
 
 
