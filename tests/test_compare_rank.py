@@ -38,8 +38,9 @@ def test_icidr_rank_on_stored_repeats(tmp_path, monkeypatch):
     res = got[0]
     assert isinstance(res, RankResult) and res.out == d
     assert fields_as_stored(res, v) == {"rows", "global_test", "local", "local_source",
-                                        "kolmogorov_fit", "repeats_failed", "failures"}
-    assert res.kolmogorov_fit is None and res.global_test == {} and res.repeats_failed == []
+                                        "kolmogorov_fit", "forced_twin", "repeats_failed",
+                                        "failures"}
+    assert res.kolmogorov_fit is None and res.forced_twin is None and res.global_test == {} and res.repeats_failed == []
     assert res.local_source == "the case's [material]" and len(res.rows) == 7
     assert all(r["verdict"] in VERDICTS and np.isfinite(r["statistic"]) for r in res.rows)
     best = res.lowest_out_of_sample()

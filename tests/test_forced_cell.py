@@ -119,3 +119,26 @@ def test_a_model_not_written_for_the_periodic_grid_is_refused(monkeypatch):
     monkeypatch.setattr(MODELS["temperature"], "periodic", False)
     with pytest.raises(CaseError, match=r"continuum.rheology = 'temperature'.*'fluidity'"):
         model_from_case(_case(continuum__rheology="temperature"))
+
+
+def test_a_twin_against_its_own_profiles(tmp_path):
+    """compare.stats.forced_twin: a twin compared with its own bin profiles has chi^2 = 0;
+    moved by one SE in every bin of one field, chi^2 of that field = the bin count; the
+    profiles are the window means (phi's mean is phi0, mass conserved)."""
+    from types import SimpleNamespace
+
+    from compare.stats.forced_twin import FIELDS, compare_twin, twin_case
+
+    c = twin_case(_case(dem__steady_time=20.0, dem__steady_window=10.0), {}, nz=60)
+    z = np.arange(1.0, 30.0, 2.0)
+    first = compare_twin("icidr", c, SimpleNamespace(
+        z=z, bin_height=2.0, mean={f: np.zeros(15) for f in FIELDS},
+        se={f: np.ones(15) for f in FIELDS}))
+    prof = first.profiles
+    assert prof["phi"].mean() == pytest.approx(c.cell.phi0, rel=1e-12)
+    se = {f: 0.01 * np.abs(prof[f]).max() * np.ones(15) for f in FIELDS}
+    same = compare_twin("icidr", c, SimpleNamespace(z=z, bin_height=2.0, mean=prof, se=se))
+    assert max(same.chi2.values()) < 1e-18 and same.dof == 15
+    moved = dict(prof, tau=prof["tau"] + se["tau"])
+    off = compare_twin("icidr", c, SimpleNamespace(z=z, bin_height=2.0, mean=moved, se=se))
+    assert off.chi2["tau"] == pytest.approx(15.0, rel=1e-9) and off.chi2["phi"] < 1e-18

@@ -55,6 +55,7 @@ class RankResult:
     local: dict  # the local parameters mu_s, mu_d, I0, phi_c, a every row shares
     local_source: str
     kolmogorov_fit: dict | None  # A, A_se, ... of the forced cell (None: no --kolmogorov)
+    forced_twin: list | None  # each model's forced-cell twin against the DEM (chi^2 per field)
     repeats_failed: list  # names of the failed and damaged repeats
     failures: dict  # repeat name -> its first problem
     summary: dict
@@ -63,7 +64,8 @@ class RankResult:
     def from_summary(cls, out, summary: dict) -> "RankResult":
         return cls(Path(out), list(summary["rows"]), dict(summary.get("global_test", {})),
                    dict(summary["local"]), summary["local_source"],
-                   summary.get("kolmogorov_fit"), list(summary.get("repeats_failed", [])),
+                   summary.get("kolmogorov_fit"), summary.get("forced_twin"),
+                   list(summary.get("repeats_failed", [])),
                    dict(summary.get("failures", {})), summary)
 
     def lowest_out_of_sample(self) -> dict:
@@ -91,6 +93,24 @@ def kolmogorov_fit(kolmo_dir, material: dict):
     reps = sorted((d / "dem").glob("repeat_*"))
     m = measure(kcase, reps)
     return fit_fluidity(m, Material(**material), kcase.cell.H), m, kcase
+
+
+def forced_twins(kcase, kmeas, local: dict, A: float, T0: float, tlaw: dict) -> list:
+    """Each model's continuum twin of the forced cell against the DEM's profiles, the same
+    parameters as the out-of-sample rows (:mod:`compare.stats.forced_twin`)."""
+    from compare.stats.forced_twin import compare_twin, twin_case
+
+    mat = {f"material.{k}": float(v) for k, v in local.items()}
+    models = {"icidr": {"continuum.rheology": "icidr"},
+              f"fluidity A={A:.3g} T0={T0:g}": {"continuum.rheology": "fluidity",
+                                                "material.fluidity_A": float(A),
+                                                "material.fluidity_T0": float(T0)},
+              "temperature K=0 lambda=1": {"continuum.rheology": "temperature",
+                                           "material.temperature_K": 0.0,
+                                           "material.temperature_inertia": 1.0,
+                                           **{f"material.{k}": v for k, v in tlaw.items()}}}
+    return [compare_twin(lab, twin_case(kcase, {**mat, **over}), kmeas)
+            for lab, over in models.items()]
 
 
 def _rows(case, data, local: dict, A: float, T0s, tlaw: dict, *, invert_A: bool, progress):
@@ -165,7 +185,24 @@ def _csv(rows) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _markdown(case, rows, kfit, glob, source_local, timings) -> str:
+def _twin_markdown(twins) -> list[str]:
+    from compare.stats.forced_twin import FIELDS
+
+    cols = FIELDS + ("Tg",)
+    L = ["## The forced cell, predicted (continuum twin, no DEM stress)", "",
+         "Each model on the periodic forced cell from uniform shear to the DEM's steady time, "
+         "averaged over its window and bins (`continuum.scheme = 'periodic'`); chi^2 against "
+         "the DEM's bin means and SE, per field (u less its mean; p = -sigma_zz against the "
+         "DEM's -(sxx + szz)/2). Tg: only the fluctuation-energy model carries it.", "",
+         "| model | " + " | ".join(f"chi^2 {c}" for c in cols) + " | bins |",
+         "|---|" + "---|" * (len(cols) + 1)]
+    for t in twins:
+        cells = [f"{t.chi2[c]:.0f}" if c in t.chi2 else "—" for c in cols]
+        L.append(f"| {t.label} | " + " | ".join(cells) + f" | {t.dof} |")
+    return L + [""]
+
+
+def _markdown(case, rows, kfit, glob, source_local, timings, twins=()) -> str:
     from compare.stats.verdict import delta_text, p_text, statistic_text
 
     L = ["# icidr rank: which physics does the DEM need?", "",
@@ -200,16 +237,34 @@ def _markdown(case, rows, kfit, glob, source_local, timings) -> str:
             L.append(f"| {lab} | {g['n_states']} | {g['statistic']:.1f} | "
                      f"{p_text(g['p_value'])} | {g['verdict']} |")
         L.append("")
+    if twins:
+        L += _twin_markdown(twins)
     L += ["Time: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()), ""]
     return "\n".join(L)
 
 
-def _figure(path, data, preds: dict, kfit, kmeas):
+def _figure(path, data, preds: dict, kfit, kmeas, twins=()):
     import matplotlib.pyplot as plt
 
     from compare.jobs.beyond import residual_modes
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8.4))
+    ax = [axes[0, 0], axes[1, 1]]
+    if twins:
+        for a, f, log in ((axes[0, 1], "shear_rate", True), (axes[1, 0], "phi", False)):
+            a.errorbar(kmeas.z, kmeas.mean[f], 2 * kmeas.se[f], fmt="ko", ms=3,
+                       label="DEM ± 2 SE")
+            for k, t in enumerate(twins):
+                a.plot(kmeas.z, np.maximum(t.profiles[f], 1e-5) if log else t.profiles[f],
+                       f"C{k}-", label=f"{t.label} (chi^2 {t.chi2[f]:.0f}/{t.dof})")
+            a.set_yscale("log" if log else "linear")
+            a.set_xlabel("z / d")
+            a.set_ylabel(f.replace("_", " "))
+            a.set_title("forced cell, predicted (continuum twin)")
+            a.legend(fontsize=7)
+    else:
+        axes[0, 1].axis("off")
+        axes[1, 0].axis("off")
     if kfit is not None:
         se = kmeas.se["shear_rate"]
         ax[0].errorbar(kfit.z, kmeas.mean["shear_rate"], 2 * se, fmt="ko", ms=3,
@@ -272,11 +327,17 @@ def run_rank(case, out_dir, *, fit_dir=None, kolmo_dir=None, map_dir=None, inver
     A = float(case.material.fluidity_A)
     if kolmo_dir is not None:
         progress(f"forced-cell calibration from {kolmo_dir}")
-        kfit, kmeas, _ = kolmogorov_fit(kolmo_dir, local)
+        kfit, kmeas, kcase = kolmogorov_fit(kolmo_dir, local)
         A = kfit.A
     timings["calibration"] = time.perf_counter() - t0
     T0s = (float(case.material.fluidity_T0),) + tuple(t for t in T0_SENSITIVITY
                                                       if t != case.material.fluidity_T0)
+    twins = []
+    if kfit is not None:
+        t0 = time.perf_counter()
+        progress("forced cell: each model's continuum twin")
+        twins = forced_twins(kcase, kmeas, local, A, T0s[0], tlaw)
+        timings["forced twin"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     data, failed = checked_transient_data(case, out, progress=bool(progress), workers=workers,
                                           repeats=repeats, dask=dask)
@@ -294,10 +355,11 @@ def run_rank(case, out_dir, *, fit_dir=None, kolmo_dir=None, map_dir=None, inver
         timings["map"] = time.perf_counter() - t0
     write_text_atomic(out / "models.csv", _csv(table))
     write_text_atomic(out / "models.md", _markdown(case, table, kfit, glob, source_local,
-                                                   timings))
-    _figure(out / "models.png", data, preds, kfit, kmeas)
+                                                   timings, twins))
+    _figure(out / "models.png", data, preds, kfit, kmeas, twins)
     summary = {"rows": table, "global_test": glob, "local": local, "local_source": source_local,
                "kolmogorov_fit": None if kfit is None else {k: v for k, v in kfit.as_dict().items()},
+               "forced_twin": [t.as_dict() for t in twins] if kfit is not None else None,
                "repeats_failed": list(failed), "failures": dict(failed), "timings_s": timings,
                "case": case.to_toml()}
     write_text_atomic(out / "models.json", json.dumps(summary, indent=1, default=float))
