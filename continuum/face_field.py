@@ -19,16 +19,13 @@ whatever Nz). FD only; scipy's BDF (no compiled kernel for CVODE: ``continuum.in
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
+from continuum import complex_step
 from continuum.grids.fd import FDRecord
 from continuum.grid import grid_from_case
 from continuum.model import ShearCellModel
 from continuum.rheology import rheology_from_case
 
-_CSTEP = 1e-30
-_GROUP = 5         # columns 5 positions apart share no row (a column reaches +-1.5)
-_REACH = 2.0
 
 
 MODELS: dict = {}   # continuum.rheology name -> its model class (registered by subclassing)
@@ -149,37 +146,14 @@ class FaceFieldModel:
         return np.concatenate((node, faces)), np.concatenate((field, np.full(self.n - 1, 3)))
 
     def _colouring(self):
-        pos, field = self._positions()
-        key = field * _GROUP + np.floor(pos).astype(int) % _GROUP
-        groups = [np.flatnonzero(key == k) for k in np.unique(key)]
-        rows = []
-        for cols in groups:     # for each row, the group's column within reach (or -1)
-            d = np.abs(pos[:, None] - pos[cols][None, :])
-            near = np.argmin(d, axis=1)
-            ok = d[np.arange(len(pos)), near] <= _REACH
-            rows.append(np.where(ok, cols[near], -1))
-        return groups, rows
+        return complex_step.colouring(*self._positions())
 
     def jacobian(self, t, y):
-        """The exact Jacobian (CSC): derivatives by the complex step, one evaluation per
-        group of columns 5 positions apart (module doc)."""
-        y = np.asarray(y, float)
-        R, C, V = [], [], []
-        for cols, col_of_row in zip(self._groups, self._rows):
-            yc = y.astype(complex)
-            yc[cols] += 1j * _CSTEP
-            d = self.rhs(0.0, yc).imag / _CSTEP
-            r = np.flatnonzero((col_of_row >= 0) & (d != 0))
-            R.append(r)
-            C.append(col_of_row[r])
-            V.append(d[r])
-        return sp.csc_matrix((np.concatenate(V), (np.concatenate(R), np.concatenate(C))),
-                             shape=(self.size, self.size))
+        """The exact Jacobian (CSC) by the complex step (:mod:`continuum.complex_step`)."""
+        return complex_step.jacobian(lambda v: self.rhs(0.0, v), y, self._groups, self._rows)
 
     def sparsity(self):
-        rows = np.concatenate([np.flatnonzero(c >= 0) for c in self._rows])
-        cols = np.concatenate([c[c >= 0] for c in self._rows])
-        return sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(self.size,) * 2)
+        return complex_step.sparsity(self._rows, self.size)
 
     # -- diagnostics ------------------------------------------------------------------------
     def diagnostics(self, y):

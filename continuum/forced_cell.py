@@ -27,38 +27,14 @@ scipy's BDF.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
+from continuum import complex_step
 from continuum.face_field import MODELS
 from continuum.grid import grid_from_case
 from continuum.model import field_diagnostics
 from continuum.rates import rates
 from continuum.rheology import rheology_from_case
 from icidr.case import CaseError
-
-_CSTEP = 1e-30
-_GROUP = 5     # positions at least 5 apart on the ring share no row (a column reaches 1.5)
-_REACH = 2.0
-
-
-def ring_colouring(pos, field, period: float):
-    """Groups of columns (same field, positions >= _GROUP apart on a ring of ``period``)
-    and, per group, each row's column within _REACH (or -1): nodes i < _GROUP * (N //
-    _GROUP) by i mod _GROUP, the remainder a group each."""
-    cell = np.floor(pos).astype(int)
-    full = _GROUP * (int(period) // _GROUP)
-    cls = np.where(cell < full, cell % _GROUP, _GROUP + cell - full)
-    key = field * (2 * _GROUP) + cls
-    groups = [np.flatnonzero(key == k) for k in np.unique(key)]
-    rows = []
-    for cols in groups:
-        d = np.abs(pos[:, None] - pos[cols][None, :])
-        d = np.minimum(d, period - d)
-        near = np.argmin(d, axis=1)
-        ok = d[np.arange(len(pos)), near] <= _REACH
-        rows.append(np.where(ok, cols[near], -1))
-    return groups, rows
-
 
 class ForcedCellModel:
     """The forced periodic cell (module doc): unknowns [phi, u', w] on the N nodes, then
@@ -81,7 +57,7 @@ class ForcedCellModel:
         self.force = amplitude * np.sin(2 * np.pi * mode * grid.z / grid.H)
         pos = np.concatenate((np.tile(np.arange(n, dtype=float), 3), np.arange(n) + 0.5))
         pos, field = pos[:self.size], np.repeat(np.arange(4), n)[:self.size]
-        self._groups, self._rows = ring_colouring(pos, field, float(n))
+        self._groups, self._rows = complex_step.colouring(pos, field, float(n))
 
     @classmethod
     def from_case(cls, case):
@@ -146,24 +122,11 @@ class ForcedCellModel:
         return res
 
     def jacobian(self, t, y):
-        """The exact Jacobian (CSC), one complex evaluation per group of columns."""
-        y = np.asarray(y, float)
-        R, C, V = [], [], []
-        for cols, col_of_row in zip(self._groups, self._rows):
-            yc = y.astype(complex)
-            yc[cols] += 1j * _CSTEP
-            d = self.rhs(0.0, yc).imag / _CSTEP
-            r = np.flatnonzero((col_of_row >= 0) & (d != 0))
-            R.append(r)
-            C.append(col_of_row[r])
-            V.append(d[r])
-        return sp.csc_matrix((np.concatenate(V), (np.concatenate(R), np.concatenate(C))),
-                             shape=(self.size, self.size))
+        """The exact Jacobian (CSC) by the complex step on the ring's column groups."""
+        return complex_step.jacobian(lambda v: self.rhs(0.0, v), y, self._groups, self._rows)
 
     def sparsity(self):
-        rows = np.concatenate([np.flatnonzero(c >= 0) for c in self._rows])
-        cols = np.concatenate([c[c >= 0] for c in self._rows])
-        return sp.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(self.size,) * 2)
+        return complex_step.sparsity(self._rows, self.size)
 
     # -- diagnostics ------------------------------------------------------------------------
     def diagnostics(self, y):

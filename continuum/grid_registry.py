@@ -38,3 +38,22 @@ class Grid:
         if compiled and record not in COMPILED:
             COMPILED.append(record)
 
+    # the right-hand side's operators as methods: the grid module's functions of its record
+    def _op(self, name):
+        return getattr(RECORDS[type(self.params)], name)
+
+    def to_stress_points(self, phi):
+        return self._op("to_stress_points")(phi, self.params)
+
+    def gradient(self, f):
+        return self._op("gradient")(f, self.params)
+
+    def div(self, F):
+        return self._op("div")(F, self.params)
+
+    def mass_flux(self, phi, w):
+        return self._op("mass_flux")(phi, w, self.params)
+
+    def nodal_from_gradient(self, w, Z):
+        return self._op("nodal_from_gradient")(w, Z, self.params)
+

@@ -104,21 +104,6 @@ class ChebyshevGrid(Grid, scheme="chebyshev", record=ChebyshevRecord,
         u_z, w_z = self.gradient(np.stack((u, w)))
         return phi, u_z, w_z
 
-    def to_stress_points(self, phi):
-        return to_stress_points(phi, self.params)
-
-    def gradient(self, f):
-        return gradient(f, self.params)
-
-    def div(self, F):
-        return div(F, self.params)
-
-    def nodal_from_gradient(self, w, Z):
-        return nodal_from_gradient(w, Z, self.params)
-
-    def mass_flux(self, phi, w):
-        return mass_flux(phi, w, self.params)
-
     def interpolate(self, values, z):
         """Nodal values (..., n) at heights ``z``: the collocation polynomial (barycentric)."""
         from scipy.interpolate import BarycentricInterpolator

@@ -148,18 +148,6 @@ class FDGrid(Grid, scheme="fd", record=FDRecord, compiled=True,
         u_z, w_z = self.gradient(np.stack((u, w)))
         return self.to_stress_points(phi), u_z, w_z
 
-    def to_stress_points(self, phi):
-        return to_stress_points(phi, self.params)
-
-    def gradient(self, f):
-        return gradient(f, self.params)
-
-    def div(self, F):
-        return div(F, self.params)
-
-    def mass_flux(self, phi, w):
-        return mass_flux(phi, w, self.params)
-
     def node_gradient(self, w):
         """Diagonals (lower, main, upper), indexed by row, of the nodal f_z used in w f_z:
         backward difference where w > 0, forward otherwise ('upwind'), or centred;
@@ -177,9 +165,6 @@ class FDGrid(Grid, scheme="fd", record=FDRecord, compiled=True,
         main[0], upper[0] = -1 / h, 1 / h
         main[-1], lower[-1] = 1 / h, -1 / h
         return lower, main, upper
-
-    def nodal_from_gradient(self, w, Z):
-        return nodal_from_gradient(w, Z, self.params)
 
     def nodal_gradient(self, w, *fields):
         """f_z at nodes for each field f, stencil of :meth:`node_gradient` (side set by w)."""

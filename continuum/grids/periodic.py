@@ -121,9 +121,6 @@ class PeriodicGrid(Grid, scheme="periodic", record=PeriodicRecord,
         u_z, w_z = gradient(np.stack((u, w)), self.params)
         return to_stress_points(phi, self.params), u_z, w_z
 
-    def to_stress_points(self, phi):
-        return to_stress_points(phi, self.params)
-
     def interpolate(self, values, z):
         """Periodic nodal values (..., n) at heights ``z``, piecewise linear."""
         values = np.asarray(values, dtype=float)

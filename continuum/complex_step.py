@@ -1,0 +1,65 @@
+"""Exact sparse Jacobians by the complex step on groups of columns that share no row.
+
+A right-hand side whose row at position x reads the unknowns within ``REACH`` of x (the
+models with an extra field: nodes at i, faces at i + 1/2, stencils of +-1.5) has columns
+``GROUP`` = 5 positions apart touching disjoint rows, so one complex evaluation
+rhs(y + i h e_group) gives every derivative of a group: Im/h, exact to round-off (h =
+1e-30, no cancellation). Per field, columns by floor(x) mod 5: 20 evaluations for four
+fields whatever the grid. On a ring (the periodic cell) the positions past the last
+multiple of 5 get a group each, so that no two members of a group meet across the wrap.
+Used by :class:`continuum.face_field.FaceFieldModel` and
+:class:`continuum.forced_cell.ForcedCellModel`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+CSTEP = 1e-30
+GROUP = 5
+REACH = 2.0
+
+
+def colouring(pos, field, period: float | None = None):
+    """(groups, rows): the column groups (same field, >= GROUP apart, on the line or on a
+    ring of ``period``) and, per group, each row's column within REACH (or -1)."""
+    cell = np.floor(pos).astype(int)
+    cls = cell % GROUP
+    if period is not None:
+        full = GROUP * (int(period) // GROUP)
+        cls = np.where(cell < full, cls, GROUP + cell - full)
+    key = field * (2 * GROUP) + cls
+    groups = [np.flatnonzero(key == k) for k in np.unique(key)]
+    rows = []
+    for cols in groups:     # for each row, the group's column within reach (or -1)
+        d = np.abs(pos[:, None] - pos[cols][None, :])
+        if period is not None:
+            d = np.minimum(d, period - d)
+        near = np.argmin(d, axis=1)
+        ok = d[np.arange(len(pos)), near] <= REACH
+        rows.append(np.where(ok, cols[near], -1))
+    return groups, rows
+
+
+def jacobian(rhs, y, groups, rows):
+    """The Jacobian (CSC) of ``rhs(y)`` from one complex evaluation per group."""
+    y = np.asarray(y, float)
+    R, C, V = [], [], []
+    for cols, col_of_row in zip(groups, rows):
+        yc = y.astype(complex)
+        yc[cols] += 1j * CSTEP
+        d = rhs(yc).imag / CSTEP
+        r = np.flatnonzero((col_of_row >= 0) & (d != 0))
+        R.append(r)
+        C.append(col_of_row[r])
+        V.append(d[r])
+    return sp.csc_matrix((np.concatenate(V), (np.concatenate(R), np.concatenate(C))),
+                         shape=(y.size, y.size))
+
+
+def sparsity(rows, size: int):
+    """The structural non-zeros the colouring assumes (CSC of ones)."""
+    r = np.concatenate([np.flatnonzero(c >= 0) for c in rows])
+    c = np.concatenate([c[c >= 0] for c in rows])
+    return sp.csc_matrix((np.ones(r.size), (r, c)), shape=(size, size))
