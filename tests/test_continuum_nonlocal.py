@@ -231,6 +231,9 @@ def test_every_rheology_name_runs_a_model_and_the_registries_agree():
 
     assert set(RHEOLOGIES) == set(forms.RHEOLOGIES) and set(MODELS) <= set(RHEOLOGIES)
     assert set(SCHEMA["continuum"]["scheme"].choices) == set(GRIDS)   # the grids registered
+    from continuum.integrators import STEPPERS
+
+    assert set(SCHEMA["continuum"]["integrator"].choices) == set(STEPPERS)
     for name in forms.RHEOLOGIES:
         m = model_from_case(_case(continuum__rheology=name))
         assert m.rheo.name == name
