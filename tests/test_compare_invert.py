@@ -181,7 +181,7 @@ def test_rank_in_sample_row_is_invert_model_fluidity(four_repeats, tmp_path, mon
     monkeypatch.setattr(compare.jobs.invert, "_require_repeats", lambda *a, **k: None)
     case = load_case(packaged_case("fig8_validate"), [*SMALL, "dem.repeats=4"])
     res = run_invert(case, d, model="fluidity", progress=False, workers=1)
-    rows = run_rank(case, d, progress=False, workers=1)["rows"]
+    rows = run_rank(case, d, progress=False, workers=1).rows
     row = next(r for r in rows if r["in_sample"])
     assert f"fluidity_A={res.inverted['fluidity_A']:.4g};" in row["parameters"]
     assert row["statistic"] == pytest.approx(res.statistic, rel=1e-9)
