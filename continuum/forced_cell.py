@@ -14,9 +14,8 @@ with u' = u - z/H periodic, <.> the mean over the cell: the conservation laws of
 :func:`continuum.rates.transport_rates` with the stresses of the local rheology
 (``continuum.rheology`` = 'icidr', 'muI') or of a model with an extra field whose equations
 are written for any grid (:attr:`continuum.face_field.FaceFieldModel.periodic`: the
-fluidity model), plus the force. The mean force removed, the total x-momentum
-sum phi (u' + z/H) h changes only by the Lees–Edwards term; the mass h sum phi is conserved
-to round-off. In a steady state w = 0 and the force balance is T_z = -phi (f - <phi f>/<phi>)
+fluidity and the fluctuation-energy models), plus the force, whose phi-weighted mean is
+removed as the DEM removes the mean force; the mass h sum phi is conserved to round-off. In a steady state w = 0 and the force balance is T_z = -phi (f - <phi f>/<phi>)
 at every node, the DEM's steady force balance (``icidr kolmogorov``). Steady and transient:
 the run from the case's initial field (u = z/H for 'steady') to ``continuum.t_end``.
 Outputs: u is the full velocity u' + z/H on the nodes z_i = i H/N. Jacobian by the complex
@@ -34,7 +33,9 @@ from continuum.grid import grid_from_case
 from continuum.model import field_diagnostics
 from continuum.rates import rates
 from continuum.rheology import rheology_from_case
+from icidr import forms
 from icidr.case import CaseError
+
 
 class ForcedCellModel:
     """The forced periodic cell (module doc): unknowns [phi, u', w] on the N nodes, then
@@ -66,7 +67,7 @@ class ForcedCellModel:
         equations = None
         if name in MODELS:
             if not MODELS[name].periodic:
-                ok = ["icidr", "muI"] + [k for k, m in MODELS.items() if m.periodic]
+                ok = [k for k in forms.RHEOLOGIES if k not in MODELS or MODELS[k].periodic]
                 raise CaseError(f"continuum.rheology = {name!r} is not written for "
                                 "continuum.scheme = 'periodic' (the forced cell); allowed "
                                 f"there: {', '.join(repr(k) for k in ok)}")
