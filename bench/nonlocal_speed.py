@@ -3,10 +3,11 @@
     .venv/bin/python bench/nonlocal_speed.py [--repeats 3]
 
 Prints the wall time (best of ``--repeats``) of ``continuum.solve`` on fig8_validate at
-Nz = 201 for iCIDR (the case's integrator: CVODE with the compiled right-hand side when
-installed, and also scipy's BDF), the fluidity model and the fluctuation-energy model
-(scipy's BDF with the complex-step Jacobian, numpy right-hand side), and their ratios to
-iCIDR's. The target of issue 20 is a ratio <= 3.
+Nz = 201 for iCIDR, the fluidity model and the fluctuation-energy model, each with the
+case's integrator (CVODE: the band LU in the node-major order, the compiled right-hand side
+when numba is installed) and with scipy's BDF (``continuum.integrator = "scipy"``: sparse
+LU; the non-local models' complex-step Jacobian and numpy right-hand side), and their
+ratios to iCIDR's with the case's integrator. The target of issue 20 is a ratio <= 3.
 """
 
 import argparse
@@ -34,12 +35,15 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     a = ap.parse_args()
     base = load_case(packaged_case("fig8_validate")).replace({"continuum.nz": 201})
+    scipy = {"continuum.integrator": "scipy"}
+    fluidity = base.replace({"continuum.rheology": "fluidity", "material.fluidity_A": 0.69})
+    temperature = base.replace({"continuum.rheology": "temperature"})
     runs = {"icidr (case integrator)": base,
-            "icidr (scipy)": base.replace({"continuum.integrator": "scipy"}),
-            "fluidity (A = 0.69, T0 = 0.01)": base.replace({
-                "continuum.rheology": "fluidity", "material.fluidity_A": 0.69}),
-            "temperature (K = 0, lambda = 1)": base.replace({
-                "continuum.rheology": "temperature"})}
+            "icidr (scipy)": base.replace(scipy),
+            "fluidity (A = 0.69, T0 = 0.01)": fluidity,
+            "fluidity (scipy)": fluidity.replace(scipy),
+            "temperature (K = 0, lambda = 1)": temperature,
+            "temperature (scipy)": temperature.replace(scipy)}
     times = {}
     for lab, c in runs.items():
         t, sol = best(c, a.repeats)

@@ -42,24 +42,38 @@ def colouring(pos, field, period: float | None = None):
     return groups, rows
 
 
-def jacobian(rhs, y, groups, rows):
-    """The Jacobian (CSC) of ``rhs(y)`` from one complex evaluation per group."""
+def entries(rhs, y, groups, rows):
+    """(rows, columns, values) of every entry of the colouring's pattern, zeros included,
+    from one complex evaluation of ``rhs`` per group (the band CVODE factorises)."""
     y = np.asarray(y, float)
     R, C, V = [], [], []
     for cols, col_of_row in zip(groups, rows):
         yc = y.astype(complex)
         yc[cols] += 1j * CSTEP
         d = rhs(yc).imag / CSTEP
-        r = np.flatnonzero((col_of_row >= 0) & (d != 0))
+        r = np.flatnonzero(col_of_row >= 0)
         R.append(r)
         C.append(col_of_row[r])
         V.append(d[r])
-    return sp.csc_matrix((np.concatenate(V), (np.concatenate(R), np.concatenate(C))),
-                         shape=(y.size, y.size))
+    return np.concatenate(R), np.concatenate(C), np.concatenate(V)
+
+
+def jacobian(rhs, y, groups, rows):
+    """The Jacobian (CSC, its non-zero entries) of ``rhs(y)`` from one complex evaluation
+    per group."""
+    r, c, v = entries(rhs, y, groups, rows)
+    nz = v != 0
+    return sp.csc_matrix((v[nz], (r[nz], c[nz])), shape=(np.size(y),) * 2)
+
+
+def pattern(rows):
+    """(rows, columns) of the structural non-zeros the colouring assumes."""
+    r = np.concatenate([np.flatnonzero(c >= 0) for c in rows])
+    c = np.concatenate([c[c >= 0] for c in rows])
+    return r, c
 
 
 def sparsity(rows, size: int):
     """The structural non-zeros the colouring assumes (CSC of ones)."""
-    r = np.concatenate([np.flatnonzero(c >= 0) for c in rows])
-    c = np.concatenate([c[c >= 0] for c in rows])
+    r, c = pattern(rows)
     return sp.csc_matrix((np.ones(r.size), (r, c)), shape=(size, size))

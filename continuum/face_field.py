@@ -12,8 +12,16 @@ mass is conserved to round-off. A subclass gives :meth:`FaceFieldModel.face_rate
 node rates and F's rate), :meth:`FaceFieldModel.face_stresses` and
 :meth:`FaceFieldModel.initial_face`; the Jacobian is exact, by complex-step derivatives
 of the right-hand side on groups of columns that share no row (20 complex evaluations
-whatever Nz). FD only; scipy's BDF (no compiled kernel for CVODE: ``continuum.integrator
-= "cvode"`` runs scipy).
+whatever Nz). FD only.
+
+Integrators: scipy's BDF (the complex-step Jacobian in CSC, numpy right-hand side) or CVODE
+(the default ``continuum.integrator``). In the node-major order of the unknowns,
+(phi_i, u_i, w_i, F_{i+1/2}) node after node (:attr:`FaceFieldModel.band_order`), the face
+field sits between the nodes it couples, so the Jacobian is banded
+(:attr:`FaceFieldModel.bandwidth`, the colouring's reach) and CVODE runs its band LU on the
+same complex-step Jacobian, scattered into the band (:meth:`FaceFieldModel.jacobian_node_major`).
+CVODE's right-hand side is :func:`face_rhs_into`: the subclass's rates, of the model's
+parameter record (:meth:`FaceFieldModel.record`, its rates function in :data:`FACE_RATES`).
 """
 
 from __future__ import annotations
@@ -29,6 +37,24 @@ from continuum.rheology import rheology_from_case
 
 
 MODELS: dict = {}   # continuum.rheology name -> its model class (registered by subclassing)
+FACE_RATES: dict = {}   # a model's parameter record type -> its rates(Y, F, g, m)
+
+
+def face_rates_of(Y, F, g, m):
+    """((3, N) node rates, (N - 1,) rate of F) of the model whose parameter record is ``m``
+    (:data:`FACE_RATES`); a model without a record passes itself (its ``face_rates``)."""
+    rates = FACE_RATES.get(type(m))
+    return rates(Y, F, g, m) if rates is not None else m.face_rates(Y, F)
+
+
+def face_rhs_into(y, idx, Yf, g, m, out):
+    """out = the rates at the flat positions ``idx`` of [(phi, u, w) x node, F], the unknowns
+    ``y`` put there into ``Yf`` (that flat vector, walls already set): the face model's
+    :func:`continuum.rates.rhs_into`, CVODE's right-hand side."""
+    Yf[idx] = y
+    n = (Yf.size + 1) // 4
+    R, G = face_rates_of(Yf[:3 * n].reshape(3, n), Yf[3 * n:], g, m)
+    out[:] = np.concatenate((R.reshape(-1), G))[idx]
 
 
 class FaceFieldModel:
@@ -39,13 +65,16 @@ class FaceFieldModel:
     rheology = ""                   # the continuum.rheology name this model runs
     field = ""                      # the extra field's name (Solution.extra key)
     extra_fields: tuple = ()        # (field,), set per instance
-    integrators = ("scipy",)
-    band_order = bandwidth = None
+    integrators = ("cvode", "scipy")
+    params_type = None              # the parameter record's type (a namedtuple), with
+    rates = None                    # rates(Y, F, g, m) of that record (the kernel's rates)
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
         if cls.rheology:
             MODELS[cls.rheology] = cls
+        if cls.params_type is not None:
+            FACE_RATES[cls.params_type] = cls.rates
 
     def __init__(self, grid, rheology, u_top: float = 1.0):
         if not isinstance(grid.params, FDRecord):
@@ -54,9 +83,14 @@ class FaceFieldModel:
         self.base = ShearCellModel(grid, rheology, u_top)
         self._bind(grid, rheology, u_top)
         self.nb = self.base.size
-        self.size = self.nb + grid.n - 1
-        self.unknown = self.base.unknown
+        n = grid.n
+        self.size = self.nb + n - 1
+        # the unknowns' flat positions in [(phi, u, w) x node, F]
+        self.unknown = np.concatenate((self.base.unknown, 3 * n + np.arange(n - 1)))
         self._groups, self._rows = self._colouring()
+        self._band()
+        self._full = np.concatenate((self.base._full.reshape(-1), np.zeros(n - 1)))
+        self.domain_margins = self.base.domain_margins
 
     def _bind(self, grid, rheology, u_top: float = 1.0) -> None:
         self.grid, self.rheo, self.n, self.u_top = grid, rheology, grid.n, float(u_top)
@@ -96,6 +130,12 @@ class FaceFieldModel:
     def read_parameters(self, mat) -> None:
         """Read the model's [material] parameters."""
 
+    def record(self):
+        """The model's parameter record (of :attr:`params_type`: the rheology's record and
+        the model's parameters), what :attr:`rates` reads; the model itself when it has no
+        record (then :func:`face_rates_of` calls its :meth:`face_rates`)."""
+        return self
+
     def face_rates(self, Y, F):
         """((3, N) node rates, (N - 1,) rate of F) of the fields Y and the face field F."""
         raise NotImplementedError
@@ -132,25 +172,50 @@ class FaceFieldModel:
     def rhs(self, t, y, out=None, index=None):
         Y, F = self.full(y, np.result_type(y, float))
         R, G = self.face_rates(Y, F)
-        res = np.concatenate((R.reshape(-1)[self.unknown], G))
+        res = np.concatenate((R.reshape(-1), G))[self.unknown]
         if out is not None:
             out[:] = res
             return out
         return res
 
+    def rhs_kernel(self, index):
+        """``(f, index, Yf, g, m)``: ``f(y, index, Yf, g, m, out)`` writes dy/dt at the flat
+        positions ``index`` (:attr:`unknown` reordered) into ``out``
+        (:func:`face_rhs_into`), as :meth:`continuum.model.ShearCellModel.rhs_kernel`."""
+        return face_rhs_into, index, self._full.copy(), self.grid.params, self.record()
+
     # -- Jacobian: complex step on groups of columns that share no row ---------------------
     def _positions(self):
-        node = (self.unknown % self.n).astype(float)
-        field = self.unknown // self.n
+        node = (self.base.unknown % self.n).astype(float)
+        field = self.base.unknown // self.n
         faces = np.arange(self.n - 1) + 0.5
         return np.concatenate((node, faces)), np.concatenate((field, np.full(self.n - 1, 3)))
 
     def _colouring(self):
         return complex_step.colouring(*self._positions())
 
+    def _band(self):
+        """The node-major order (by node, then phi, u, w, F; the face i+1/2 after node i)
+        and the half-bandwidth there of the colouring's pattern (every entry the complex
+        step can give)."""
+        pos, field = self._positions()
+        self.band_order = np.lexsort((field, np.floor(pos)))
+        at = np.empty(self.size, dtype=int)
+        at[self.band_order] = np.arange(self.size)
+        self._at = at
+        rows, cols = complex_step.pattern(self._rows)
+        self.bandwidth = int(np.max(np.abs(at[rows] - at[cols])))
+
     def jacobian(self, t, y):
         """The exact Jacobian (CSC) by the complex step (:mod:`continuum.complex_step`)."""
         return complex_step.jacobian(lambda v: self.rhs(0.0, v), y, self._groups, self._rows)
+
+    def jacobian_node_major(self, t, y, out):
+        """Write the Jacobian of :meth:`jacobian`, rows and columns in the order
+        :attr:`band_order`, into the band of the dense array ``out`` (CVODE's band LU)."""
+        r, c, v = complex_step.entries(lambda v: self.rhs(0.0, v), y, self._groups,
+                                       self._rows)
+        out[self._at[r], self._at[c]] = v
 
     def sparsity(self):
         return complex_step.sparsity(self._rows, self.size)

@@ -37,6 +37,8 @@ value c Psi^alpha p_iCIDR on the time lambda phi Tg/Gamma (~0.5 in Figure 8's st
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 
 from continuum.face_field import FaceFieldModel
@@ -58,19 +60,25 @@ def temperature_stresses(phis, u_z, w_z, F, q, c, alpha):
     return p, s, M, Psi, k * u_z, -p + k * w_z
 
 
-def temperature_rates(Y, F, grec, q, c, alpha, K, lam):
-    """(phi_t, u_t, w_t) at the nodes and Tg_t at the faces (module doc)."""
+# the model's parameter record: the rheology's record (iCIDR's forms), c, alpha, K, lambda
+TemperatureRecord = namedtuple("TemperatureRecord", ("q", "c", "alpha", "K", "lam"))
+
+
+def temperature_rates(Y, F, grec, m):
+    """(phi_t, u_t, w_t) at the nodes and Tg_t at the faces (module doc); ``m`` a
+    TemperatureRecord."""
     Z = gradient(Y[1:], grec)
     u_z, w_z = Z[0], Z[1]
     phis = to_stress_points(Y[0], grec)
-    p, s, M, Psi, T, S = temperature_stresses(phis, u_z, w_z, F, q, c, alpha)
+    p, s, M, Psi, T, S = temperature_stresses(phis, u_z, w_z, F, m.q, m.c, m.alpha)
     R = transport_rates(Y, Z, T, S, grec)
     W = T * u_z + S * w_z
     Gamma = M * Psi * p * s + 3 * w_z * p
-    kappa = K * between_faces(Y[0], grec) * np.sqrt(face_pair_mean(F, grec))
+    kappa = m.K * between_faces(Y[0], grec) * np.sqrt(face_pair_mean(F, grec))
     wf = to_stress_points(Y[2], grec)
     Fz = face_centred_difference(F, grec)
-    G = (face_divergence(kappa, F, grec) + W - Gamma) / (lam * phis) - wf * Fz / (2 * grec.h)
+    G = ((face_divergence(kappa, F, grec) + W - Gamma) / (m.lam * phis)
+         - wf * Fz / (2 * grec.h))
     return R, G
 
 
@@ -87,14 +95,17 @@ class TemperatureModel(FaceFieldModel):
     rheology = "temperature"
     field = "Tg"
     periodic = True
+    params_type, rates = TemperatureRecord, staticmethod(temperature_rates)
 
     def read_parameters(self, mat) -> None:
         self.c, self.alpha = float(mat.temperature_c), float(mat.temperature_alpha)
         self.K, self.lam = float(mat.temperature_K), float(mat.temperature_inertia)
 
+    def record(self):
+        return TemperatureRecord(self.rheo.params, self.c, self.alpha, self.K, self.lam)
+
     def face_rates(self, Y, F):
-        return temperature_rates(Y, F, self.grid.params, self.rheo.params, self.c, self.alpha,
-                                 self.K, self.lam)
+        return temperature_rates(Y, F, self.grid.params, self.record())
 
     def face_stresses(self, phis, u_z, w_z, F):
         return temperature_stresses(phis, u_z, w_z, F, self.rheo.params, self.c,

@@ -42,6 +42,8 @@ Discretisation: g at the faces, the state layout, the exact Jacobian and the int
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
@@ -68,16 +70,20 @@ def fluidity_stresses(p, u_z, w_z, g):
     return p * u_z / g, -p + p * w_z / g
 
 
-def fluidity_rates(Y, gf, grec, q, A, T0):
+# the model's parameter record: the rheology's record (iCIDR's forms), A, T0
+FluidityRecord = namedtuple("FluidityRecord", ("q", "A", "T0"))
+
+
+def fluidity_rates(Y, gf, grec, m):
     """(phi_t, u_t, w_t) at the nodes (3, N) and g_t at the faces (N - 1,) of the fields
-    Y = (phi, u, w) and the face fluidity ``gf`` (module doc)."""
+    Y = (phi, u, w) and the face fluidity ``gf`` (module doc); ``m`` a FluidityRecord."""
     Z = gradient(Y[1:], grec)
     u_z, w_z = Z[0], Z[1]
-    p, g_loc = local_state(to_stress_points(Y[0], grec), u_z, w_z, q)
+    p, g_loc = local_state(to_stress_points(Y[0], grec), u_z, w_z, m.q)
     T, S = fluidity_stresses(p, u_z, w_z, gf)
     R = transport_rates(Y, Z, T, S, grec)
     rate = np.sqrt(u_z * u_z + w_z * w_z)
-    G = np.sqrt(p) / T0 * (A * A * face_laplacian(gf, grec) + rate - rate / g_loc * gf)
+    G = np.sqrt(p) / m.T0 * (m.A * m.A * face_laplacian(gf, grec) + rate - rate / g_loc * gf)
     return R, G
 
 
@@ -87,12 +93,16 @@ class FluidityModel(FaceFieldModel):
     rheology = "fluidity"
     field = "g"
     periodic = True
+    params_type, rates = FluidityRecord, staticmethod(fluidity_rates)
 
     def read_parameters(self, mat) -> None:
         self.A, self.T0 = float(mat.fluidity_A), float(mat.fluidity_T0)
 
+    def record(self):
+        return FluidityRecord(self.rheo.params, self.A, self.T0)
+
     def face_rates(self, Y, F):
-        return fluidity_rates(Y, F, self.grid.params, self.rheo.params, self.A, self.T0)
+        return fluidity_rates(Y, F, self.grid.params, self.record())
 
     def face_stresses(self, phis, u_z, w_z, F):
         return fluidity_stresses(local_state(phis, u_z, w_z, self.rheo.params)[0], u_z, w_z, F)
