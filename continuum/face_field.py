@@ -21,14 +21,17 @@ field sits between the nodes it couples, so the Jacobian is banded
 (:attr:`FaceFieldModel.bandwidth`, the colouring's reach) and CVODE runs its band LU on the
 same complex-step Jacobian, scattered into the band (:meth:`FaceFieldModel.jacobian_node_major`).
 CVODE's right-hand side is :func:`face_rhs_into`: the subclass's rates, of the model's
-parameter record (:meth:`FaceFieldModel.record`, its rates function in :data:`FACE_RATES`).
+parameter record (:meth:`FaceFieldModel.record`, its rates function in :data:`FACE_RATES`),
+compiled by :mod:`continuum.jit` when the rates are on the sources list (a model without a
+record runs its numpy ``face_rates``). The complex-step Jacobian evaluates the numpy
+right-hand side (:meth:`FaceFieldModel.rhs`), and so does scipy's BDF.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from continuum import complex_step
+from continuum import complex_step, jit
 from continuum.grids.fd import FDRecord
 from continuum.grid import grid_from_case
 from continuum.model import ShearCellModel
@@ -91,6 +94,19 @@ class FaceFieldModel:
         self._band()
         self._full = np.concatenate((self.base._full.reshape(-1), np.zeros(n - 1)))
         self.domain_margins = self.base.domain_margins
+        self._kernel = face_rhs_into
+        if self.params_type is not None:
+            self._kernel = jit.compiled(face_rhs_into, grid.params, rheology.params,
+                                        rates=self.rates)
+        if self._kernel is not face_rhs_into:       # compile (or load) now, not mid-run
+            z = grid.z / grid.H                     # a state with finite rates: shear, F = 1
+            y = np.concatenate((self.base.pack(0.5 + 0 * z, z, 0 * z), np.ones(n - 1)))
+            y.flags.writeable = False
+            jit.warm(self._kernel, y, self.unknown, self._full.copy(), grid.params,
+                     self.record(), np.empty(self.size))
+            jit.warm(self._kernel, y.astype(complex), self.unknown,   # the complex step's
+                     self._full.astype(complex), grid.params, self.record(),
+                     np.empty(self.size, dtype=complex))
 
     def _bind(self, grid, rheology, u_top: float = 1.0) -> None:
         self.grid, self.rheo, self.n, self.u_top = grid, rheology, grid.n, float(u_top)
@@ -182,7 +198,7 @@ class FaceFieldModel:
         """``(f, index, Yf, g, m)``: ``f(y, index, Yf, g, m, out)`` writes dy/dt at the flat
         positions ``index`` (:attr:`unknown` reordered) into ``out``
         (:func:`face_rhs_into`), as :meth:`continuum.model.ShearCellModel.rhs_kernel`."""
-        return face_rhs_into, index, self._full.copy(), self.grid.params, self.record()
+        return self._kernel, index, self._full.copy(), self.grid.params, self.record()
 
     # -- Jacobian: complex step on groups of columns that share no row ---------------------
     def _positions(self):
@@ -207,14 +223,26 @@ class FaceFieldModel:
         self.bandwidth = int(np.max(np.abs(at[rows] - at[cols])))
 
     def jacobian(self, t, y):
-        """The exact Jacobian (CSC) by the complex step (:mod:`continuum.complex_step`)."""
+        """The exact Jacobian (CSC) by the complex step (:mod:`continuum.complex_step`) on
+        the numpy right-hand side (:meth:`rhs`)."""
         return complex_step.jacobian(lambda v: self.rhs(0.0, v), y, self._groups, self._rows)
 
     def jacobian_node_major(self, t, y, out):
         """Write the Jacobian of :meth:`jacobian`, rows and columns in the order
-        :attr:`band_order`, into the band of the dense array ``out`` (CVODE's band LU)."""
-        r, c, v = complex_step.entries(lambda v: self.rhs(0.0, v), y, self._groups,
-                                       self._rows)
+        :attr:`band_order`, into the band of the dense array ``out`` (CVODE's band LU); the
+        complex step on CVODE's right-hand side (:func:`face_rhs_into`, compiled when it
+        is: equal to :meth:`jacobian`'s to round-off, 1e-15 relative)."""
+        Yc, rates = self._full.astype(complex), np.empty(self.size, dtype=complex)
+        g, m, idx = self.grid.params, self.record(), self.unknown
+
+        def evaluate(yc):
+            try:
+                self._kernel(yc, idx, Yc, g, m, rates)
+            except ZeroDivisionError:   # numba's complex division raises; numpy's gives inf
+                face_rhs_into(yc, idx, Yc, g, m, rates)
+            return rates
+
+        r, c, v = complex_step.entries(evaluate, y, self._groups, self._rows)
         out[self._at[r], self._at[c]] = v
 
     def sparsity(self):

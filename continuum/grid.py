@@ -39,11 +39,15 @@ from continuum.grid_registry import GRIDS, RECORDS
 # namedtuple whose type names the grid): what :func:`continuum.rates.rates` calls, in
 # Python or compiled (:mod:`continuum.jit`). A grid module defines each of OPERATORS.
 OPERATORS = ("to_stress_points", "gradient", "div", "mass_flux", "nodal_from_gradient")
+# the operators of a model's extra field at the faces (the grids that have faces define them)
+FACE_OPERATORS = ("face_laplacian", "face_divergence", "between_faces", "face_pair_mean",
+                  "face_centred_difference")
 
 
 def by_record(op: str) -> dict:
-    """{record type: the grid module's function ``op``} of every registered grid."""
-    return {rec: getattr(mod, op) for rec, mod in RECORDS.items()}
+    """{record type: the grid module's function ``op``} of every registered grid that
+    defines it."""
+    return {rec: getattr(mod, op) for rec, mod in RECORDS.items() if hasattr(mod, op)}
 
 
 def to_stress_points(phi, g):

@@ -8,7 +8,9 @@ they are the numpy right-hand side. With numba (``pip install 'icidr[jit]'``) th
 registers them as jit-able, turns each ``*_of`` / grid-operator dispatch into an overload
 that makes the same choice (by the record's type) at compile time, and compiles
 :func:`continuum.rates.rhs_into` once per combination of record types: there is no second
-copy of any formula. Results are those of numpy to round-off (the same operations, no
+copy of any formula. The same holds for the models with a face field
+(:func:`continuum.face_field.face_rhs_into`: each model's rates of its parameter record,
+:data:`continuum.face_field.FACE_RATES`, with the faces' grid operators). Results are those of numpy to round-off (the same operations, no
 fast-math; bit-identical in the tests).
 
 Compiled code is cached on disk (``ICIDR_JIT_CACHE``, default ``~/.cache/icidr/jit``) in
@@ -94,16 +96,20 @@ def _register():
     """Register the right-hand side's call tree with numba (once per process)."""
     from numba.extending import register_jitable
 
-    from continuum import grid, rates, rheology
+    from continuum import face_field, fluctuation_energy, grid, nonlocal_fluidity, rates, rheology
 
     _jitable(rheology._icidr_sqrt_pressure, register_jitable)
     _overload_by_record(forms.mu_of, forms.MU_BY_RECORD)
     _overload_by_record(forms.psi_of, forms.PSI_BY_RECORD)
     _overload_by_record(rheology.stresses_of, rheology.FLUX_BY_RECORD)
-    for op in grid.OPERATORS:
+    for op in grid.OPERATORS + grid.FACE_OPERATORS:
         _overload_by_record(getattr(grid, op), grid.by_record(op))
     _jitable(rates.transport_rates, register_jitable)
     _jitable(rates.rates, register_jitable)
+    for fn in (nonlocal_fluidity.local_state, nonlocal_fluidity.fluidity_stresses,
+               fluctuation_energy.temperature_stresses):
+        _jitable(fn, register_jitable)
+    _overload_by_record(face_field.face_rates_of, face_field.FACE_RATES)
     _state["registered"] = True
 
 
@@ -131,17 +137,33 @@ def _dispatcher(fn):
     return kernel
 
 
-def compiled(fn, grid_record, model_record=()):
-    """``fn`` (:func:`continuum.rates.rhs_into`, :func:`continuum.rates.domain_margins`)
-    compiled for grids of ``grid_record``'s type, or ``fn`` itself (numpy) when numba is
-    absent, off, the grid not compiled, or a form in ``model_record`` (the rheology's
-    record of form records) registered from outside :mod:`icidr.forms`
-    (:func:`icidr.forms.register_form`: its source is not on the cache's list)."""
+def compiled(fn, grid_record, model_record=(), rates=None):
+    """``fn`` (:func:`continuum.rates.rhs_into`, :func:`continuum.rates.domain_margins`,
+    :func:`continuum.face_field.face_rhs_into`) compiled for grids of ``grid_record``'s
+    type, or ``fn`` itself (numpy) when numba is absent, off, the grid not compiled, a form
+    in ``model_record`` (the rheology's record of form records) registered from outside
+    :mod:`icidr.forms` (:func:`icidr.forms.register_form`), or a face model's ``rates``
+    function defined outside the sources list (:mod:`continuum.sources`): a source the
+    cache does not key on is never compiled."""
     if not isinstance(grid_record, tuple(COMPILED)) or not enabled():
         return fn
     if any(type(r) in forms.EXTERNAL_RECORDS for r in model_record):
         return fn
+    if rates is not None and not _on_sources_list(rates):
+        return fn
     return _dispatcher(fn)
+
+
+def _on_sources_list(fn) -> bool:
+    import inspect
+
+    from continuum.sources import numerics_files
+
+    try:
+        path = Path(inspect.getsourcefile(fn)).resolve()
+    except TypeError:
+        return False
+    return path in {p.resolve() for p in numerics_files()}
 
 
 def warm(kernel, *args) -> None:
