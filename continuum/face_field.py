@@ -60,6 +60,9 @@ def face_rhs_into(y, idx, Yf, g, m, out):
     out[:] = np.concatenate((R.reshape(-1), G))[idx]
 
 
+jit.dispatch(face_rates_of, FACE_RATES)
+
+
 class FaceFieldModel:
     """The shear cell with one extra field at the faces (module doc). A subclass with a
     ``rheology`` name registers itself in :data:`MODELS`, which
@@ -78,6 +81,7 @@ class FaceFieldModel:
             MODELS[cls.rheology] = cls
         if cls.params_type is not None:
             FACE_RATES[cls.params_type] = cls.rates
+            jit.jitable(cls.rates)
 
     def __init__(self, grid, rheology, u_top: float = 1.0):
         if not isinstance(grid.params, FDRecord):

@@ -41,6 +41,7 @@ from collections import namedtuple
 
 import numpy as np
 
+from continuum import jit
 from continuum.face_field import FaceFieldModel
 from continuum.grid import (between_faces, face_centred_difference, face_divergence,
                             face_pair_mean, gradient, to_stress_points)
@@ -123,3 +124,6 @@ class TemperatureModel(FaceFieldModel):
         phis = self.grid.to_stress_points(phi)
         mean = np.full_like(phis, self.u_top / self.grid.H)
         return self.local_face(phis, mean, np.zeros_like(phis))
+
+
+jit.jitable(temperature_stresses)   # what the compiled rates call (continuum.jit)

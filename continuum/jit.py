@@ -92,11 +92,42 @@ def _jitable(fn, register_jitable) -> None:
         done.add(fn)
 
 
+def jitable(*fns) -> None:
+    """Declare functions a compiled kernel calls, from a numerics module that imports this
+    one (the models with a face field): registered with numba with the rest (at once when
+    that is done already)."""
+    _declared.extend(("jitable", fn, None) for fn in fns)
+    if "registered" in _state:
+        _register_declared()
+
+
+def dispatch(fn, table) -> None:
+    """Declare a dispatch ``fn(..., m) = table[type(m)](..., m)`` of such a module (see
+    :func:`_overload_by_record`; ``table`` read when a kernel is compiled)."""
+    _declared.append(("dispatch", fn, table))
+    if "registered" in _state:
+        _register_declared()
+
+
+_declared: list = []
+
+
+def _register_declared():
+    from numba.extending import register_jitable
+
+    while _declared:
+        kind, fn, table = _declared.pop(0)
+        if kind == "jitable":
+            _jitable(fn, register_jitable)
+        else:
+            _overload_by_record(fn, table)
+
+
 def _register():
     """Register the right-hand side's call tree with numba (once per process)."""
     from numba.extending import register_jitable
 
-    from continuum import face_field, fluctuation_energy, grid, nonlocal_fluidity, rates, rheology
+    from continuum import grid, rates, rheology
 
     _jitable(rheology._icidr_sqrt_pressure, register_jitable)
     _overload_by_record(forms.mu_of, forms.MU_BY_RECORD)
@@ -106,10 +137,7 @@ def _register():
         _overload_by_record(getattr(grid, op), grid.by_record(op))
     _jitable(rates.transport_rates, register_jitable)
     _jitable(rates.rates, register_jitable)
-    for fn in (nonlocal_fluidity.local_state, nonlocal_fluidity.fluidity_stresses,
-               fluctuation_energy.temperature_stresses):
-        _jitable(fn, register_jitable)
-    _overload_by_record(face_field.face_rates_of, face_field.FACE_RATES)
+    _register_declared()
     _state["registered"] = True
 
 

@@ -48,6 +48,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
+from continuum import jit
 from continuum.face_field import FaceFieldModel
 from continuum.grid import face_laplacian, gradient, to_stress_points
 from continuum.rates import transport_rates
@@ -168,3 +169,6 @@ def _inverse_mu(mat, m, lo=1e-12, hi=1e3):
         up = mat.mu(c) < m
         a, b = np.where(up, c, a), np.where(up, b, c)
     return np.sqrt(a * b)
+
+
+jit.jitable(local_state, fluidity_stresses)   # what the compiled rates call (continuum.jit)

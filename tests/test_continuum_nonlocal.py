@@ -279,6 +279,20 @@ def test_a_toy_face_field_model_runs_through_the_solver(tmp_path, monkeypatch):
         expect = 1 + 2 * np.exp(-2 * sol.t)
         assert np.allclose(sol.extra["c"], expect[:, None], rtol=1e-4)
         assert np.abs(sol.u - ref.u).max() < 10 * c.continuum.rtol
+        # on CVODE too, with its numpy face_rates (no parameter record: nothing compiled;
+        # rates from a module off the sources list are never compiled, the cache keys on it)
+        from continuum import jit
+        from continuum.face_field import face_rhs_into
+        from continuum.integrators import cvode_available
+
+        assert m._kernel is face_rhs_into
+        assert jit.compiled(face_rhs_into, m.grid.params,
+                            rates=toy.ToyModel.face_rates) is face_rhs_into
+        if cvode_available():
+            cv = solve(c, model=m, integrator="cvode")
+            assert cv.integrator == "cvode"
+            assert np.allclose(cv.extra["c"], expect[:, None], rtol=1e-4)
+            assert np.abs(cv.u - ref.u).max() < 10 * c.continuum.rtol
     finally:
         MODELS.pop("toy_scalar", None)
         sys.modules.pop("toy_scalar", None)
