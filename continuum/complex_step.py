@@ -1,12 +1,15 @@
 """Exact sparse Jacobians by the complex step on groups of columns that share no row.
 
-A right-hand side whose row at position x reads the unknowns within ``REACH`` of x (the
-models with an extra field: nodes at i, faces at i + 1/2, stencils of +-1.5) has columns
-``GROUP`` = 5 positions apart touching disjoint rows, so one complex evaluation
-rhs(y + i h e_group) gives every derivative of a group: Im/h, exact to round-off (h =
-1e-30, no cancellation). Per field, columns by floor(x) mod 5: 20 evaluations for four
-fields whatever the grid. On a ring (the periodic cell) the positions past the last
-multiple of 5 get a group each, so that no two members of a group meet across the wrap.
+A right-hand side whose row at position x reads the unknowns within ``reach`` of x (nodes
+at i, faces at i + 1/2) has columns floor(2 reach) + 1 positions apart touching disjoint
+rows, so one complex evaluation rhs(y + i h e_group) gives every derivative of a group:
+Im/h, exact to round-off (h = 1e-30, no cancellation). Per field, columns by floor(x) mod
+that spacing: with the default ``REACH`` = 2 (spacing 5), 20 evaluations for
+four fields whatever the grid; the face-field models of the shear cell, whose stencils
+reach one node spacing (:attr:`continuum.face_field.FaceFieldModel.reach`), 12. On a ring
+(the periodic cell) the positions past the last multiple of the spacing get a group each,
+so that no two members of a group meet across the wrap. :func:`entries` gives every entry
+of the pattern (the band CVODE factorises), :func:`jacobian` the non-zero ones (CSC).
 Used by :class:`continuum.face_field.FaceFieldModel` and
 :class:`continuum.forced_cell.ForcedCellModel`.
 """
@@ -17,19 +20,20 @@ import numpy as np
 import scipy.sparse as sp
 
 CSTEP = 1e-30
-GROUP = 5
 REACH = 2.0
 
 
-def colouring(pos, field, period: float | None = None):
-    """(groups, rows): the column groups (same field, >= GROUP apart, on the line or on a
-    ring of ``period``) and, per group, each row's column within REACH (or -1)."""
+def colouring(pos, field, period: float | None = None, reach: float = REACH):
+    """(groups, rows): the column groups (same field, floor(2 reach) + 1 or more apart, on
+    the line or on a ring of ``period``) and, per group, each row's column within
+    ``reach`` (or -1)."""
+    group = int(np.floor(2 * reach)) + 1
     cell = np.floor(pos).astype(int)
-    cls = cell % GROUP
+    cls = cell % group
     if period is not None:
-        full = GROUP * (int(period) // GROUP)
-        cls = np.where(cell < full, cls, GROUP + cell - full)
-    key = field * (2 * GROUP) + cls
+        full = group * (int(period) // group)
+        cls = np.where(cell < full, cls, group + cell - full)
+    key = field * (2 * group) + cls
     groups = [np.flatnonzero(key == k) for k in np.unique(key)]
     rows = []
     for cols in groups:     # for each row, the group's column within reach (or -1)
@@ -37,7 +41,7 @@ def colouring(pos, field, period: float | None = None):
         if period is not None:
             d = np.minimum(d, period - d)
         near = np.argmin(d, axis=1)
-        ok = d[np.arange(len(pos)), near] <= REACH
+        ok = d[np.arange(len(pos)), near] <= reach
         rows.append(np.where(ok, cols[near], -1))
     return groups, rows
 

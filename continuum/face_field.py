@@ -11,14 +11,14 @@ The unknowns are ``[phi, u, w]`` of :class:`continuum.model.ShearCellModel` foll
 mass is conserved to round-off. A subclass gives :meth:`FaceFieldModel.face_rates` (the
 node rates and F's rate), :meth:`FaceFieldModel.face_stresses` and
 :meth:`FaceFieldModel.initial_face`; the Jacobian is exact, by complex-step derivatives
-of the right-hand side on groups of columns that share no row (20 complex evaluations
-whatever Nz). FD only.
+of the right-hand side on groups of columns that share no row (12 complex evaluations
+whatever Nz: a column reaches one node spacing, :attr:`FaceFieldModel.reach`). FD only.
 
 Integrators: scipy's BDF (the complex-step Jacobian in CSC, numpy right-hand side) or CVODE
 (the default ``continuum.integrator``). In the node-major order of the unknowns,
 (phi_i, u_i, w_i, F_{i+1/2}) node after node (:attr:`FaceFieldModel.band_order`), the face
 field sits between the nodes it couples, so the Jacobian is banded
-(:attr:`FaceFieldModel.bandwidth`, the colouring's reach) and CVODE runs its band LU on the
+(:attr:`FaceFieldModel.bandwidth`: 6, from the colouring's reach) and CVODE runs its band LU on the
 same complex-step Jacobian, scattered into the band (:meth:`FaceFieldModel.jacobian_node_major`).
 CVODE's right-hand side is :func:`face_rhs_into`: the subclass's rates, of the model's
 parameter record (:meth:`FaceFieldModel.record`, its rates function in :data:`FACE_RATES`),
@@ -72,6 +72,9 @@ class FaceFieldModel:
     field = ""                      # the extra field's name (Solution.extra key)
     extra_fields: tuple = ()        # (field,), set per instance
     integrators = ("cvode", "scipy")
+    # how far (in node spacings) a column reaches: a node's rates read the nodes next to it
+    # and the faces either side, a face's the nodes either side and the next faces
+    reach = 1.0
     params_type = None              # the parameter record's type (a namedtuple), with
     rates = None                    # rates(Y, F, g, m) of that record (the kernel's rates)
 
@@ -212,7 +215,7 @@ class FaceFieldModel:
         return np.concatenate((node, faces)), np.concatenate((field, np.full(self.n - 1, 3)))
 
     def _colouring(self):
-        return complex_step.colouring(*self._positions())
+        return complex_step.colouring(*self._positions(), reach=self.reach)
 
     def _band(self):
         """The node-major order (by node, then phi, u, w, F; the face i+1/2 after node i)

@@ -26,18 +26,20 @@ def _case(rheology, nz=21, **over):
 
 
 def _perturbed(m, case, seed=1):
-    """The initial state with noise on everything but phi's mean (w of both signs)."""
+    """The initial state with noise on u, w (w of both signs) and, relative, on F (> 0)."""
     y = m.initial_state(InitialField.from_case(case))
-    noise = 1e-3 * np.random.default_rng(seed).standard_normal(y.size)
-    return y + noise * (np.arange(y.size) >= m.n)
+    rng = np.random.default_rng(seed)
+    y[m.n:m.nb] += 1e-3 * rng.standard_normal(m.nb - m.n)
+    y[m.nb:] *= 1 + 1e-2 * rng.standard_normal(m.size - m.nb)
+    return y
 
 
 @pytest.mark.parametrize("rheology", sorted(MODELS))
 def test_node_major_jacobian_is_the_sparse_one_reordered(rheology, monkeypatch):
     """In the order (phi_i, u_i, w_i, F_{i+1/2}) node after node the complex-step Jacobian
-    is banded within ``bandwidth`` (10, the colouring's reach 2; its non-zeros reach 6)
-    and the band CVODE gets is the sparse Jacobian reordered: bit for bit from the numpy
-    right-hand side (ICIDR_JIT=0), to 1e-14 from the compiled one."""
+    is banded within ``bandwidth`` (6, the colouring's reach of one node spacing, which
+    its non-zeros fill) and the band CVODE gets is the sparse Jacobian reordered: bit for
+    bit from the numpy right-hand side (ICIDR_JIT=0), to 1e-14 from the compiled one."""
     monkeypatch.setenv("ICIDR_JIT", "0")
     case = _case(rheology)
     m = model_from_case(case)
@@ -46,8 +48,8 @@ def test_node_major_jacobian_is_the_sparse_one_reordered(rheology, monkeypatch):
     J = m.jacobian(0.0, y).toarray()
     P = J[np.ix_(m.band_order, m.band_order)]
     r, c = np.nonzero(P)
-    assert m.bandwidth == 10 and np.abs(r - c).max() <= m.bandwidth
-    assert np.abs(r - c).max() >= 6                     # the coupling of a node to its faces
+    assert m.bandwidth == 6 and np.abs(r - c).max() == m.bandwidth
+    assert len(m._groups) == 12                         # complex evaluations per Jacobian
     band = np.zeros_like(J)
     m.jacobian_node_major(0.0, y, band)
     assert np.array_equal(band, P)
