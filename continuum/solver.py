@@ -76,7 +76,7 @@ def solve(case, *, progress=None, jacobian: str | None = None, model=None,
     t_out = np.asarray(case.output_times, dtype=float)
     name = resolve(integrator or c.integrator)
     if name not in getattr(model, "integrators", STEPPERS):
-        name = model.integrators[0]   # e.g. the fluidity model: scipy only (no CVODE kernel)
+        name = model.integrators[0]   # e.g. the forced cell: scipy only (no CVODE kernel)
     watchers = [Outputs(), Diagnostics(), BlowUp()]
     if progress is not None:
         watchers.append(Progress(None if progress is True else progress))
