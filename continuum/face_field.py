@@ -23,8 +23,9 @@ same complex-step Jacobian, scattered into the band (:meth:`FaceFieldModel.jacob
 CVODE's right-hand side is :func:`face_rhs_into`: the subclass's rates, of the model's
 parameter record (:meth:`FaceFieldModel.record`, its rates function in :data:`FACE_RATES`),
 compiled by :mod:`continuum.jit` when the rates are on the sources list (a model without a
-record runs its numpy ``face_rates``). The complex-step Jacobian evaluates the numpy
-right-hand side (:meth:`FaceFieldModel.rhs`), and so does scipy's BDF.
+record runs its numpy ``face_rates``), in real and, for the complex step of the band
+Jacobian, complex arithmetic. scipy's BDF and its CSC Jacobian evaluate the numpy
+right-hand side (:meth:`FaceFieldModel.rhs`), as before CVODE ran these models.
 """
 
 from __future__ import annotations
