@@ -18,8 +18,9 @@ Integrators: scipy's BDF (the complex-step Jacobian in CSC, numpy right-hand sid
 (the default ``continuum.integrator``). In the node-major order of the unknowns,
 (phi_i, u_i, w_i, F_{i+1/2}) node after node (:attr:`FaceFieldModel.band_order`), the face
 field sits between the nodes it couples, so the Jacobian is banded
-(:attr:`FaceFieldModel.bandwidth`: 6, from the colouring's reach) and CVODE runs its band LU on the
-same complex-step Jacobian, scattered into the band (:meth:`FaceFieldModel.jacobian_node_major`).
+(:attr:`FaceFieldModel.bandwidth`: 6, from the colouring's reach) and CVODE runs its band
+LU on the same complex-step Jacobian, scattered into the band
+(:meth:`FaceFieldModel.jacobian_node_major`).
 CVODE's right-hand side is :func:`face_rhs_into`: the subclass's rates, of the model's
 parameter record (:meth:`FaceFieldModel.record`, its rates function in :data:`FACE_RATES`),
 compiled by :mod:`continuum.jit` when the rates are on the sources list (a model without a

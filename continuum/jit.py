@@ -10,8 +10,10 @@ that makes the same choice (by the record's type) at compile time, and compiles
 :func:`continuum.rates.rhs_into` once per combination of record types: there is no second
 copy of any formula. The same holds for the models with a face field
 (:func:`continuum.face_field.face_rhs_into`: each model's rates of its parameter record,
-:data:`continuum.face_field.FACE_RATES`, with the faces' grid operators). Results are those of numpy to round-off (the same operations, no
-fast-math; bit-identical in the tests).
+:data:`continuum.face_field.FACE_RATES`, with the faces' grid operators; those modules
+declare what their rates call, :func:`jitable`, :func:`dispatch`, as they import this
+one). Results are those of numpy to round-off (the same operations, no fast-math;
+bit-identical in the tests; the complex step's complex arithmetic to 1e-15).
 
 Compiled code is cached on disk (``ICIDR_JIT_CACHE``, default ``~/.cache/icidr/jit``) in
 a directory named by a hash of the sources of those modules, so an edited formula is never
@@ -196,8 +198,11 @@ def _on_sources_list(fn) -> bool:
 
 def warm(kernel, *args) -> None:
     """Call ``kernel`` once (compiling or loading it for these argument types) and record
-    the time in :data:`compile_seconds` under the names of the record types."""
+    the time in :data:`compile_seconds` under the names of the record types (and
+    "complex" for the complex step's signature)."""
     key = ", ".join(type(a).__name__ for a in args if hasattr(a, "_fields"))
+    if any(getattr(a, "dtype", None) == complex for a in args):
+        key += ", complex"
     t0 = time.perf_counter()
     kernel(*args)
     compile_seconds.setdefault(key, time.perf_counter() - t0)
