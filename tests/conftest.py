@@ -2,6 +2,8 @@
 (100 disks, 2 repeats, LAMMPS + iCIDR nz = 21, ~6 s), shared by the tests of damaged repeats
 and of movies."""
 
+import os
+
 import pytest
 
 from icidr.cli import main as icidr_main
@@ -15,6 +17,28 @@ TINY_RUN = {**TINY_DEM, "continuum.t_end": 0.5, "continuum.output_times": [0.0, 
 # 250 disks in H = 10, steady 10 (window 5): the report, beyond and map tests
 SMALL_DEM = {"dem.n_particles": 250, "cell.H": 10.0, "dem.prepare_time": 3.0,
              "dem.steady_time": 10.0, "dem.steady_window": 5.0}
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _numpy_right_hand_side():
+    """The tests run the continuum's numpy right-hand side (``ICIDR_JIT=0``, inherited by
+    the commands they start): a cold numba compile costs 20-70 s per model, and the compiled
+    code is checked against the numpy one where it is the subject (marked ``jit``:
+    bit for bit for iCIDR, tests/test_continuum_jit.py; to 1e-14 for the face-field models,
+    tests/test_continuum_face_cvode.py)."""
+    old = os.environ.get("ICIDR_JIT")
+    os.environ["ICIDR_JIT"] = "0"
+    yield
+    if old is None:
+        os.environ.pop("ICIDR_JIT", None)
+    else:
+        os.environ["ICIDR_JIT"] = old
+
+
+@pytest.fixture(autouse=True)
+def _compiled_where_marked(request, monkeypatch):
+    if request.node.get_closest_marker("jit") is not None:
+        monkeypatch.delenv("ICIDR_JIT", raising=False)
 
 
 def as_sets(overrides: dict) -> list[str]:

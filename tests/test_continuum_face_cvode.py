@@ -34,6 +34,8 @@ def _perturbed(m, case, seed=1):
     return y
 
 
+@pytest.mark.jit
+@pytest.mark.slow   # a cold compile of each model's kernels: 40-70 s
 @pytest.mark.parametrize("rheology", sorted(MODELS))
 def test_node_major_jacobian_is_the_sparse_one_reordered(rheology, monkeypatch):
     """In the order (phi_i, u_i, w_i, F_{i+1/2}) node after node the complex-step Jacobian
@@ -67,6 +69,8 @@ def test_node_major_jacobian_is_the_sparse_one_reordered(rheology, monkeypatch):
 
 
 @needs_numba
+@pytest.mark.jit
+@pytest.mark.slow
 @pytest.mark.parametrize("rheology", sorted(MODELS))
 def test_compiled_face_rhs_is_the_numpy_one(rheology):
     """CVODE's right-hand side compiled (the models' rates of their records) equals the

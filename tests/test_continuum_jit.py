@@ -13,6 +13,8 @@ from continuum.rates import domain_margins, rhs_into
 from icidr.case import load_case
 from icidr.initial import InitialField
 
+pytestmark = pytest.mark.jit  # the compiled right-hand side is the subject
+
 needs_numba = pytest.mark.skipif(not jit.enabled(), reason="numba not installed (icidr[jit]) "
                                  "or ICIDR_JIT=0")
 

@@ -240,6 +240,7 @@ def test_every_rheology_name_runs_a_model_and_the_registries_agree():
         assert (type(m) is MODELS[name]) if name in MODELS else hasattr(m, "walls")
 
 
+@pytest.mark.jit
 def test_a_toy_face_field_model_runs_through_the_solver(tmp_path, monkeypatch):
     """The recipe of docs/ARCHITECTURE.md, "A model with an extra field": a subclass in a
     temporary module (a passive scalar c at the faces relaxing to 1 at rate 2, iCIDR's
