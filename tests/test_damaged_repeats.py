@@ -163,6 +163,13 @@ def test_unreadable_dump(base):
         shutil.rmtree(top)
 
 
+def _sigint_as_a_terminal_sends_it():
+    """Popen's preexec_fn: SIGINT back to its default in the child, so that Python installs
+    its KeyboardInterrupt handler, as under a terminal's Ctrl-C; a shell's background job
+    (a CI runner's, say) starts its children with SIGINT ignored, which they would inherit."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _processes_in(d: Path) -> list[int]:
     """Pids of the processes whose working directory is ``d`` (LAMMPS runs in its repeat's)."""
     pids = []
@@ -188,7 +195,8 @@ def test_ctrl_c_marks_the_run_interrupted_and_a_rerun_finishes_it(tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     out = tmp_path / "v"
     p = subprocess.Popen(args + ["--out", str(out)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+                         stderr=subprocess.PIPE, text=True, env=env, start_new_session=True,
+                         preexec_fn=_sigint_as_a_terminal_sends_it)
     rdir = out / "dem/repeat_000"
     t0 = time.time()
     while time.time() - t0 < 120:  # until LAMMPS runs the steady stage

@@ -82,7 +82,7 @@ def test_ctrl_c_on_a_local_dask_cluster_marks_the_repeats_interrupted(tmp_path):
     import sys
     import time
 
-    from test_damaged_repeats import _processes_in
+    from test_damaged_repeats import _processes_in, _sigint_as_a_terminal_sends_it
     from test_reliability import one_line
 
     args = [sys.executable, "-m", "icidr.cli", "dem", "fig8_validate", "--out", str(tmp_path),
@@ -91,7 +91,8 @@ def test_ctrl_c_on_a_local_dask_cluster_marks_the_repeats_interrupted(tmp_path):
                       "continuum.t_end": 1.0, "continuum.output_times": [0.0, 1.0]}):
         args += ["--set", s]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         env={**os.environ, "OMP_NUM_THREADS": "1"}, start_new_session=True)
+                         env={**os.environ, "OMP_NUM_THREADS": "1"}, start_new_session=True,
+                         preexec_fn=_sigint_as_a_terminal_sends_it)
     dirs = [tmp_path / f"repeat_{k:03d}" for k in range(2)]
     t0 = time.time()
     while time.time() - t0 < 120:  # both repeats in their steady stage
